@@ -1,0 +1,1 @@
+"""Hardware abstraction layer: interfaces, records, errors and backends."""

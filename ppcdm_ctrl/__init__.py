@@ -1,0 +1,1 @@
+"""ppcdm: control software of the PP-PCDM offshore-crane payload positioning system."""

@@ -1,0 +1,3 @@
+"""Names of the control laws the controller offers (``--controller``), kept import-light."""
+
+LAW_NAMES: tuple[str, ...] = ()

@@ -1,0 +1,141 @@
+"""``ppcdm sim``: run a scenario offline on the software rig and print its metrics.
+
+Imports the simulator lazily (only this command needs it). Prints a short table, or one JSON
+object with ``--json``; ``--compare`` runs the crane without PP-PCDM first and adds the
+reductions (eqs. 53-55).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+from tqdm import tqdm
+
+from ppcdm_ctrl.params import load_rig
+
+
+def _with_overrides(scenario, duration: float | None, seed: int | None):
+    """The scenario with CLI overrides applied, validated again like the file itself."""
+    from sim_plant.scenario import Scenario
+
+    data = scenario.model_dump()
+    if duration is not None:
+        data["duration_s"] = duration
+    if seed is not None:
+        data["seed"] = seed
+    return Scenario.model_validate(data)
+
+
+def _run(rig, scenario, controller: str, show_progress: bool):
+    from sim_plant.run import run_scenario
+
+    hook = None
+    if controller != "none":
+        from ppcdm_ctrl.closed_loop import make_controller
+
+        hook = make_controller(controller, rig, scenario)
+    n = round(scenario.duration_s / scenario.physics_dt_s)
+    with tqdm(
+        total=n,
+        desc=f"{scenario.name} [{controller}]",
+        unit="step",
+        unit_scale=True,
+        disable=not show_progress or None,
+        leave=False,
+        file=sys.stderr,
+    ) as bar:
+
+        def progress(i: int, total: int) -> None:
+            bar.update(i - bar.n)
+
+        result = run_scenario(rig, scenario, hook, controller, progress)
+    return result
+
+
+def format_table(rows: dict[str, dict[str, object]]) -> str:
+    """A short fixed-width table of the key metrics, one column per run."""
+    keys = [
+        ("theta_x_range_deg", "theta_x range [deg]"),
+        ("theta_y_range_deg", "theta_y range [deg]"),
+        ("theta_x_rms_deg", "theta_x RMS [deg]"),
+        ("theta_y_rms_deg", "theta_y RMS [deg]"),
+        ("swing_space_cm2", "swing space [cm^2]"),
+        ("lift_tension_range_n", "lifting cable T [N]"),
+        ("cable_tension_min_n", "min cable T [N]"),
+        ("cable_tension_max_n", "max cable T [N]"),
+        ("slack_events", "slack events"),
+        ("eta_theta_x", "eta theta_x [%]"),
+        ("eta_theta_y", "eta theta_y [%]"),
+        ("eta_space", "eta space [%]"),
+    ]
+    names = list(rows)
+    width = max(14, *(len(n) + 2 for n in names))
+    lines = [f"{'':22}" + "".join(f"{n:>{width}}" for n in names)]
+    for key, label in keys:
+        if not any(key in r for r in rows.values()):
+            continue
+        cells = []
+        for n in names:
+            v = rows[n].get(key)
+            if v is None:
+                cells.append("-")
+            elif isinstance(v, list):
+                cells.append(f"[{v[0]:.2f}, {v[1]:.2f}]")
+            elif key.startswith("eta_"):
+                cells.append(f"{100 * float(v):.2f}")
+            elif isinstance(v, bool | int):
+                cells.append(str(v))
+            else:
+                cells.append(f"{float(v):.2f}")
+        lines.append(f"{label:22}" + "".join(f"{c:>{width}}" for c in cells))
+    return "\n".join(lines)
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    """Run ``ppcdm sim``; returns the exit status."""
+    from sim_plant.metrics import add_reductions
+    from sim_plant.plant import PlantError
+    from sim_plant.scenario import load_scenario
+
+    rig = load_rig(args.rig)
+    scenario = _with_overrides(load_scenario(args.scenario), args.duration, args.seed)
+    show = not args.json
+    runs = {}
+    try:
+        if args.compare or args.controller == "none":
+            runs["none"] = _run(rig, scenario, "none", show)
+        if args.controller != "none":
+            runs[args.controller] = _run(rig, scenario, args.controller, show)
+    except PlantError as exc:
+        print(f"{scenario.name}: cannot simulate: {exc}", file=sys.stderr)
+        return 1
+    metrics = {name: dict(r.metrics) for name, r in runs.items()}
+    if args.compare and args.controller != "none":
+        add_reductions(metrics["none"], metrics[args.controller])
+    if args.out:
+        runs[args.controller].write_csv(args.out)
+    if args.json:
+        doc = {
+            "scenario": scenario.name,
+            "controller": args.controller,
+            "metrics": _finite(metrics[args.controller]),
+        }
+        if args.compare and args.controller != "none":
+            doc["baseline"] = _finite(metrics["none"])
+        print(json.dumps(doc, sort_keys=True))
+    else:
+        print(f"scenario {scenario.name}: {scenario.duration_s:g} s, seed {scenario.seed}")
+        print(format_table(metrics))
+        if any(m.get("lifting_cable_slack") for m in metrics.values()):
+            print("SLACK(invalid): the lifting cable went slack; the run is outside the model")
+        if args.out:
+            print(f"wrote {args.out}")
+    return 0
+
+
+def _finite(d: dict[str, object]) -> dict[str, object]:
+    """JSON has no NaN: undefined figures become null."""
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}

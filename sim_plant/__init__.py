@@ -1,0 +1,1 @@
+"""Software rig: ship, crane, payload, cables, winches and sensors in simulation."""

@@ -1,0 +1,111 @@
+"""Anti-swing cables and their servo winches: the laws, compiled for the integrator's hot loop.
+
+A cable runs from its winch drum over the arm tip N_i to the hook. Its free length l_i (the
+cable paid out beyond the arm tip, unstretched) is a state of the winch: l_dot = r omega. The
+cable is a unilateral spring-damper: with geometric length L_i = |N_i - M| it carries
+T = (EA / l) (L - l) + c (L_dot - l_dot) while L > l, clipped at zero: it pulls, never pushes,
+and goes slack when the winch pays out too far.
+
+The winch, in cable coordinates (m_eq = J / r^2): m_eq l_ddot = T - tau / r - friction, where the
+motor torque tau (N m, positive hauls in) plus the drive's speed limiter is clipped to the drive's
+torque limit: the drive cannot give more than it has.
+
+The parameters travel as one float64 vector (indices ``P_*``), which numba compiles well.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from ppcdm_ctrl.params import Cable, Winch
+
+SPEED_LIMIT_TIME_CONSTANT_S = 0.005  # how hard the drive's speed limiter acts
+COULOMB_SMOOTHING_RAD_S = 0.05  # tanh width of the Coulomb friction (keeps the ODE smooth)
+
+# Layout of the cable/winch parameter vector.
+P_EA, P_DAMP, P_R, P_MEQ, P_VISC, P_COUL, P_TLIM, P_VMAX, P_LIMITER, P_COUL_V = range(10)
+N_CABLE_PARAMS = 10
+
+
+@dataclass(frozen=True)
+class CableWinchModel:
+    """Parameters of one cable + winch in the units the hot loop uses."""
+
+    ea_n: float
+    damping_n_s_m: float
+    drum_radius_m: float
+    mass_eq_kg: float
+    viscous_n_s_m: float  # b / r^2: viscous friction seen at the cable
+    coulomb_n: float  # Coulomb friction force at the cable
+    torque_limit_n_m: float
+    speed_limit_m_s: float  # at the cable
+    limiter_n_s_m: float  # speed-limiter gain at the cable
+
+    @classmethod
+    def from_params(cls, cable: Cable, winch: Winch) -> CableWinchModel:
+        r = winch.drum_radius_m
+        m_eq = winch.inertia_kg_m2 / r**2
+        return cls(
+            ea_n=cable.axial_stiffness_n,
+            damping_n_s_m=cable.damping_n_s_m,
+            drum_radius_m=r,
+            mass_eq_kg=m_eq,
+            viscous_n_s_m=winch.viscous_friction_n_m_s / r**2,
+            coulomb_n=winch.coulomb_friction_n_m / r,
+            torque_limit_n_m=winch.torque_limit_n_m,
+            speed_limit_m_s=winch.speed_limit_rad_s * r,
+            limiter_n_s_m=m_eq / SPEED_LIMIT_TIME_CONSTANT_S,
+        )
+
+    def vector(self) -> np.ndarray:
+        """The parameter vector the compiled laws take."""
+        p = np.empty(N_CABLE_PARAMS)
+        p[P_EA] = self.ea_n
+        p[P_DAMP] = self.damping_n_s_m
+        p[P_R] = self.drum_radius_m
+        p[P_MEQ] = self.mass_eq_kg
+        p[P_VISC] = self.viscous_n_s_m
+        p[P_COUL] = self.coulomb_n
+        p[P_TLIM] = self.torque_limit_n_m
+        p[P_VMAX] = self.speed_limit_m_s
+        p[P_LIMITER] = self.limiter_n_s_m
+        p[P_COUL_V] = self.drum_radius_m * COULOMB_SMOOTHING_RAD_S
+        return p
+
+    def free_length_for(self, length_m: float, tension_n: float) -> float:
+        """The free length that gives *tension_n* at geometric length *length_m*, at rest."""
+        return self.ea_n * length_m / (self.ea_n + tension_n)
+
+
+@njit(cache=True)
+def cable_tension(p: np.ndarray, L: float, L_dot: float, l: float, l_dot: float) -> float:
+    """Tension (N, >= 0) of a cable of geometric length L and free length l."""
+    stretch = L - l
+    if stretch <= 0.0 or l <= 0.0:
+        return 0.0
+    t = p[P_EA] * stretch / l + p[P_DAMP] * (L_dot - l_dot)
+    return t if t > 0.0 else 0.0
+
+
+@njit(cache=True)
+def winch_acceleration(p: np.ndarray, tension_n: float, l_dot: float, torque_n_m: float) -> float:
+    """Pay-out acceleration (m/s^2) of the winch under cable tension and motor torque."""
+    vmax = p[P_VMAX]
+    r = p[P_R]
+    tau = torque_n_m
+    if l_dot > vmax:
+        tau += p[P_LIMITER] * r * (l_dot - vmax)
+    elif l_dot < -vmax:
+        tau += p[P_LIMITER] * r * (l_dot + vmax)
+    lim = p[P_TLIM]
+    if tau > lim:
+        tau = lim
+    elif tau < -lim:
+        tau = -lim
+    force = tension_n - tau / r
+    force -= p[P_VISC] * l_dot + p[P_COUL] * math.tanh(l_dot / p[P_COUL_V])
+    return force / p[P_MEQ]

@@ -1,0 +1,109 @@
+"""The rig's true observables from the physics state (MODEL.md §5), compiled.
+
+Swing angles relative to the deck (eq. 14) and their rates, the payload's deck-relative position,
+cable lengths and rates, tensions and the lifting-cable tension. Column order: TRUTH_COLUMNS.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from sim_plant.cables import cable_tension
+from sim_plant.payload import PP_ATTACHED, applied_forces, lift_tension
+
+TRUTH_COLUMNS = [
+    "t_s",
+    "roll_rad",
+    "pitch_rad",
+    "roll_rate_rad_s",
+    "pitch_rate_rad_s",
+    "theta_x_rad",
+    "theta_y_rad",
+    "theta_x_rate_rad_s",
+    "theta_y_rate_rad_s",
+    "x_deck_m",
+    "y_deck_m",
+    "z_deck_m",
+    "L1_m",
+    "L2_m",
+    "L3_m",
+    "L1_rate_m_s",
+    "L2_rate_m_s",
+    "L3_rate_m_s",
+    "T1_N",
+    "T2_N",
+    "T3_N",
+    "T_lift_N",
+    "H_m",
+    "slew_rad",
+    "luff_rad",
+    "l1_m",
+    "l2_m",
+    "l3_m",
+    "constraint_m",
+]
+TRUTH_INDEX = {name: i for i, name in enumerate(TRUTH_COLUMNS)}
+N_TRUTH = len(TRUTH_COLUMNS)
+
+
+@njit(cache=True)
+def observe(t, row, out, s, torques, pp, cp, base_z):
+    """True observables at time t; *row* is the kinematic row, *out* the output row."""
+    res = np.empty(N_TRUTH)
+    work = np.empty(9)
+    # ship-frame position and velocity of the payload: s = Q^T x, s' = Q^T v + Q'^T x
+    ps = np.empty(3)
+    vs = np.empty(3)
+    for i in range(3):
+        ps[i] = out[i] * s[0] + out[3 + i] * s[1] + out[6 + i] * s[2]
+        vs[i] = (
+            out[i] * s[3]
+            + out[3 + i] * s[4]
+            + out[6 + i] * s[5]
+            + out[9 + i] * s[0]
+            + out[12 + i] * s[1]
+            + out[15 + i] * s[2]
+        )
+    rx, ry, rz = ps[0] - out[25], ps[1] - out[26], ps[2] - out[27]
+    rdx, rdy, rdz = vs[0] - out[37], vs[1] - out[38], vs[2] - out[39]
+    rn = math.sqrt(rx * rx + ry * ry + rz * rz)
+    ux, uy, uz = rx / rn, ry / rn, rz / rn
+    ur = ux * rdx + uy * rdy + uz * rdz
+    udx, udy, udz = (rdx - ux * ur) / rn, (rdy - uy * ur) / rn, (rdz - uz * ur) / rn
+    tx = math.asin(max(-1.0, min(1.0, ux)))
+    ty = math.atan2(uy, -uz)
+    res[0] = t
+    res[1] = out[18]
+    res[2] = out[20]
+    res[3] = out[19]
+    res[4] = out[21]
+    res[5] = tx
+    res[6] = ty
+    res[7] = udx / math.cos(tx)
+    res[8] = (-udy * uz + uy * udz) / (uy * uy + uz * uz)
+    res[9] = ps[0]
+    res[10] = ps[1]
+    res[11] = ps[2] - base_z
+    attached = pp[PP_ATTACHED] != 0.0
+    for i in range(3):
+        j = 12 + 3 * i
+        k = 21 + 3 * i
+        dx, dy, dz = row[j] - s[0], row[j + 1] - s[1], row[j + 2] - s[2]
+        L = math.sqrt(dx * dx + dy * dy + dz * dz)
+        Ld = (dx * (row[k] - s[3]) + dy * (row[k + 1] - s[4]) + dz * (row[k + 2] - s[5])) / L
+        res[12 + i] = L
+        res[15 + i] = Ld
+        res[18 + i] = cable_tension(cp, L, Ld, s[6 + i], s[9 + i]) if attached else 0.0
+    applied_forces(row, s, torques, pp, cp, work)
+    res[21] = lift_tension(row, s, pp, work[0], work[1], work[2])
+    res[22] = out[22]
+    res[23] = out[23]
+    res[24] = out[24]
+    res[25] = s[6]
+    res[26] = s[7]
+    res[27] = s[8]
+    res[28] = rn - out[22]
+    return res

@@ -1,0 +1,185 @@
+"""The software rig assembled: world kinematics, payload + cables + winches, sensors, one step.
+
+``Plant.step(torques)`` advances the physics by one fixed step with the winch torques held;
+``Plant.truth()`` gives the true observables (for recording and metrics), and ``Plant.sensors``
+what the rig's sensors report. Deterministic for a given scenario seed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ppcdm_ctrl.geometry import ArmGeometry
+from ppcdm_ctrl.params import Rig
+from sim_plant.cables import CableWinchModel
+from sim_plant.crane import JointTrajectory
+from sim_plant.kinematics import KinematicChunk, Kinematics
+from sim_plant.observe import TRUTH_COLUMNS, TRUTH_INDEX, observe
+from sim_plant.payload import payload_vector, rk4_step
+from sim_plant.scenario import Scenario
+from sim_plant.sensors import SampledSensor
+from sim_plant.ship_factory import build_ship
+
+CHUNK_STEPS = 1000
+
+
+class PlantError(Exception):
+    """The plant cannot run this scenario (e.g. a crane move takes H out of range)."""
+
+
+class Plant:
+    """The scale-model rig in software."""
+
+    def __init__(self, rig: Rig, scenario: Scenario, cables_attached: bool = True) -> None:
+        self.rig = rig
+        self.scenario = scenario
+        self.dt = scenario.physics_dt_s
+        self.attached = cables_attached
+        c = rig.crane
+        self.geometry = ArmGeometry.from_params(c)
+        cm = scenario.crane_motion
+        hoist = JointTrajectory.from_moves(rig.payload.hoist_length_m, cm.hoist)
+        slew = JointTrajectory.from_moves(c.slew_rad, cm.slew, math.pi / 180)
+        luff = JointTrajectory.from_moves(c.luff_rad, cm.luff, math.pi / 180)
+        h_min, _ = hoist.extremes()
+        if h_min < 0.1:
+            raise PlantError(f"crane_motion.hoist takes H down to {h_min:.3f} m (minimum 0.1 m)")
+        self.base = (0.0, 0.0, scenario.base_height_m)
+        self.kinematics = Kinematics(
+            build_ship(scenario.ship, scenario.seed),
+            self.geometry,
+            scenario.base_height_m,
+            hoist,
+            slew,
+            luff,
+            scenario.push,
+        )
+        self.cable = CableWinchModel.from_params(rig.cable, rig.winch)
+        self.cable_params = self.cable.vector()
+        self.payload_params = payload_vector(
+            rig.payload.mass_kg, rig.gravity_m_s2, rig.payload.air_damping_n_s_m, cables_attached
+        )
+        self.step_index = 0
+        self._chunk: KinematicChunk = self.kinematics.chunk(0.0, CHUNK_STEPS, self.dt)
+        self._chunk_start = 0
+        self.torques = np.zeros(3)
+        self.state = self._initial_state()
+        seeds = np.random.SeedSequence([scenario.seed, 0x5EED]).spawn(5)
+        s = rig.sensors
+        faults = scenario.faults
+        self.sensors = {
+            "swing_angle": SampledSensor("swing_angle", 2, s.swing_angle, _rng(seeds[0]), faults),
+            "load_cell": SampledSensor("load_cell", 4, s.load_cell, _rng(seeds[1]), faults),
+            "ship_motion": SampledSensor("ship_motion", 4, s.ship_motion, _rng(seeds[2]), faults),
+            "crane_encoder": SampledSensor(
+                "crane_encoder", 3, s.crane_encoder, _rng(seeds[3]), faults
+            ),
+            "winch_encoder": SampledSensor(
+                "winch_encoder",
+                3,
+                s.crane_encoder.model_copy(
+                    update={
+                        "rate_hz": s.winch_encoder_rate_hz,
+                        "resolution": 2 * math.pi / rig.winch.encoder_counts_per_rev,
+                        "noise_std": 0.0,
+                        "delay_s": 0.0,
+                    }
+                ),
+                _rng(seeds[4]),
+                faults,
+            ),
+        }
+        self._sensor_list = list(self.sensors.values())
+        self._truth = self._observe()
+        self._offer_sensors()
+
+    @property
+    def t(self) -> float:
+        return self.step_index * self.dt
+
+    def _initial_state(self) -> np.ndarray:
+        out = self._chunk.out_rows[0]
+        Q = out[0:9].reshape(3, 3)
+        Qd = out[9:18].reshape(3, 3)
+        H = out[22]
+        ini = self.scenario.initial
+        tx, ty = math.radians(ini.theta_x_deg), math.radians(ini.theta_y_deg)
+        u = np.array([math.sin(tx), math.cos(tx) * math.sin(ty), -math.cos(tx) * math.cos(ty)])
+        s_ship = out[25:28] + H * u
+        x = Q @ s_ship
+        v = Qd @ s_ship + Q @ out[37:40]
+        row = self._chunk.rows[0]
+        lengths = [float(np.linalg.norm(row[12 + 3 * i : 15 + 3 * i] - x)) for i in range(3)]
+        t0 = self.rig.cable.initial_tension_n
+        free = [self.cable.free_length_for(L, t0) for L in lengths]
+        return np.array([*x, *v, *free, 0.0, 0.0, 0.0])
+
+    def _advance_chunk(self) -> None:
+        self._chunk_start = self.step_index
+        self._chunk = self.kinematics.chunk(self.t, CHUNK_STEPS, self.dt)
+
+    def step(self, torques: tuple[float, float, float] | np.ndarray | None = None) -> None:
+        """Advance by one physics step; *torques* (N m, + hauls in) are held until changed."""
+        if torques is not None:
+            self.torques[:] = torques
+        k = self.step_index - self._chunk_start
+        if k >= CHUNK_STEPS:
+            self._advance_chunk()
+            k = 0
+        self.state = rk4_step(
+            self._chunk.rows,
+            k,
+            self.state,
+            self.torques,
+            self.payload_params,
+            self.cable_params,
+            self.dt,
+        )
+        self.step_index += 1
+        self._truth = self._observe()
+        self._offer_sensors()
+
+    def truth(self) -> np.ndarray:
+        """True observables now, in TRUTH_COLUMNS order (SI units, radians). Do not modify."""
+        return self._truth
+
+    def _observe(self) -> np.ndarray:
+        k = self.step_index - self._chunk_start
+        return observe(
+            self.t,
+            self._chunk.rows[2 * k],
+            self._chunk.out_rows[k],
+            self.state,
+            self.torques,
+            self.payload_params,
+            self.cable_params,
+            self.base[2],
+        )
+
+    def _offer_sensors(self) -> None:
+        t = self.t
+        sn = self._sensor_list
+        if not (sn[0].due(t) or sn[1].due(t) or sn[2].due(t) or sn[3].due(t) or sn[4].due(t)):
+            return
+        tr = self._truth.tolist()
+        deg = 180.0 / math.pi
+        r = self.cable.drum_radius_m
+        values = (
+            (tr[5] * deg, tr[6] * deg),
+            (tr[18], tr[19], tr[20], tr[21]),
+            (tr[1] * deg, tr[2] * deg, tr[3] * deg, tr[4] * deg),
+            (tr[22], tr[23] * deg, tr[24] * deg),
+            (tr[25] / r, tr[26] / r, tr[27] / r),
+        )
+        for sensor, v in zip(sn, values, strict=True):
+            if sensor.due(t):
+                sensor.offer(t, v)
+
+
+__all__ = ["TRUTH_COLUMNS", "TRUTH_INDEX", "Plant", "PlantError"]
+
+
+def _rng(seed: np.random.SeedSequence) -> np.random.Generator:
+    return np.random.default_rng(seed)

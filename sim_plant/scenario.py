@@ -1,0 +1,171 @@
+"""Typed, validated scenarios (the ``kind: scenario`` YAML files in ``config/scenarios/``).
+
+A scenario says what the world does to the rig: ship motion, crane operations, an external push,
+the payload's initial swing, sensor faults, and how long and how finely to simulate.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import Field, model_validator
+
+from ppcdm_ctrl.config_loader import ConfigError, load_model, read_yaml
+from ppcdm_ctrl.params import Section
+
+
+class StillShipSpec(Section):
+    """A ship that does not move (the push and free-swing cases)."""
+
+    model: Literal["still"] = "still"
+
+
+class RegularShipSpec(Section):
+    """Prescribed compound roll and pitch (paper Table 4, MODEL.md §2a)."""
+
+    model: Literal["regular"] = "regular"
+    amplitude_deg: float = Field(5.0, ge=0, le=30, description="A: roll and pitch amplitude")
+    period_s: float = Field(5.0, gt=0.2, le=120, description="T: period of both")
+    pitch_phase_deg: float = Field(0.0, ge=-360, le=360, description="phase of pitch after roll")
+    ramp_s: float = Field(0.0, ge=0, le=600, description="smooth start-up ramp (0: none)")
+    roll: bool = Field(True, description="apply the roll component")
+    pitch: bool = Field(True, description="apply the pitch component")
+
+
+class WaveShipSpec(Section):
+    """The ship of Table 2 driven by ITTC irregular waves of Table 1 (MODEL.md §2b)."""
+
+    model: Literal["waves"] = "waves"
+    sea_state: int = Field(2, ge=1, le=3, description="Table 1 row: frequency grid and h")
+    significant_height_m: float | None = Field(
+        None, gt=0, le=20, description="h; default: MODEL.md's choice for the sea state"
+    )
+    pitch_model: Literal["ship", "roll"] = Field("ship", description="pitch equation")
+
+
+class RegularWaveShipSpec(Section):
+    """The same ship driven by one regular wave (the paper's control group 1)."""
+
+    model: Literal["regular-waves"] = "regular-waves"
+    slope_amplitude_deg: float = Field(2.0, gt=0, le=30, description="wave slope amplitude")
+    wave_period_s: float = Field(12.5, gt=0.5, le=60, description="wave period")
+    pitch_model: Literal["ship", "roll"] = Field("ship", description="pitch equation")
+
+
+ShipSpec = Annotated[
+    StillShipSpec | RegularShipSpec | WaveShipSpec | RegularWaveShipSpec,
+    Field(discriminator="model"),
+]
+
+
+class JointMove(Section):
+    """One smooth (cycloidal) move of a crane joint: zero speed and acceleration at both ends."""
+
+    start_s: float = Field(ge=0, description="when the move starts")
+    duration_s: float = Field(gt=0.05, le=3600, description="how long it takes")
+    delta: float = Field(description="change: metres for hoist, degrees for slew and luff")
+
+
+class CraneMotion(Section):
+    """Crane operations while the ship moves (the paper keeps the crane still; the rig must not)."""
+
+    hoist: list[JointMove] = Field(default_factory=list, description="H changes, m (+: lower)")
+    slew: list[JointMove] = Field(default_factory=list, description="alpha changes, deg")
+    luff: list[JointMove] = Field(default_factory=list, description="beta changes, deg")
+
+
+class Push(Section):
+    """A half-sine force pulse on the payload, in ship axes (the paper's Fig. 25)."""
+
+    start_s: float = Field(6.0, ge=0, description="pulse start")
+    duration_s: float = Field(0.3, gt=0, le=60, description="pulse length")
+    force_x_n: float = Field(0.0, ge=-1e5, le=1e5, description="peak force along x_S")
+    force_y_n: float = Field(140.0, ge=-1e5, le=1e5, description="peak force along y_S")
+
+
+class InitialSwing(Section):
+    """The payload's initial swing relative to the deck (eq. 14 angles), at rest."""
+
+    theta_x_deg: float = Field(0.0, ge=-60, le=60)
+    theta_y_deg: float = Field(0.0, ge=-60, le=60)
+
+
+SensorName = Literal["swing_angle", "load_cell", "ship_motion", "crane_encoder", "winch_encoder"]
+
+
+class Fault(Section):
+    """A sensor fault on demand: it drops out (no new samples), freezes, or spikes."""
+
+    sensor: SensorName
+    kind: Literal["dropout", "freeze", "spike"]
+    start_s: float = Field(ge=0)
+    duration_s: float = Field(0.0, ge=0, le=1e5, description="0 for a spike: one sample")
+    magnitude: float = Field(0.0, description="spike size in the channel's unit (deg, N, m)")
+
+
+class Scenario(Section):
+    """One scenario (``kind: scenario``)."""
+
+    kind: Literal["scenario"] = "scenario"
+    name: str = Field(min_length=1)
+    description: str = ""
+    duration_s: float = Field(60.0, gt=0, le=36000, description="simulated time")
+    physics_dt_s: float = Field(0.001, ge=1e-5, le=0.01, description="fixed integration step")
+    seed: int = Field(1, ge=0, description="waves' phases and sensor noise")
+    metrics_from_s: float = Field(0.0, ge=0, description="metrics ignore samples before this")
+    base_height_m: float = Field(
+        0.0, ge=0, le=100, description="crane base above the ship's sway axis (r_RG z)"
+    )
+    ship: ShipSpec = Field(default_factory=StillShipSpec)
+    crane_motion: CraneMotion = Field(default_factory=CraneMotion)
+    push: Push | None = None
+    initial: InitialSwing = Field(default_factory=InitialSwing)
+    faults: list[Fault] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _metrics_window(self) -> Scenario:
+        if self.metrics_from_s >= self.duration_s:
+            raise ValueError(
+                f"metrics_from_s ({self.metrics_from_s}) must be below duration_s "
+                f"({self.duration_s})"
+            )
+        return self
+
+
+def scenario_dir() -> Path:
+    """The directory of the standard scenarios: ``config/scenarios`` beside the packages."""
+    return Path(__file__).resolve().parent.parent / "config" / "scenarios"
+
+
+def standard_scenarios() -> list[str]:
+    """Names of the scenarios shipped in ``config/scenarios``."""
+    return sorted(p.stem for p in scenario_dir().glob("*.yaml"))
+
+
+def resolve_scenario(name_or_path: str) -> Path:
+    """A scenario by standard name (``table4-5deg``) or by file path.
+
+    :raises ConfigError: when neither exists; the message lists the standard names.
+    """
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or p.exists():
+        return p
+    candidate = scenario_dir() / f"{name_or_path}.yaml"
+    if candidate.exists():
+        return candidate
+    names = ", ".join(standard_scenarios())
+    raise ConfigError(name_or_path, [f"no such scenario; standard scenarios: {names}"])
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load and validate a scenario by standard name or path.
+
+    :raises ConfigError: on any problem, naming file, key path and value.
+    """
+    path = resolve_scenario(str(name_or_path))
+    data = read_yaml(path)
+    kind = data.get("kind", "scenario")
+    if kind != "scenario":
+        raise ConfigError(path, [f"kind: value {kind!r} is not allowed: need 'scenario'"])
+    return load_model(Scenario, path, data)

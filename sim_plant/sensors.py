@@ -1,0 +1,118 @@
+"""Sensors as the rig has them: sample rate, white noise, quantisation, transport delay, faults.
+
+A :class:`SampledSensor` is offered the true values at every physics step; when its next sample
+is due it takes one (noise from a pre-drawn block of a seeded generator, then quantisation, then
+any active fault), and the sample becomes readable ``delay_s`` later. Faults: ``dropout`` (no new
+samples), ``freeze`` (the last good value repeats, with fresh timestamps, as a stuck sensor
+does), ``spike`` (one sample offset by ``magnitude``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+
+from ppcdm_ctrl.params import SensorSpec
+from sim_plant.scenario import Fault
+
+NOISE_BLOCK = 4096
+
+
+class Reading(NamedTuple):
+    """One sample of a sensor: when it was taken (plant time, s) and its values."""
+
+    t_sample_s: float
+    values: tuple[float, ...]
+
+
+class SampledSensor:
+    """A multi-channel sensor sampled at a fixed rate."""
+
+    def __init__(
+        self,
+        name: str,
+        n_channels: int,
+        spec: SensorSpec,
+        rng: np.random.Generator,
+        faults: Sequence[Fault] = (),
+    ) -> None:
+        self.name = name
+        self.n = n_channels
+        self.noise = spec.noise_std
+        self.resolution = spec.resolution
+        self.period_s = 1.0 / spec.rate_hz
+        self.delay_s = spec.delay_s
+        self.rng = rng
+        self.faults = [f for f in faults if f.sensor == name]
+        self._spikes_done: set[int] = set()
+        self._next_t = 0.0
+        self._pending: deque[tuple[float, Reading]] = deque()
+        self._latest: Reading | None = None
+        self._last_good: tuple[float, ...] | None = None
+        self._block = np.empty((0, n_channels))
+        self._k = 0
+        self.samples_taken = 0
+
+    def _noise_row(self) -> list[float]:
+        if self._k >= len(self._block):
+            self._block = self.rng.standard_normal((NOISE_BLOCK, self.n)) * self.noise
+            self._k = 0
+        row = self._block[self._k]
+        self._k += 1
+        return row.tolist()
+
+    def _active(self, t: float, kind: str) -> Fault | None:
+        for i, f in enumerate(self.faults):
+            if f.kind != kind:
+                continue
+            if kind == "spike":
+                if t >= f.start_s and i not in self._spikes_done:
+                    self._spikes_done.add(i)
+                    return f
+            elif f.start_s <= t < f.start_s + f.duration_s:
+                return f
+        return None
+
+    def due(self, t: float) -> bool:
+        """Whether offering values at *t* would do anything (a sample due or one arriving)."""
+        return t + 1e-12 >= self._next_t or bool(self._pending)
+
+    def offer(self, t: float, truth: Sequence[float]) -> None:
+        """Give the sensor the true values at plant time *t*; it samples when due."""
+        if t + 1e-12 >= self._next_t:
+            self._next_t += self.period_s
+            if self._next_t <= t:  # never fall behind by more than one period
+                self._next_t = t + self.period_s
+            self._sample(t, truth)
+        pending = self._pending
+        while pending and pending[0][0] <= t + 1e-12:
+            self._latest = pending.popleft()[1]
+
+    def _sample(self, t: float, truth: Sequence[float]) -> None:
+        if self.faults and self._active(t, "dropout") is not None:
+            return
+        if self.noise > 0.0:
+            values = [v + e for v, e in zip(truth, self._noise_row(), strict=True)]
+        else:
+            values = list(truth)
+        q = self.resolution
+        if q > 0.0:
+            values = [q * math.floor(v / q + 0.5) for v in values]
+        if self.faults:
+            if self._active(t, "freeze") is not None and self._last_good is not None:
+                values = list(self._last_good)
+            else:
+                self._last_good = tuple(values)
+            spike = self._active(t, "spike")
+            if spike is not None:
+                values = [v + spike.magnitude for v in values]
+        self.samples_taken += 1
+        self._pending.append((t + self.delay_s, Reading(t, tuple(values))))
+
+    def latest(self) -> Reading | None:
+        """The newest sample that has reached the controller, or None before the first."""
+        return self._latest

@@ -1,0 +1,40 @@
+"""Build the ship-motion generator a scenario asks for (MODEL.md §2)."""
+
+from __future__ import annotations
+
+import math
+
+from sim_plant.scenario import (
+    RegularShipSpec,
+    RegularWaveShipSpec,
+    ShipSpec,
+    StillShipSpec,
+    WaveShipSpec,
+)
+from sim_plant.ship import RegularCompoundMotion, ShipMotion, StillShip, WaveDrivenShip
+
+
+def build_ship(spec: ShipSpec, seed: int) -> ShipMotion:
+    """The ship motion of *spec*; *seed* fixes the random wave phases."""
+    if isinstance(spec, StillShipSpec):
+        return StillShip()
+    if isinstance(spec, RegularShipSpec):
+        return RegularCompoundMotion(
+            amplitude_rad=math.radians(spec.amplitude_deg),
+            period_s=spec.period_s,
+            pitch_phase_rad=math.radians(spec.pitch_phase_deg),
+            ramp_s=spec.ramp_s,
+            roll_scale=1.0 if spec.roll else 0.0,
+            pitch_scale=1.0 if spec.pitch else 0.0,
+        )
+    if isinstance(spec, WaveShipSpec):
+        return WaveDrivenShip.from_table(
+            spec.sea_state, seed=seed, h_sig=spec.significant_height_m, pitch_model=spec.pitch_model
+        )
+    if isinstance(spec, RegularWaveShipSpec):
+        return WaveDrivenShip.regular_wave(
+            math.radians(spec.slope_amplitude_deg),
+            2.0 * math.pi / spec.wave_period_s,
+            pitch_model=spec.pitch_model,
+        )
+    raise TypeError(f"unknown ship spec {type(spec).__name__}")  # pragma: no cover
