@@ -68,7 +68,7 @@ class Cable(Section):
     axial_stiffness_n: float = Field(
         2.0e4, gt=0, le=1e9, description="EA: stiffness per unit strain (k = EA / free length)"
     )
-    damping_n_s_m: float = Field(40.0, ge=0, le=1e6, description="axial damping while taut")
+    damping_n_s_m: float = Field(300.0, ge=0, le=1e6, description="axial damping while taut")
     initial_tension_n: float = Field(
         10.0, ge=0, le=1e5, description="tension the simulated winches start with"
     )
@@ -84,6 +84,12 @@ class Winch(Section):
     torque_limit_n_m: float = Field(9.0, gt=0, le=1e6, description="|tau| the drive can give")
     speed_limit_rad_s: float = Field(80.0, gt=0, le=1e4, description="|omega| the drive allows")
     encoder_counts_per_rev: int = Field(4096, ge=4, le=2**24, description="encoder resolution")
+    velocity_loop_bandwidth_rad_s: float = Field(
+        300.0, gt=0, le=1e5, description="the drive's own speed loop (CSV mode): P bandwidth"
+    )
+    velocity_loop_integral_rad_s: float = Field(
+        60.0, ge=0, le=1e5, description="the drive's speed loop: integral corner"
+    )
 
 
 class SensorSpec(Section):
@@ -123,6 +129,113 @@ class Sensors(Section):
     winch_encoder_rate_hz: float = Field(1000.0, gt=0, le=100000, description="winch encoders")
 
 
+class Estimator(Section):
+    """The swing-rate Kalman filter (per axis: angle and rate, white-noise acceleration)."""
+
+    sigma_meas_deg: float = Field(
+        0.06, gt=0, le=10, description="measurement noise, 1 sigma (datasheet noise + quantisation)"
+    )
+    q_accel_deg2_s3: float = Field(
+        50.0, gt=0, le=1e8, description="process noise spectral density of the angle's accel."
+    )
+    gate_sigma: float = Field(5.0, ge=2, le=100, description="innovation gate (outlier rejection)")
+
+
+class Acat(Section):
+    """The paper's ACAT law (eqs. 42-43): F_s = k m g |theta_dot|, opposing the swing rate."""
+
+    k_x_s: float = Field(2.0, ge=0, le=100, description="anti-swing coefficient k_x")
+    k_y_s: float = Field(2.0, ge=0, le=100, description="anti-swing coefficient k_y")
+
+
+class Hold(Section):
+    """Position hold: stiffness and damping on the payload's deck-relative displacement."""
+
+    stiffness_n_m: float = Field(600.0, ge=0, le=1e6, description="K_p on the displacement")
+    damping_n_s_m: float = Field(150.0, ge=0, le=1e6, description="K_d on its rate")
+    feedforward: bool = Field(True, description="cancel deck tilt and acceleration")
+
+
+class Limits(Section):
+    """The limits the supervisor owns."""
+
+    t_min_n: float = Field(10.0, gt=0, le=1e5, description="lowest tension of a taut cable")
+    t_max_n: float = Field(300.0, gt=0, le=1e6, description="highest tension of any cable")
+    lift_fraction: float = Field(
+        0.6, gt=0, le=1, description="max vertical pull of the three cables, x payload weight"
+    )
+    t_pre_n: float = Field(15.0, gt=0, le=1e5, description="drive (pre)tension")
+    pretension: Literal["balanced", "constant"] = Field("balanced", description="mode")
+    max_cable_speed_m_s: float = Field(1.5, gt=0, le=20, description="winch speed command limit")
+    max_cable_accel_m_s2: float = Field(
+        30.0, gt=0, le=1000, description="winch speed command slew limit"
+    )
+    max_swing_deg: float = Field(30.0, gt=0, le=80, description="swing beyond this: HOLD")
+    stale_after_s: float = Field(0.05, gt=0, le=5, description="a sensor older than this: stale")
+    freeze_after_s: float = Field(
+        0.5, gt=0, le=60, description="bit-identical angle samples this long: frozen sensor"
+    )
+    slack_margin_n: float = Field(
+        2.0, ge=0, le=1e4, description="a measured tension below this is a slack cable: FAULT"
+    )
+    overload_margin_n: float = Field(
+        30.0, ge=0, le=1e5, description="measured tension above t_max + this: FAULT"
+    )
+
+
+class TensionLoop(Section):
+    """The controller's tension loop on the load cells, around the drives.
+
+    ``torque`` (default): the drives run cyclic synchronous torque; the motor torque is the
+    target tension times the drum radius, plus friction and inertia feed-forward from the cable
+    length rates of eqs. 27-32 (corrected), plus a PI correction on the load cells. ``velocity``:
+    the drives run cyclic synchronous velocity; the speed is the length-rate feed-forward plus an
+    admittance on the tension error (needs a soft cable: the rig's is stiff, see the README).
+    """
+
+    mode: Literal["torque", "velocity"] = Field("torque", description="drive mode in ACTIVE")
+    proportional: float = Field(0.0, ge=0, le=10, description="torque mode: P on tension error")
+    integral_per_s: float = Field(5.0, ge=0, le=1000, description="torque mode: I gain")
+    integral_limit_n: float = Field(30.0, ge=0, le=1e4, description="torque mode: I clamp")
+    inertia_feedforward: bool = Field(True, description="torque mode: m_eq L'' feed-forward")
+    friction_feedforward: bool = Field(True, description="torque mode: friction feed-forward")
+    gain_m_s_per_n: float = Field(
+        1.5e-3, gt=0, le=1, description="velocity mode: extra pay-out speed per N of excess"
+    )
+    feedforward: bool = Field(True, description="use the cable length rates (both modes)")
+
+
+class Assist(Section):
+    """Tension assist: lift the payload with the cables so the lifting cable stays <= weight."""
+
+    enabled: bool = Field(True, description="on or off")
+    target_fraction: float = Field(
+        0.98, gt=0, le=1.5, description="lifting-cable tension goal, x payload weight"
+    )
+    gain_per_s: float = Field(5.0, ge=0, le=1000, description="integral gain of the assist")
+
+
+class Controller(Section):
+    """The ACAT controller: loop rate, estimator, laws, limits and loops."""
+
+    rate_hz: float = Field(200.0, ge=10, le=2000, description="control loop rate")
+    law: Literal["acat", "hold"] = Field("hold", description="anti-swing law in ACTIVE")
+    pretension_ramp_s: float = Field(0.2, gt=0, le=60, description="IDLE -> ACTIVE ramp time")
+    engage_ramp_s: float = Field(
+        0.3, ge=0, le=60, description="the law's demand fades in over this on entering ACTIVE"
+    )
+    max_tension_rate_n_s: float = Field(
+        2000.0, gt=0, le=1e6, description="slew limit of every target tension"
+    )
+    stop_ramp_s: float = Field(1.0, gt=0, le=60, description="ramp down to pretension on stop")
+    estimator: Estimator = Field(default_factory=Estimator)
+    acat: Acat = Field(default_factory=Acat)
+    hold: Hold = Field(default_factory=Hold)
+    limits: Limits = Field(default_factory=Limits)
+    tension_loop: TensionLoop = Field(default_factory=TensionLoop)
+    assist: Assist = Field(default_factory=Assist)
+
+
 class Rig(Section):
     """One rig: the crane, payload, cables, winches and sensors (``kind: rig``)."""
 
@@ -134,6 +247,7 @@ class Rig(Section):
     cable: Cable = Field(default_factory=Cable)
     winch: Winch = Field(default_factory=Winch)
     sensors: Sensors = Field(default_factory=Sensors)
+    controller: Controller = Field(default_factory=Controller)
 
     @property
     def weight_n(self) -> float:

@@ -10,6 +10,10 @@ The winch, in cable coordinates (m_eq = J / r^2): m_eq l_ddot = T - tau / r - fr
 motor torque tau (N m, positive hauls in) plus the drive's speed limiter is clipped to the drive's
 torque limit: the drive cannot give more than it has.
 
+In velocity mode (CiA 402 cyclic synchronous velocity) the drive closes its own PI speed loop
+on the drum at its own (continuous, here) rate: tau / r = -m_eq w_v (v_cmd - l_dot) - m_eq w_v w_i
+z, z' = v_cmd - l_dot, the integral clamped so that it never asks more than the torque limit.
+
 The parameters travel as one float64 vector (indices ``P_*``), which numba compiles well.
 """
 
@@ -27,8 +31,10 @@ SPEED_LIMIT_TIME_CONSTANT_S = 0.005  # how hard the drive's speed limiter acts
 COULOMB_SMOOTHING_RAD_S = 0.05  # tanh width of the Coulomb friction (keeps the ODE smooth)
 
 # Layout of the cable/winch parameter vector.
-P_EA, P_DAMP, P_R, P_MEQ, P_VISC, P_COUL, P_TLIM, P_VMAX, P_LIMITER, P_COUL_V = range(10)
-N_CABLE_PARAMS = 10
+(P_EA, P_DAMP, P_R, P_MEQ, P_VISC, P_COUL, P_TLIM, P_VMAX, P_LIMITER, P_COUL_V, P_WV, P_WI) = range(
+    12
+)
+N_CABLE_PARAMS = 12
 
 
 @dataclass(frozen=True)
@@ -44,6 +50,8 @@ class CableWinchModel:
     torque_limit_n_m: float
     speed_limit_m_s: float  # at the cable
     limiter_n_s_m: float  # speed-limiter gain at the cable
+    velocity_bandwidth_rad_s: float  # the drive's speed loop (velocity mode)
+    velocity_integral_rad_s: float
 
     @classmethod
     def from_params(cls, cable: Cable, winch: Winch) -> CableWinchModel:
@@ -59,6 +67,8 @@ class CableWinchModel:
             torque_limit_n_m=winch.torque_limit_n_m,
             speed_limit_m_s=winch.speed_limit_rad_s * r,
             limiter_n_s_m=m_eq / SPEED_LIMIT_TIME_CONSTANT_S,
+            velocity_bandwidth_rad_s=winch.velocity_loop_bandwidth_rad_s,
+            velocity_integral_rad_s=winch.velocity_loop_integral_rad_s,
         )
 
     def vector(self) -> np.ndarray:
@@ -74,6 +84,8 @@ class CableWinchModel:
         p[P_VMAX] = self.speed_limit_m_s
         p[P_LIMITER] = self.limiter_n_s_m
         p[P_COUL_V] = self.drum_radius_m * COULOMB_SMOOTHING_RAD_S
+        p[P_WV] = self.velocity_bandwidth_rad_s
+        p[P_WI] = self.velocity_integral_rad_s
         return p
 
     def free_length_for(self, length_m: float, tension_n: float) -> float:
@@ -109,3 +121,25 @@ def winch_acceleration(p: np.ndarray, tension_n: float, l_dot: float, torque_n_m
     force = tension_n - tau / r
     force -= p[P_VISC] * l_dot + p[P_COUL] * math.tanh(l_dot / p[P_COUL_V])
     return force / p[P_MEQ]
+
+
+@njit(cache=True)
+def velocity_loop_torque(p: np.ndarray, v_cmd: float, l_dot: float, integral: float) -> float:
+    """Motor torque (N m, + hauls in) the drive's PI speed loop asks for."""
+    m, wv = p[P_MEQ], p[P_WV]
+    return p[P_R] * (-m * wv * (v_cmd - l_dot) - m * wv * p[P_WI] * integral)
+
+
+@njit(cache=True)
+def velocity_loop_integral_rate(
+    p: np.ndarray, v_cmd: float, l_dot: float, integral: float
+) -> float:
+    """d/dt of the speed loop's integral, held when it would ask beyond the torque limit."""
+    rate = v_cmd - l_dot
+    gain = p[P_MEQ] * p[P_WV] * p[P_WI] * p[P_R]
+    if gain <= 0.0:
+        return 0.0
+    limit = p[P_TLIM] / gain
+    if (integral >= limit and rate > 0.0) or (integral <= -limit and rate < 0.0):
+        return 0.0
+    return rate

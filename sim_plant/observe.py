@@ -53,7 +53,7 @@ N_TRUTH = len(TRUTH_COLUMNS)
 def observe(t, row, out, s, torques, pp, cp, base_z):
     """True observables at time t; *row* is the kinematic row, *out* the output row."""
     res = np.empty(N_TRUTH)
-    work = np.empty(9)
+    work = np.empty(12)
     # ship-frame position and velocity of the payload: s = Q^T x, s' = Q^T v + Q'^T x
     ps = np.empty(3)
     vs = np.empty(3)

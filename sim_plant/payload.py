@@ -1,8 +1,9 @@
 """The payload: a point mass on a rigid lifting cable from the moving boom tip (MODEL.md §4).
 
 State (inertial frame): position x, velocity v, and per anti-swing cable the winch's free length
-l_i and its rate, as one float64 vector of 12. The lifting cable is a rigid massless rod of
-length H(t), reduced to index 1 with Baumgarte stabilisation C'' + 2a C' + a^2 C = 0 on
+l_i, its rate, and the drive speed loop's integral, as one float64 vector of 15. The lifting
+cable is a rigid massless rod of length H(t), reduced to index 1 with Baumgarte stabilisation
+C'' + 2a C' + a^2 C = 0 on
 C = |r|^2 - H^2, r = x - E. With w = v - E' and F the applied forces (gravity, air, cables, push):
 
     m v' = F - T r/|r|,
@@ -21,14 +22,21 @@ import math
 import numpy as np
 from numba import njit
 
-from sim_plant.cables import cable_tension, winch_acceleration
+from sim_plant.cables import (
+    cable_tension,
+    velocity_loop_integral_rate,
+    velocity_loop_torque,
+    winch_acceleration,
+)
 
 BAUMGARTE_RATE_S = 10.0
-N_STATE = 12
+N_STATE = 15
 
 # Layout of the payload parameter vector.
-PP_MASS, PP_G, PP_AIR, PP_ATTACHED, PP_BAUMGARTE = range(5)
-N_PAYLOAD_PARAMS = 5
+PP_MASS, PP_G, PP_AIR, PP_ATTACHED, PP_BAUMGARTE, PP_DRIVE_MODE = range(6)
+N_PAYLOAD_PARAMS = 6
+DRIVE_TORQUE = 0.0  # commands are motor torques, N m, + hauls in
+DRIVE_VELOCITY = 1.0  # commands are cable pay-out speeds, m/s, + pays out
 
 
 def payload_vector(
@@ -37,6 +45,7 @@ def payload_vector(
     air_damping_n_s_m: float,
     cables_attached: bool,
     baumgarte_rate_s: float = BAUMGARTE_RATE_S,
+    drive_mode: float = DRIVE_VELOCITY,
 ) -> np.ndarray:
     """The payload parameter vector the compiled dynamics take."""
     p = np.empty(N_PAYLOAD_PARAMS)
@@ -45,15 +54,18 @@ def payload_vector(
     p[PP_AIR] = air_damping_n_s_m
     p[PP_ATTACHED] = 1.0 if cables_attached else 0.0
     p[PP_BAUMGARTE] = baumgarte_rate_s
+    p[PP_DRIVE_MODE] = drive_mode
     return p
 
 
 @njit(cache=True)
-def applied_forces(row, s, torques, pp, cp, out):
+def applied_forces(row, s, cmd, pp, cp, out):
     """Applied force on the payload (inertial), cable tensions and winch accelerations.
 
-    The one force routine every formulation uses (gravity, air, cables, push). Writes
-    out[0:3] = F, out[3:6] = tensions (N), out[6:9] = winch accelerations (m/s^2).
+    The one force routine every formulation uses (gravity, air, cables, push). *cmd* holds
+    the drive commands (torques or speeds, PP_DRIVE_MODE). Writes out[0:3] = F,
+    out[3:6] = tensions (N), out[6:9] = winch accelerations (m/s^2), out[9:12] = the speed
+    loops' integral rates.
     """
     c = pp[PP_AIR]
     out[0] = row[30] - c * s[3]
@@ -62,8 +74,10 @@ def applied_forces(row, s, torques, pp, cp, out):
     for i in range(3):
         out[3 + i] = 0.0
         out[6 + i] = 0.0
+        out[9 + i] = 0.0
     if pp[PP_ATTACHED] == 0.0:
         return
+    velocity_mode = pp[PP_DRIVE_MODE] == DRIVE_VELOCITY
     for i in range(3):
         j = 12 + 3 * i
         k = 21 + 3 * i
@@ -78,7 +92,12 @@ def applied_forces(row, s, torques, pp, cp, out):
         out[1] += t * ey
         out[2] += t * ez
         out[3 + i] = t
-        out[6 + i] = winch_acceleration(cp, t, s[9 + i], torques[i])
+        if velocity_mode:
+            tau = velocity_loop_torque(cp, cmd[i], s[9 + i], s[12 + i])
+            out[9 + i] = velocity_loop_integral_rate(cp, cmd[i], s[9 + i], s[12 + i])
+        else:
+            tau = cmd[i]
+        out[6 + i] = winch_acceleration(cp, t, s[9 + i], tau)
 
 
 @njit(cache=True)
@@ -110,6 +129,9 @@ def derivative(row, s, torques, pp, cp, ds, work):
     """ds/dt for state *s* with the world *row* and held motor *torques* (written to ds)."""
     applied_forces(row, s, torques, pp, cp, work)
     fx, fy, fz = work[0], work[1], work[2]
+    ds[12] = work[9]
+    ds[13] = work[10]
+    ds[14] = work[11]
     T = lift_tension(row, s, pp, fx, fy, fz)
     rx, ry, rz = s[0] - row[0], s[1] - row[1], s[2] - row[2]
     rn = math.sqrt(rx * rx + ry * ry + rz * rz)
@@ -133,7 +155,7 @@ def derivative(row, s, torques, pp, cp, ds, work):
 def rk4_step(rows, k, s, torques, pp, cp, dt):
     """State after one classic RK4 step from step k (rows 2k, 2k+1, 2k+2), torques held."""
     n = s.shape[0]
-    work = np.empty(9)
+    work = np.empty(12)
     k1 = np.empty(n)
     k2 = np.empty(n)
     k3 = np.empty(n)

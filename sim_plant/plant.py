@@ -1,6 +1,8 @@
 """The software rig assembled: world kinematics, payload + cables + winches, sensors, one step.
 
-``Plant.step(torques)`` advances the physics by one fixed step with the winch torques held;
+``Plant.step(command)`` advances the physics by one fixed step with the drive commands held
+(motor torques in ``drive_mode="torque"``, cable pay-out speeds for the drives' own speed loops in
+``drive_mode="velocity"``, as CiA 402 cyclic synchronous torque / velocity modes do);
 ``Plant.truth()`` gives the true observables (for recording and metrics), and ``Plant.sensors``
 what the rig's sensors report. Deterministic for a given scenario seed.
 """
@@ -17,7 +19,7 @@ from sim_plant.cables import CableWinchModel
 from sim_plant.crane import JointTrajectory
 from sim_plant.kinematics import KinematicChunk, Kinematics
 from sim_plant.observe import TRUTH_COLUMNS, TRUTH_INDEX, observe
-from sim_plant.payload import payload_vector, rk4_step
+from sim_plant.payload import DRIVE_TORQUE, DRIVE_VELOCITY, payload_vector, rk4_step
 from sim_plant.scenario import Scenario
 from sim_plant.sensors import SampledSensor
 from sim_plant.ship_factory import build_ship
@@ -32,7 +34,16 @@ class PlantError(Exception):
 class Plant:
     """The scale-model rig in software."""
 
-    def __init__(self, rig: Rig, scenario: Scenario, cables_attached: bool = True) -> None:
+    def __init__(
+        self,
+        rig: Rig,
+        scenario: Scenario,
+        cables_attached: bool = True,
+        drive_mode: str = "torque",
+    ) -> None:
+        if drive_mode not in ("torque", "velocity"):
+            raise ValueError(f"drive_mode must be 'torque' or 'velocity', not {drive_mode!r}")
+        self.drive_mode = drive_mode
         self.rig = rig
         self.scenario = scenario
         self.dt = scenario.physics_dt_s
@@ -59,12 +70,16 @@ class Plant:
         self.cable = CableWinchModel.from_params(rig.cable, rig.winch)
         self.cable_params = self.cable.vector()
         self.payload_params = payload_vector(
-            rig.payload.mass_kg, rig.gravity_m_s2, rig.payload.air_damping_n_s_m, cables_attached
+            rig.payload.mass_kg,
+            rig.gravity_m_s2,
+            rig.payload.air_damping_n_s_m,
+            cables_attached,
+            drive_mode=DRIVE_VELOCITY if drive_mode == "velocity" else DRIVE_TORQUE,
         )
         self.step_index = 0
         self._chunk: KinematicChunk = self.kinematics.chunk(0.0, CHUNK_STEPS, self.dt)
         self._chunk_start = 0
-        self.torques = np.zeros(3)
+        self.command = np.zeros(3)
         self.state = self._initial_state()
         seeds = np.random.SeedSequence([scenario.seed, 0x5EED]).spawn(5)
         s = rig.sensors
@@ -114,16 +129,23 @@ class Plant:
         lengths = [float(np.linalg.norm(row[12 + 3 * i : 15 + 3 * i] - x)) for i in range(3)]
         t0 = self.rig.cable.initial_tension_n
         free = [self.cable.free_length_for(L, t0) for L in lengths]
-        return np.array([*x, *v, *free, 0.0, 0.0, 0.0])
+        c = self.cable
+        gain = c.mass_eq_kg * c.velocity_bandwidth_rad_s * c.velocity_integral_rad_s
+        integral = -t0 / gain if gain > 0 else 0.0  # the speed loop starts holding t0
+        return np.array([*x, *v, *free, 0.0, 0.0, 0.0, integral, integral, integral])
 
     def _advance_chunk(self) -> None:
         self._chunk_start = self.step_index
         self._chunk = self.kinematics.chunk(self.t, CHUNK_STEPS, self.dt)
 
-    def step(self, torques: tuple[float, float, float] | np.ndarray | None = None) -> None:
-        """Advance by one physics step; *torques* (N m, + hauls in) are held until changed."""
-        if torques is not None:
-            self.torques[:] = torques
+    def step(self, command: tuple[float, float, float] | np.ndarray | None = None) -> None:
+        """Advance by one physics step; *command* is held until changed.
+
+        Torque mode: motor torques, N m, positive hauls in. Velocity mode: cable pay-out speeds,
+        m/s, positive pays out.
+        """
+        if command is not None:
+            self.command[:] = command
         k = self.step_index - self._chunk_start
         if k >= CHUNK_STEPS:
             self._advance_chunk()
@@ -132,7 +154,7 @@ class Plant:
             self._chunk.rows,
             k,
             self.state,
-            self.torques,
+            self.command,
             self.payload_params,
             self.cable_params,
             self.dt,
@@ -152,7 +174,7 @@ class Plant:
             self._chunk.rows[2 * k],
             self._chunk.out_rows[k],
             self.state,
-            self.torques,
+            self.command,
             self.payload_params,
             self.cable_params,
             self.base[2],

@@ -7,13 +7,25 @@ Right-handed rotations, roll applied first. Angles in rad.
 from __future__ import annotations
 
 import math
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from sim_plant.ship import ShipAngles
-
 FloatArray = NDArray[np.float64]
+
+
+class ShipAngles(Protocol):
+    """Roll and pitch with their rates and accelerations (rad, rad/s, rad/s²), arrays or floats."""
+
+    roll: FloatArray
+    roll_rate: FloatArray
+    roll_acc: FloatArray
+    pitch: FloatArray
+    pitch_rate: FloatArray
+    pitch_acc: FloatArray
+
+
 Mat9 = tuple[float, float, float, float, float, float, float, float, float]
 
 

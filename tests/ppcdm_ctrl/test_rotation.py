@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from sim_plant.rotation import deck_rotation, deck_rotation_scalar
+from ppcdm_ctrl.rotation import deck_rotation, deck_rotation_scalar
 from sim_plant.ship import RegularCompoundMotion, ShipAngles, WaveDrivenShip
 
 
