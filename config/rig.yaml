@@ -22,7 +22,7 @@ payload:
   air_damping_n_s_m: 0.0
 cable:
   axial_stiffness_n: 20000.0   # EA of the anti-swing cable incl. its compliant end fitting
-  damping_n_s_m: 40.0
+  damping_n_s_m: 300.0        # incl. the damper of the end fitting (a bare rope rings at ~19 Hz)
   initial_tension_n: 10.0
 winch:
   drum_radius_m: 0.025
@@ -32,9 +32,55 @@ winch:
   torque_limit_n_m: 9.0        # 360 N at the drum radius, above T_max
   speed_limit_rad_s: 80.0      # 2 m/s of cable
   encoder_counts_per_rev: 4096
+  velocity_loop_bandwidth_rad_s: 300.0   # the drive's own speed loop (CSV mode)
+  velocity_loop_integral_rad_s: 60.0
 sensors:
   swing_angle:   {noise_std: 0.05, resolution: 0.01, rate_hz: 200.0, delay_s: 0.002}   # deg
   load_cell:     {noise_std: 0.3,  resolution: 0.05, rate_hz: 500.0, delay_s: 0.001}   # N
   ship_motion:   {noise_std: 0.02, resolution: 0.01, rate_hz: 100.0, delay_s: 0.005}   # deg
   crane_encoder: {noise_std: 0.0,  resolution: 0.0,  rate_hz: 200.0, delay_s: 0.0}     # m, deg
   winch_encoder_rate_hz: 1000.0
+controller:
+  rate_hz: 200.0
+  law: hold                    # acat (the paper's) or hold (position hold, beyond the paper)
+  pretension_ramp_s: 0.2
+  engage_ramp_s: 0.3           # the law fades in over this on entering ACTIVE
+  max_tension_rate_n_s: 2000.0
+  stop_ramp_s: 1.0
+  estimator:
+    sigma_meas_deg: 0.06       # angle sensor noise 0.05 deg (1 sigma) + quantisation 0.01/sqrt(12)
+    q_accel_deg2_s3: 50.0
+    gate_sigma: 5.0
+  acat:
+    k_x_s: 2.0
+    k_y_s: 2.0
+  hold:
+    stiffness_n_m: 600.0
+    damping_n_s_m: 150.0
+    feedforward: true
+  limits:
+    t_min_n: 10.0
+    t_max_n: 300.0
+    lift_fraction: 0.85        # vertical pull of the three cables <= 0.85 x payload weight
+    t_pre_n: 15.0
+    pretension: balanced
+    max_cable_speed_m_s: 1.5
+    max_cable_accel_m_s2: 30.0
+    max_swing_deg: 30.0
+    stale_after_s: 0.05
+    freeze_after_s: 0.5
+    slack_margin_n: 2.0
+    overload_margin_n: 30.0
+  tension_loop:
+    mode: torque
+    proportional: 0.0
+    integral_per_s: 5.0
+    integral_limit_n: 30.0
+    inertia_feedforward: true
+    friction_feedforward: true
+    gain_m_s_per_n: 0.0015
+    feedforward: true
+  assist:
+    enabled: true
+    target_fraction: 0.98
+    gain_per_s: 5.0

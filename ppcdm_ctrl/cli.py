@@ -78,7 +78,10 @@ def cmd_check_config(files: Sequence[str]) -> int:
     bad = 0
     for name in files:
         try:
-            kind = read_yaml(name).get("kind")
+            data = read_yaml(name)
+            if "kind" not in data:
+                raise ConfigError(name, ["kind: required key is missing: use 'rig' or 'scenario'"])
+            kind = data["kind"]
             if kind == "rig":
                 load_rig(name)
             elif kind == "scenario":

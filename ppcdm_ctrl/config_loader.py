@@ -40,8 +40,12 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ConfigError(p, ["file not found"]) from None
+    except IsADirectoryError:
+        raise ConfigError(p, ["is a directory, not a file"]) from None
     except OSError as exc:
         raise ConfigError(p, [f"cannot read file: {exc.strerror}"]) from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(p, [f"not UTF-8 text (byte {exc.start}): is this a YAML file?"]) from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -56,9 +60,54 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     return data
 
 
-def _key_path(loc: tuple[Any, ...]) -> str:
+def _walk(model: type[pydantic.BaseModel], loc: tuple[Any, ...]):
+    """Follow *loc* through nested models; drop the tags pydantic inserts for tagged unions.
+
+    Returns the path as the user wrote it and the model that holds its last key (or None).
+    """
+    path: list[Any] = []
+    current: Any = model
+    items = list(loc)
+    i = 0
+    while i < len(items):
+        item = items[i]
+        path.append(item)
+        i += 1
+        if isinstance(item, int) or current is None:
+            continue
+        fields = getattr(current, "model_fields", None)
+        if not fields or item not in fields:
+            current = None
+            continue
+        members = _models_in(fields[item].annotation)
+        if len(members) > 1 and i < len(items) and isinstance(items[i], str):
+            tag = items[i]
+            chosen = [m for m in members if _tag_of(m) == tag]
+            if chosen:  # the next loc item is a union tag, not a key of the file
+                i += 1
+                current = chosen[0]
+                continue
+        current = members[0] if len(members) == 1 else None
+    return path, current
+
+
+def _models_in(annotation: Any) -> list[type[pydantic.BaseModel]]:
+    if isinstance(annotation, type) and issubclass(annotation, pydantic.BaseModel):
+        return [annotation]
+    found: list[type[pydantic.BaseModel]] = []
+    for arg in getattr(annotation, "__args__", ()) or ():
+        found.extend(_models_in(arg))
+    return found
+
+
+def _tag_of(model: type[pydantic.BaseModel]) -> str | None:
+    field = model.model_fields.get("model")
+    return field.default if field is not None and isinstance(field.default, str) else None
+
+
+def _key_path(path: list[Any]) -> str:
     parts: list[str] = []
-    for item in loc:
+    for item in path:
         if isinstance(item, int):
             parts.append(f"[{item}]")
         else:
@@ -66,48 +115,33 @@ def _key_path(loc: tuple[Any, ...]) -> str:
     return "".join(parts) or "(top level)"
 
 
-def _allowed_keys(model: type[pydantic.BaseModel], loc: tuple[Any, ...]) -> list[str]:
-    """Walk *loc* (minus its last item) through nested models to list the keys allowed there."""
-    current: Any = model
-    for item in loc[:-1]:
-        if isinstance(item, int):
-            continue
-        fields = getattr(current, "model_fields", None)
-        if not fields or item not in fields:
-            return []
-        current = _inner_model(fields[item].annotation)
-        if current is None:
-            return []
-    fields = getattr(current, "model_fields", None)
-    return sorted(fields) if fields else []
-
-
-def _inner_model(annotation: Any) -> type[pydantic.BaseModel] | None:
-    if isinstance(annotation, type) and issubclass(annotation, pydantic.BaseModel):
-        return annotation
-    for arg in getattr(annotation, "__args__", ()) or ():
-        found = _inner_model(arg)
-        if found is not None:
-            return found
-    return None
-
-
 def describe_errors(model: type[pydantic.BaseModel], exc: pydantic.ValidationError) -> list[str]:
     """Turn pydantic's errors into one line each: key path, value, and what is allowed."""
     lines = []
     for err in exc.errors():
         loc = tuple(err.get("loc", ()))
-        key = _key_path(loc)
+        path, _ = _walk(model, loc)
+        key = _key_path(path)
         kind = err.get("type", "")
         value = err.get("input")
+        msg = err.get("msg", "invalid value")
         if kind == "extra_forbidden":
-            allowed = _allowed_keys(model, loc)
+            _, parent = _walk(model, loc[:-1])
+            allowed = sorted(getattr(parent, "model_fields", {}) or {})
             hint = f"; allowed keys here: {', '.join(allowed)}" if allowed else ""
             lines.append(f"{key}: unknown key{hint}")
         elif kind == "missing":
             lines.append(f"{key}: required key is missing")
+        elif kind in ("union_tag_invalid", "union_tag_not_found"):
+            tags = err.get("ctx", {}).get("expected_tags", "")
+            tag_key = _key_path([*path, "model"])
+            lines.append(
+                f"{tag_key}: value {err.get('ctx', {}).get('tag')!r} is not allowed: "
+                f"use one of {tags}"
+            )
+        elif kind == "value_error" and not loc:
+            lines.append(msg.removeprefix("Value error, "))
         else:
-            msg = err.get("msg", "invalid value")
             lines.append(f"{key}: value {value!r} is not allowed: {msg}")
     return lines
 

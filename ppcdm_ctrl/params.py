@@ -162,7 +162,7 @@ class Limits(Section):
     t_min_n: float = Field(10.0, gt=0, le=1e5, description="lowest tension of a taut cable")
     t_max_n: float = Field(300.0, gt=0, le=1e6, description="highest tension of any cable")
     lift_fraction: float = Field(
-        0.6, gt=0, le=1, description="max vertical pull of the three cables, x payload weight"
+        0.85, gt=0, le=1, description="max vertical pull of the three cables, x payload weight"
     )
     t_pre_n: float = Field(15.0, gt=0, le=1e5, description="drive (pre)tension")
     pretension: Literal["balanced", "constant"] = Field("balanced", description="mode")

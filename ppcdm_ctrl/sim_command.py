@@ -18,7 +18,11 @@ from ppcdm_ctrl.params import load_rig
 
 
 def _with_overrides(scenario, duration: float | None, seed: int | None):
-    """The scenario with CLI overrides applied, validated again like the file itself."""
+    """The scenario with CLI overrides applied, validated again like the file itself.
+
+    :raises ConfigError: naming the option, when an override breaks the scenario's rules.
+    """
+    from ppcdm_ctrl.config_loader import load_model
     from sim_plant.scenario import Scenario
 
     data = scenario.model_dump()
@@ -26,17 +30,14 @@ def _with_overrides(scenario, duration: float | None, seed: int | None):
         data["duration_s"] = duration
     if seed is not None:
         data["seed"] = seed
-    return Scenario.model_validate(data)
+    return load_model(Scenario, f"{scenario.name} with --duration/--seed", data)
 
 
 def _run(rig, scenario, controller: str, show_progress: bool):
-    from sim_plant.run import run_scenario
+    """One run: open loop (cables detached) for 'none', else the closed loop with that law."""
+    from sim_plant.metrics import compute_metrics
+    from sim_plant.run import RunResult, run_scenario
 
-    hook = None
-    if controller != "none":
-        from ppcdm_ctrl.closed_loop import make_controller
-
-        hook = make_controller(controller, rig, scenario)
     n = round(scenario.duration_s / scenario.physics_dt_s)
     with tqdm(
         total=n,
@@ -49,10 +50,21 @@ def _run(rig, scenario, controller: str, show_progress: bool):
     ) as bar:
 
         def progress(i: int, total: int) -> None:
-            bar.update(i - bar.n)
+            bar.update(round(i / total * n) - bar.n)
 
-        result = run_scenario(rig, scenario, hook, controller, progress)
-    return result
+        if controller == "none":
+            return run_scenario(rig, scenario, None, controller, progress)
+        from ppcdm_ctrl.offline import run_closed_loop
+
+        run = run_closed_loop(rig, scenario, controller, progress)
+    metrics = compute_metrics(run.record, rig.weight_n, True, t_from_s=scenario.metrics_from_s)
+    metrics["controller_counts"] = dict(run.controller.counts)
+    metrics["supervisor_state_end"] = run.controller.supervisor.state.name
+    metrics["transitions"] = [
+        f"{t.t_s:.3f} s {t.source.name}->{t.target.name}: {t.cause}" for t in run.transitions
+    ]
+    metrics["realtime_factor"] = scenario.duration_s / run.wall_s
+    return RunResult(scenario, controller, run.record, metrics)
 
 
 def format_table(rows: dict[str, dict[str, object]]) -> str:
@@ -102,6 +114,13 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
     rig = load_rig(args.rig)
     scenario = _with_overrides(load_scenario(args.scenario), args.duration, args.seed)
+    if args.out:
+        try:  # fail before a long run, not after it
+            with open(args.out, "w", encoding="utf-8"):
+                pass
+        except OSError as exc:
+            print(f"--out {args.out}: cannot write: {exc.strerror}", file=sys.stderr)
+            return 2
     show = not args.json
     runs = {}
     try:
@@ -129,6 +148,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
     else:
         print(f"scenario {scenario.name}: {scenario.duration_s:g} s, seed {scenario.seed}")
         print(format_table(metrics))
+        for name, m in metrics.items():
+            for line in m.get("transitions", []):
+                print(f"[{name}] {line}")
         if any(m.get("lifting_cable_slack") for m in metrics.values()):
             print("SLACK(invalid): the lifting cable went slack; the run is outside the model")
         if args.out:

@@ -27,7 +27,7 @@ from numba import njit
 
 from ppcdm_ctrl.params import Cable, Winch
 
-SPEED_LIMIT_TIME_CONSTANT_S = 0.005  # how hard the drive's speed limiter acts
+SPEED_LIMIT_TIME_CONSTANT_S = 0.001  # how hard the drive's speed limiter acts
 COULOMB_SMOOTHING_RAD_S = 0.05  # tanh width of the Coulomb friction (keeps the ODE smooth)
 
 # Layout of the cable/winch parameter vector.
@@ -105,13 +105,22 @@ def cable_tension(p: np.ndarray, L: float, L_dot: float, l: float, l_dot: float)
 
 @njit(cache=True)
 def winch_acceleration(p: np.ndarray, tension_n: float, l_dot: float, torque_n_m: float) -> float:
-    """Pay-out acceleration (m/s^2) of the winch under cable tension and motor torque."""
+    """Pay-out acceleration (m/s^2) of the winch under cable tension and motor torque.
+
+    Beyond its speed limit the drive drops the part of the command that would drive it faster
+    and brakes with its speed limiter; the sum is clipped to the torque limit, since the drive
+    cannot give more (a load heavier than that still runs away, as on a real winch).
+    """
     vmax = p[P_VMAX]
     r = p[P_R]
     tau = torque_n_m
     if l_dot > vmax:
+        if tau < 0.0:
+            tau = 0.0
         tau += p[P_LIMITER] * r * (l_dot - vmax)
     elif l_dot < -vmax:
+        if tau > 0.0:
+            tau = 0.0
         tau += p[P_LIMITER] * r * (l_dot + vmax)
     lim = p[P_TLIM]
     if tau > lim:
@@ -125,8 +134,10 @@ def winch_acceleration(p: np.ndarray, tension_n: float, l_dot: float, torque_n_m
 
 @njit(cache=True)
 def velocity_loop_torque(p: np.ndarray, v_cmd: float, l_dot: float, integral: float) -> float:
-    """Motor torque (N m, + hauls in) the drive's PI speed loop asks for."""
+    """Motor torque (N m, + hauls in) the drive's PI speed loop asks for (command clamped)."""
     m, wv = p[P_MEQ], p[P_WV]
+    vmax = p[P_VMAX]
+    v_cmd = min(max(v_cmd, -vmax), vmax)
     return p[P_R] * (-m * wv * (v_cmd - l_dot) - m * wv * p[P_WI] * integral)
 
 
@@ -135,7 +146,8 @@ def velocity_loop_integral_rate(
     p: np.ndarray, v_cmd: float, l_dot: float, integral: float
 ) -> float:
     """d/dt of the speed loop's integral, held when it would ask beyond the torque limit."""
-    rate = v_cmd - l_dot
+    vmax = p[P_VMAX]
+    rate = min(max(v_cmd, -vmax), vmax) - l_dot
     gain = p[P_MEQ] * p[P_WV] * p[P_WI] * p[P_R]
     if gain <= 0.0:
         return 0.0

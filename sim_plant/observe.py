@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 from sim_plant.cables import cable_tension
-from sim_plant.payload import PP_ATTACHED, applied_forces, lift_tension
+from sim_plant.payload import N_WORK, PP_ATTACHED, applied_forces, lift_tension
 
 TRUTH_COLUMNS = [
     "t_s",
@@ -53,7 +53,7 @@ N_TRUTH = len(TRUTH_COLUMNS)
 def observe(t, row, out, s, torques, pp, cp, base_z):
     """True observables at time t; *row* is the kinematic row, *out* the output row."""
     res = np.empty(N_TRUTH)
-    work = np.empty(12)
+    work = np.empty(N_WORK)
     # ship-frame position and velocity of the payload: s = Q^T x, s' = Q^T v + Q'^T x
     ps = np.empty(3)
     vs = np.empty(3)

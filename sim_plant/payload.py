@@ -31,6 +31,7 @@ from sim_plant.cables import (
 
 BAUMGARTE_RATE_S = 10.0
 N_STATE = 15
+N_WORK = 12  # size of the work array applied_forces writes (callers must allocate this much)
 
 # Layout of the payload parameter vector.
 PP_MASS, PP_G, PP_AIR, PP_ATTACHED, PP_BAUMGARTE, PP_DRIVE_MODE = range(6)
@@ -155,7 +156,7 @@ def derivative(row, s, torques, pp, cp, ds, work):
 def rk4_step(rows, k, s, torques, pp, cp, dt):
     """State after one classic RK4 step from step k (rows 2k, 2k+1, 2k+2), torques held."""
     n = s.shape[0]
-    work = np.empty(12)
+    work = np.empty(N_WORK)
     k1 = np.empty(n)
     k2 = np.empty(n)
     k3 = np.empty(n)

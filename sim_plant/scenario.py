@@ -127,8 +127,13 @@ class Scenario(Section):
     def _metrics_window(self) -> Scenario:
         if self.metrics_from_s >= self.duration_s:
             raise ValueError(
-                f"metrics_from_s ({self.metrics_from_s}) must be below duration_s "
-                f"({self.duration_s})"
+                f"metrics_from_s: value {self.metrics_from_s} is not allowed: it must be below "
+                f"duration_s ({self.duration_s})"
+            )
+        if self.duration_s < 10 * self.physics_dt_s:
+            raise ValueError(
+                f"duration_s: value {self.duration_s} is not allowed: at least 10 physics "
+                f"steps ({10 * self.physics_dt_s:g} s) are needed"
             )
         return self
 

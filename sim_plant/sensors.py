@@ -20,6 +20,7 @@ from ppcdm_ctrl.params import SensorSpec
 from sim_plant.scenario import Fault
 
 NOISE_BLOCK = 4096
+TIME_EPS_S = 1e-9  # times closer than this are the same instant (physics steps are >= 10 us)
 
 
 class Reading(NamedTuple):
@@ -49,7 +50,7 @@ class SampledSensor:
         self.rng = rng
         self.faults = [f for f in faults if f.sensor == name]
         self._spikes_done: set[int] = set()
-        self._next_t = 0.0
+        self._k_next = 0  # index of the next sample on the grid k * period (no drift)
         self._pending: deque[tuple[float, Reading]] = deque()
         self._latest: Reading | None = None
         self._last_good: tuple[float, ...] | None = None
@@ -79,17 +80,15 @@ class SampledSensor:
 
     def due(self, t: float) -> bool:
         """Whether offering values at *t* would do anything (a sample due or one arriving)."""
-        return t + 1e-12 >= self._next_t or bool(self._pending)
+        return t + TIME_EPS_S >= self._k_next * self.period_s or bool(self._pending)
 
     def offer(self, t: float, truth: Sequence[float]) -> None:
         """Give the sensor the true values at plant time *t*; it samples when due."""
-        if t + 1e-12 >= self._next_t:
-            self._next_t += self.period_s
-            if self._next_t <= t:  # never fall behind by more than one period
-                self._next_t = t + self.period_s
+        if t + TIME_EPS_S >= self._k_next * self.period_s:
+            self._k_next = math.floor((t + TIME_EPS_S) / self.period_s) + 1
             self._sample(t, truth)
         pending = self._pending
-        while pending and pending[0][0] <= t + 1e-12:
+        while pending and pending[0][0] <= t + TIME_EPS_S:
             self._latest = pending.popleft()[1]
 
     def _sample(self, t: float, truth: Sequence[float]) -> None:

@@ -310,12 +310,6 @@ def test_every_standard_scenario_runs_1s(capsys: pytest.CaptureFixture[str], nam
 # --- known gaps (strict xfail: they flip to failures when fixed, then drop the mark) --------
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=pydantic.ValidationError,
-    reason="_with_overrides re-validates outside ConfigError: --duration below the scenario's "
-    "metrics_from_s escapes main() as a pydantic traceback",
-)
 def test_duration_below_metrics_window_exits_2(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
@@ -326,33 +320,17 @@ def test_duration_below_metrics_window_exits_2(
     assert "duration" in err
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=pydantic.ValidationError,
-    reason="--duration above Scenario.duration_s's le=36000 escapes main() as a traceback",
-)
 def test_duration_above_limit_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
     rc, _, err = _cli(capsys, "sim", "free-swing", "--duration", "40000")
     assert rc == EXIT_BAD_INPUT
     assert "36000" in err
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ValueError,
-    reason="--duration shorter than one physics step: compute_metrics raises "
-    "'fewer than two samples in the metrics window' out of main()",
-)
 def test_duration_below_one_step_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
     rc, _, _ = _cli(capsys, "sim", "free-swing", "--duration", "0.0001")
     assert rc == EXIT_BAD_INPUT
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=FileNotFoundError,
-    reason="--out into a missing directory: write_csv's OSError escapes main() (traceback)",
-)
 def test_out_unwritable_exits_non_zero(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     path = tmp_path / "no-such-dir" / "run.csv"
     rc, _, err = _cli(capsys, "sim", "free-swing", "--duration", "0.1", "--out", str(path))

@@ -134,13 +134,13 @@ BAD_INPUTS: list[tuple[str, str, str, list[str]]] = [
         "metrics-window-empty",
         "scenario",
         "kind: scenario\nname: x\nduration_s: 5\nmetrics_from_s: 5\n",
-        ["metrics_from_s (5.0) must be below duration_s (5.0)"],
+        ["metrics_from_s: value 5.0", "below duration_s (5.0)"],
     ),
     (
         "metrics-window-negative",
         "scenario",
         "kind: scenario\nname: x\nduration_s: 5\nmetrics_from_s: 7.5\n",
-        ["metrics_from_s (7.5) must be below duration_s (5.0)"],
+        ["metrics_from_s: value 7.5", "below duration_s (5.0)"],
     ),
     (
         "bad-literal-in-list-item",
@@ -288,7 +288,7 @@ def test_missing_file_names_the_file(tmp_path: Path) -> None:
 
 def test_directory_instead_of_file(tmp_path: Path) -> None:
     exc = _config_error("rig", tmp_path)
-    assert str(exc).startswith(f"{tmp_path}: cannot read file")
+    assert str(exc).startswith(f"{tmp_path}: is a directory, not a file")
 
 
 def test_unknown_scenario_name_lists_the_standard_names() -> None:
@@ -519,11 +519,6 @@ def test_rig_yaml_spells_out_every_key() -> None:
 # --- known gaps (strict xfail: they flip to failures when fixed, then drop the mark) --------
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=UnicodeDecodeError,
-    reason="read_yaml does not catch UnicodeDecodeError: a non-UTF-8 file gives a traceback",
-)
 def test_non_utf8_file_is_a_config_error(tmp_path: Path) -> None:
     path = tmp_path / "latin1.yaml"
     path.write_bytes(b"\xff\xfekind: rig\nname: caf\xe9\n")
@@ -531,11 +526,6 @@ def test_non_utf8_file_is_a_config_error(tmp_path: Path) -> None:
         load_rig(path)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=UnicodeDecodeError,
-    reason="check-config lets UnicodeDecodeError escape main() (traceback, exit 1)",
-)
 def test_check_config_non_utf8_file_exits_2(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
@@ -546,10 +536,6 @@ def test_check_config_non_utf8_file_exits_2(
     assert str(path) in err
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="_allowed_keys cannot walk through the discriminated `ship` union: no key list",
-)
 def test_unknown_key_under_ship_lists_allowed_keys(tmp_path: Path) -> None:
     path = _write(
         tmp_path, "ship-typo", "kind: scenario\nname: x\nship: {model: waves, sea_stat: 2}\n"
@@ -560,10 +546,6 @@ def test_unknown_key_under_ship_lists_allowed_keys(tmp_path: Path) -> None:
     assert "sea_state" in msg
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="key path under `ship` includes pydantic's union tag: 'ship.waves.sea_state'",
-)
 def test_key_path_under_ship_is_the_yaml_path(tmp_path: Path) -> None:
     path = _write(
         tmp_path, "ship-range", "kind: scenario\nname: x\nship: {model: waves, sea_state: 4}\n"
@@ -571,10 +553,6 @@ def test_key_path_under_ship_is_the_yaml_path(tmp_path: Path) -> None:
     assert f"{path}: ship.sea_state: value 4" in str(_config_error("scenario", path))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="metrics window error is reported at '(top level)' with the whole document as value",
-)
 def test_metrics_window_error_names_the_key(tmp_path: Path) -> None:
     text = "kind: scenario\nname: x\nduration_s: 5\nmetrics_from_s: 5\n"
     msg = str(_config_error("scenario", _write(tmp_path, "window", text)))
