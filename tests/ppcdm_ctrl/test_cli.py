@@ -11,7 +11,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pydantic
 import pytest
 
 from ppcdm_ctrl.cli import EXIT_BAD_INPUT, EXIT_OK, main
