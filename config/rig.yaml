@@ -43,8 +43,8 @@ sensors:
 controller:
   rate_hz: 200.0
   law: hold                    # acat (the paper's) or hold (position hold, beyond the paper)
-  pretension_ramp_s: 0.2
-  engage_ramp_s: 0.3           # the law fades in over this on entering ACTIVE
+  pretension_ramp_s: 0.1
+  engage_ramp_s: 0.1           # the law fades in over this on entering ACTIVE
   max_tension_rate_n_s: 2000.0
   stop_ramp_s: 1.0
   estimator:

@@ -220,9 +220,9 @@ class Controller(Section):
 
     rate_hz: float = Field(200.0, ge=10, le=2000, description="control loop rate")
     law: Literal["acat", "hold"] = Field("hold", description="anti-swing law in ACTIVE")
-    pretension_ramp_s: float = Field(0.2, gt=0, le=60, description="IDLE -> ACTIVE ramp time")
+    pretension_ramp_s: float = Field(0.1, gt=0, le=60, description="IDLE -> ACTIVE ramp time")
     engage_ramp_s: float = Field(
-        0.3, ge=0, le=60, description="the law's demand fades in over this on entering ACTIVE"
+        0.1, ge=0, le=60, description="the law's demand fades in over this on entering ACTIVE"
     )
     max_tension_rate_n_s: float = Field(
         2000.0, gt=0, le=1e6, description="slew limit of every target tension"

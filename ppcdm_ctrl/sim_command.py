@@ -84,7 +84,7 @@ def format_table(rows: dict[str, dict[str, object]]) -> str:
         ("eta_space", "eta space [%]"),
     ]
     names = list(rows)
-    width = max(14, *(len(n) + 2 for n in names))
+    width = max(20, *(len(n) + 2 for n in names))
     lines = [f"{'':22}" + "".join(f"{n:>{width}}" for n in names)]
     for key, label in keys:
         if not any(key in r for r in rows.values()):
