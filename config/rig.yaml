@@ -84,3 +84,7 @@ controller:
     enabled: true
     target_fraction: 0.98
     gain_per_s: 5.0
+hal:
+  backend: sim-direct          # or: can (CANopen drives and sensors on the bus below)
+  bus: {interface: virtual, channel: ppcdm, bitrate: 1000000}
+  node_timeout_s: 2.0

@@ -1,6 +1,7 @@
 """Backends by name, imported lazily (as python-can's interface table).
 
-The rig daemon never imports the simulator, and a simulated run never imports canopen.
+The rig daemon never imports the simulator, and a simulated run never imports canopen. Each
+entry names a factory ``f(rig, **kwargs) -> RigInterface``.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from hal.errors import HalBackendNotFoundError
 
 BACKENDS: dict[str, tuple[str, str]] = {
     "sim-direct": ("sim_plant.backend", "DirectPlantBackend"),
+    "can": ("hal.canopen.backend", "CanBackend"),
 }
 
 
@@ -27,3 +29,8 @@ def backend_class(name: str) -> type[RigInterface]:
         raise HalBackendNotFoundError(f"no HAL backend {name!r}; known: {known}") from None
     module = importlib.import_module(module_name)
     return getattr(module, class_name)
+
+
+def create_backend(name: str, rig, **kwargs) -> RigInterface:
+    """Build the backend *name* for *rig* through its ``from_rig`` factory."""
+    return backend_class(name).from_rig(rig, **kwargs)

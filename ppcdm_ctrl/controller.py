@@ -100,6 +100,8 @@ class Controller:
         self._roll_acc = _Derivative(DERIVATIVE_TIME_CONSTANT_S)
         self._pitch_acc = _Derivative(DERIVATIVE_TIME_CONSTANT_S)
         self._last_swing_t = math.nan
+        self._last_swing_z = (math.nan, math.nan)
+        self._last_accepted_t = math.nan
         self._ramp_start_s = math.nan
         self._ramp_from = (0.0, 0.0, 0.0)
         self._last_target = (lim.t_pre_n,) * 3
@@ -109,7 +111,13 @@ class Controller:
         self._length_acc = [_Derivative(DERIVATIVE_TIME_CONSTANT_S) for _ in range(3)]
         self.command = DriveCommand()
         self.last = TickRecord()
-        self.counts = {"saturated": 0, "infeasible": 0, "nonfinite": 0}
+        self.counts = {
+            "saturated": 0,
+            "infeasible": 0,
+            "nonfinite": 0,
+            "invalid_geometry": 0,
+            "estimator_restarts": 0,
+        }
 
     # --- operator requests (between ticks) --------------------------------------------------
     def start(self, now_s: float) -> None:
@@ -200,8 +208,21 @@ class Controller:
             res = allocate_bracketing(geo.a_matrix, geo.ez_inertial, force, limits)
         else:
             res = allocate_min_norm(geo.a_matrix, geo.ez_inertial, force, limits)
+        if res.invalid_input:
+            self.counts["invalid_geometry"] += 1
+            sup.fault(now_s, "non-finite cable geometry (allocation input)")
+            self._passive(sup.check(now_s, snap), cmd)
+            rec.state = int(sup.state)
+            return cmd
+        if state == State.HOLD:
+            # the swing estimate is not trusted, so neither is the geometry built on it: hold
+            # the plain pretension on every cable (as SAFE does, but under tension control)
+            t_pre = self.cfg.limits.t_pre_n
+            res = res._replace(tensions_n=(t_pre, t_pre, t_pre), pretension_n=(t_pre,) * 3)
         target = self._shape_target(now_s, state, res, snap)
-        self._tension_loop(target, geo.length_rates_m_s, snap.tension_n, dt, cmd)
+        # in HOLD the swing estimate is not trusted: no kinematic feed-forward from it
+        trusted = state != State.HOLD
+        self._tension_loop(target, geo.length_rates_m_s, snap.tension_n, dt, cmd, trusted)
         if not all(math.isfinite(v) for v in cmd.cable_speed_m_s):
             self.counts["nonfinite"] += 1
             sup.fault(now_s, "non-finite cable speed command")
@@ -224,10 +245,24 @@ class Controller:
 
     # --- pieces -----------------------------------------------------------------------------
     def _estimate(self, snap: SensorSnapshot, dt: float):
-        if snap.swing_t_s != self._last_swing_t and math.isfinite(snap.swing_t_s):
-            self._last_swing_t = snap.swing_t_s
-            return self.estimator.step(dt, snap.theta_x_rad, snap.theta_y_rad)
-        return self.estimator.step(dt, None, None)
+        """Fold in a new swing sample; a repeated (bit-identical) value counts as missing, and
+        after a gap longer than the staleness limit the filter restarts at the sample, so that
+        neither a frozen sensor nor a long prediction leaves the estimate somewhere else."""
+        t = snap.swing_t_s
+        z = (snap.theta_x_rad, snap.theta_y_rad)
+        if t == self._last_swing_t or not math.isfinite(t):
+            return self.estimator.step(dt, None, None)
+        self._last_swing_t = t
+        if z == self._last_swing_z:
+            return self.estimator.step(dt, None, None)
+        self._last_swing_z = z
+        gap = t - self._last_accepted_t
+        self._last_accepted_t = t
+        if not gap <= self.cfg.limits.stale_after_s and all(math.isfinite(v) for v in z):
+            self.estimator.reset(z[0], z[1])
+            self.counts["estimator_restarts"] += 1
+            return self.estimator.estimate
+        return self.estimator.step(dt, z[0], z[1])
 
     def _passive(self, state: State, cmd: DriveCommand) -> None:
         """Drive command in IDLE (disabled) and FAULT/SAFE (constant pretension torque)."""
@@ -285,8 +320,10 @@ class Controller:
             ramp = self.cfg.pretension_ramp_s
             if self.supervisor.waiting:  # sensors not all there yet: keep the cables as they are
                 self._ramp_start_s = math.nan
+                lim = self.cfg.limits
                 return tuple(
-                    t if math.isfinite(t) else self.cfg.limits.t_min_n for t in snap.tension_n
+                    min(max(t, lim.t_min_n), lim.t_max_n) if math.isfinite(t) else lim.t_min_n
+                    for t in snap.tension_n
                 )
             if math.isnan(self._ramp_start_s):
                 self._ramp_start_s = now_s
@@ -321,11 +358,18 @@ class Controller:
         self._last_target = target
         return target
 
-    def _tension_loop(self, target, length_rates, measured, dt, cmd: DriveCommand) -> None:
-        """Drive commands that make the cables carry *target* while following the payload."""
+    def _tension_loop(
+        self, target, length_rates, measured, dt, cmd: DriveCommand, trusted: bool = True
+    ) -> None:
+        """Drive commands that make the cables carry *target* while following the payload.
+
+        With *trusted* False (HOLD) the cable length rates from the estimate are not used.
+        """
         tl = self.cfg.tension_loop
+        use_ff = tl.feedforward and trusted
         if tl.mode == "velocity":
-            self._velocity_loop(target, length_rates, measured, dt, cmd)
+            rates = length_rates if trusted else (0.0, 0.0, 0.0)
+            self._velocity_loop(target, rates, measured, dt, cmd)
             return
         w = self.rig.winch
         r = w.drum_radius_m
@@ -336,8 +380,8 @@ class Controller:
         torques = cmd.torque_n_m
         speeds = cmd.cable_speed_m_s
         for i in range(3):
-            rate = length_rates[i] if tl.feedforward else 0.0
-            acc = self._length_acc[i].update(rate, dt) if tl.feedforward else 0.0
+            rate = length_rates[i] if use_ff else 0.0
+            acc = self._length_acc[i].update(rate, dt) if use_ff else 0.0
             t_meas = measured[i]
             err = target[i] - t_meas if math.isfinite(t_meas) else 0.0
             integ = self._tension_integral[i] + tl.integral_per_s * err * dt

@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hal.registry import backend_class
+from hal.base import RigInterface
+from hal.registry import create_backend
 from hal.types import SensorSnapshot
 from ppcdm_ctrl.clock import SimulatedClock
 from ppcdm_ctrl.controller import Controller
@@ -50,15 +51,38 @@ def run_closed_loop(
     progress: ProgressHook | None = None,
     start_delay_s: float = 0.0,
 ) -> ClosedLoopRun:
-    """Run *scenario* with the controller's *law* (``acat`` or ``hold``) in the loop.
+    """Run *scenario* with the controller's *law* (``acat`` or ``hold``) on the direct backend.
 
     The controller starts (IDLE -> PRETENSION) at ``start_delay_s`` and runs to the end.
     """
-    backend = backend_class("sim-direct")(rig, scenario)
+    backend = create_backend("sim-direct", rig, scenario=scenario)
     backend.configure()
     backend.activate()
+
+    def finish() -> np.ndarray:
+        backend.advance_to(scenario.duration_s)
+        return backend.record()
+
+    return run_loop(rig, scenario, law, backend, SimulatedClock(), finish, progress, start_delay_s)
+
+
+def run_loop(
+    rig: Rig,
+    scenario,
+    law: str,
+    backend: RigInterface,
+    clock,
+    finish: Callable[[], np.ndarray],
+    progress: ProgressHook | None = None,
+    start_delay_s: float = 0.0,
+    on_tick: Callable[[int, float], None] | None = None,
+) -> ClosedLoopRun:
+    """The loop shell: read, tick, write on *clock* until the scenario's end.
+
+    *finish* returns the plant's truth record afterwards; *on_tick(i, now)* (tests) runs
+    before each read, e.g. to inject a fault.
+    """
     controller = Controller(rig, law, base_z_m=scenario.base_height_m)
-    clock = SimulatedClock()
     period = 1.0 / rig.controller.rate_hz
     n_ticks = int(scenario.duration_s * rig.controller.rate_hz + 1e-9) + 1
     ticks = np.zeros((n_ticks, len(TICK_COLUMNS)))
@@ -70,6 +94,8 @@ def run_closed_loop(
     def tick(now: float, dt: float) -> bool:
         t0 = perf()
         i = state["i"]
+        if on_tick is not None:
+            on_tick(i, now)
         backend.read(now, snap)
         if not state["started"] and now >= start_delay_s - 1e-12:
             controller.start(now)
@@ -99,11 +125,11 @@ def run_closed_loop(
     wall0 = perf()
     loop.run()
     wall = perf() - wall0
-    backend.advance_to(scenario.duration_s)
+    record = finish()
     if progress is not None:
         progress(n_ticks, n_ticks)
     return ClosedLoopRun(
-        record=backend.record(),
+        record=record,
         ticks=ticks[: state["i"]],
         controller=controller,
         loop=loop,

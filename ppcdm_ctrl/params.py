@@ -236,6 +236,22 @@ class Controller(Section):
     assist: Assist = Field(default_factory=Assist)
 
 
+class BusSettings(Section):
+    """The CAN bus (python-can): ``virtual`` in one process, ``socketcan`` across processes."""
+
+    interface: Literal["virtual", "socketcan"] = Field("virtual", description="python-can bus")
+    channel: str = Field("ppcdm", min_length=1, description="e.g. vcan0, can0, or a name")
+    bitrate: int = Field(1_000_000, ge=10_000, le=1_000_000, description="bit/s")
+
+
+class HalSettings(Section):
+    """Which HAL backend the controller talks through."""
+
+    backend: Literal["sim-direct", "can"] = Field("sim-direct", description="registry name")
+    bus: BusSettings = Field(default_factory=BusSettings)
+    node_timeout_s: float = Field(2.0, gt=0, le=60, description="configure: wait for nodes")
+
+
 class Rig(Section):
     """One rig: the crane, payload, cables, winches and sensors (``kind: rig``)."""
 
@@ -248,6 +264,7 @@ class Rig(Section):
     winch: Winch = Field(default_factory=Winch)
     sensors: Sensors = Field(default_factory=Sensors)
     controller: Controller = Field(default_factory=Controller)
+    hal: HalSettings = Field(default_factory=HalSettings)
 
     @property
     def weight_n(self) -> float:

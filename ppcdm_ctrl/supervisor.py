@@ -72,6 +72,7 @@ class Supervisor:
         self._angles_same_since = math.nan
         self.counts = {"nonfinite": 0, "hold": 0, "fault": 0}
         self._start_s = math.nan
+        self._stale_cause = False
         self.waiting = ""  # in PRETENSION: what the start-up still waits for
 
     # --- transitions ------------------------------------------------------------------------
@@ -129,7 +130,11 @@ class Supervisor:
         lim = self.limits
         hard = self._hard_fault(now_s, snap, lim)
         if st == State.PRETENSION:
-            # start-up: wait (do not ramp) until every sensor has spoken, for a bounded time
+            # start-up: wait (do not ramp) until every sensor has spoken, for a bounded time;
+            # anything else that is wrong (an overload, a drive fault) is a fault at once
+            if hard and not self._stale_cause:
+                self._go(now_s, State.FAULT, hard)
+                return self.state
             soft = self._soft_fault(now_s, snap, lim)
             self.waiting = hard or soft
             if self.waiting and now_s - self._start_s > STARTUP_TIMEOUT_S:
@@ -154,10 +159,12 @@ class Supervisor:
 
     def _hard_fault(self, now_s: float, snap: SensorSnapshot, lim: Limits) -> str:
         """Conditions that end tension control: FAULT -> SAFE."""
+        self._stale_cause = False
         if not snap.drives_ok:
             return f"drive fault: {snap.drive_fault or 'not operation enabled'}"
         age = now_s - snap.load_t_s
         if not age <= lim.stale_after_s:  # NaN (never received) counts as stale
+            self._stale_cause = True
             return f"load cells stale ({_age(age)})"
         tensions = snap.tension_n
         t_max = lim.t_max_n + lim.overload_margin_n
@@ -193,8 +200,15 @@ class Supervisor:
             return f"swing beyond {lim.max_swing_deg:g} deg"
         if not now_s - snap.crane_t_s <= lim.stale_after_s:
             return f"crane encoders stale ({_age(now_s - snap.crane_t_s)})"
-        if self.law_needs_ship and not now_s - snap.ship_t_s <= lim.stale_after_s:
+        crane = (snap.hoist_m, snap.slew_rad, snap.luff_rad)
+        if not all(math.isfinite(v) for v in crane) or not snap.hoist_m > 0.0:
+            return f"crane encoders implausible ({crane})"
+        # every law uses roll and pitch (cable directions, lift limit); hold also its rates
+        if not now_s - snap.ship_t_s <= lim.stale_after_s:
             return f"ship motion sensor stale ({_age(now_s - snap.ship_t_s)})"
+        ship = (snap.roll_rad, snap.pitch_rad, snap.roll_rate_rad_s, snap.pitch_rate_rad_s)
+        if not all(math.isfinite(v) for v in ship):
+            return f"ship motion sensor implausible ({ship})"
         return ""
 
 

@@ -40,6 +40,11 @@ class DirectPlantBackend(RigInterface):
         self.drives_ok = True
         self.drive_fault = ""
 
+    @classmethod
+    def from_rig(cls, rig: Rig, scenario: Scenario, record: bool = True) -> DirectPlantBackend:
+        """The registry's factory."""
+        return cls(rig, scenario, record=record)
+
     # --- physics ----------------------------------------------------------------------------
     def _append(self) -> None:
         if self._record is not None and self._n < len(self._record):
@@ -99,12 +104,12 @@ class DirectPlantBackend(RigInterface):
         plant = self.plant
         if not command.enable:
             # disabled drive: the brake holds the drum (speed loop at zero)
-            plant.payload_params[PP_DRIVE_MODE] = DRIVE_VELOCITY
+            plant.payload_params[PP_DRIVE_MODE : PP_DRIVE_MODE + 3] = DRIVE_VELOCITY
             plant.command[:] = 0.0
         elif command.mode == DriveMode.TORQUE:
-            plant.payload_params[PP_DRIVE_MODE] = DRIVE_TORQUE
+            plant.payload_params[PP_DRIVE_MODE : PP_DRIVE_MODE + 3] = DRIVE_TORQUE
             plant.command[:] = command.torque_n_m
         else:
-            plant.payload_params[PP_DRIVE_MODE] = DRIVE_VELOCITY
+            plant.payload_params[PP_DRIVE_MODE : PP_DRIVE_MODE + 3] = DRIVE_VELOCITY
             plant.command[:] = command.cable_speed_m_s
         return Status.OK

@@ -35,7 +35,7 @@ N_WORK = 12  # size of the work array applied_forces writes (callers must alloca
 
 # Layout of the payload parameter vector.
 PP_MASS, PP_G, PP_AIR, PP_ATTACHED, PP_BAUMGARTE, PP_DRIVE_MODE = range(6)
-N_PAYLOAD_PARAMS = 6
+N_PAYLOAD_PARAMS = 8  # PP_DRIVE_MODE + i is the mode of drive i (0..2)
 DRIVE_TORQUE = 0.0  # commands are motor torques, N m, + hauls in
 DRIVE_VELOCITY = 1.0  # commands are cable pay-out speeds, m/s, + pays out
 
@@ -55,7 +55,7 @@ def payload_vector(
     p[PP_AIR] = air_damping_n_s_m
     p[PP_ATTACHED] = 1.0 if cables_attached else 0.0
     p[PP_BAUMGARTE] = baumgarte_rate_s
-    p[PP_DRIVE_MODE] = drive_mode
+    p[PP_DRIVE_MODE : PP_DRIVE_MODE + 3] = drive_mode
     return p
 
 
@@ -78,7 +78,6 @@ def applied_forces(row, s, cmd, pp, cp, out):
         out[9 + i] = 0.0
     if pp[PP_ATTACHED] == 0.0:
         return
-    velocity_mode = pp[PP_DRIVE_MODE] == DRIVE_VELOCITY
     for i in range(3):
         j = 12 + 3 * i
         k = 21 + 3 * i
@@ -93,7 +92,7 @@ def applied_forces(row, s, cmd, pp, cp, out):
         out[1] += t * ey
         out[2] += t * ez
         out[3 + i] = t
-        if velocity_mode:
+        if pp[PP_DRIVE_MODE + i] == DRIVE_VELOCITY:
             tau = velocity_loop_torque(cp, cmd[i], s[9 + i], s[12 + i])
             out[9 + i] = velocity_loop_integral_rate(cp, cmd[i], s[9 + i], s[12 + i])
         else:

@@ -19,7 +19,13 @@ from sim_plant.cables import CableWinchModel
 from sim_plant.crane import JointTrajectory
 from sim_plant.kinematics import KinematicChunk, Kinematics
 from sim_plant.observe import TRUTH_COLUMNS, TRUTH_INDEX, observe
-from sim_plant.payload import DRIVE_TORQUE, DRIVE_VELOCITY, payload_vector, rk4_step
+from sim_plant.payload import (
+    DRIVE_TORQUE,
+    DRIVE_VELOCITY,
+    PP_DRIVE_MODE,
+    payload_vector,
+    rk4_step,
+)
 from sim_plant.scenario import Scenario
 from sim_plant.sensors import SampledSensor
 from sim_plant.ship_factory import build_ship
@@ -109,6 +115,20 @@ class Plant:
         self._sensor_list = list(self.sensors.values())
         self._truth = self._observe()
         self._offer_sensors()
+
+    def set_drive(self, i: int, mode: str, command: float) -> None:
+        """Mode ('torque', 'velocity' or 'brake') and command of drive *i* (0..2).
+
+        A brake is the drive's speed loop holding the drum still.
+        """
+        if mode == "torque":
+            self.payload_params[PP_DRIVE_MODE + i] = DRIVE_TORQUE
+            self.command[i] = command
+        elif mode in ("velocity", "brake"):
+            self.payload_params[PP_DRIVE_MODE + i] = DRIVE_VELOCITY
+            self.command[i] = command if mode == "velocity" else 0.0
+        else:
+            raise ValueError(f"unknown drive mode {mode!r}")
 
     @property
     def t(self) -> float:

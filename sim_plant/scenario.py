@@ -104,6 +104,23 @@ class Fault(Section):
     magnitude: float = Field(0.0, description="spike size in the channel's unit (deg, N, m)")
 
 
+class DeviceFault(Section):
+    """A CAN device fault on demand (hardware-in-the-loop runs): a node falls silent (no PDOs,
+    no heartbeat, no SDO answers), a drive raises an emergency and leaves Operation enabled,
+    or the whole bus goes quiet."""
+
+    kind: Literal["silent", "emergency", "bus_quiet"]
+    node: int | None = Field(None, ge=1, le=127, description="node id (not for bus_quiet)")
+    start_s: float = Field(ge=0)
+    duration_s: float = Field(1e9, gt=0, description="how long; default: to the end")
+
+    @model_validator(mode="after")
+    def _node_needed(self) -> DeviceFault:
+        if self.kind != "bus_quiet" and self.node is None:
+            raise ValueError(f"node: required key is missing: a {self.kind!r} fault needs a node")
+        return self
+
+
 class Scenario(Section):
     """One scenario (``kind: scenario``)."""
 
@@ -122,6 +139,7 @@ class Scenario(Section):
     push: Push | None = None
     initial: InitialSwing = Field(default_factory=InitialSwing)
     faults: list[Fault] = Field(default_factory=list)
+    device_faults: list[DeviceFault] = Field(default_factory=list)
 
     @model_validator(mode="after")
     def _metrics_window(self) -> Scenario:

@@ -1,0 +1,89 @@
+"""The HAL backend registry (hal/registry.py): names to classes, imported lazily."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hal import registry
+from hal.base import RigInterface
+from hal.errors import HalBackendNotFoundError, HalConfigurationError, HalError
+from hal.registry import BACKENDS, backend_class
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.parametrize("name", ["nope", "", "SIM-DIRECT", "sim_direct", "canopen"])
+def test_unknown_name_raises_and_lists_the_known_names(name: str) -> None:
+    with pytest.raises(HalBackendNotFoundError) as info:
+        backend_class(name)
+    msg = str(info.value)
+    assert repr(name) in msg
+    assert "known: " in msg
+    for known in BACKENDS:
+        assert known in msg
+    assert info.value.__cause__ is None and info.value.__suppress_context__  # no KeyError noise
+
+
+def test_not_found_is_a_configuration_error() -> None:
+    assert issubclass(HalBackendNotFoundError, HalConfigurationError)
+    assert issubclass(HalConfigurationError, HalError)
+    with pytest.raises(HalConfigurationError):
+        backend_class("nope")
+
+
+def test_known_names_are_listed_sorted(monkeypatch) -> None:
+    monkeypatch.setitem(registry.BACKENDS, "a-first", ("hal.base", "RigInterface"))
+    monkeypatch.setitem(registry.BACKENDS, "zz-last", ("hal.base", "RigInterface"))
+    with pytest.raises(HalBackendNotFoundError) as info:
+        backend_class("missing")
+    listed = str(info.value).split("known: ", 1)[1].split(", ")
+    assert listed == sorted(registry.BACKENDS)
+    assert listed[0] == "a-first" and listed[-1] == "zz-last" and "sim-direct" in listed
+
+
+def test_create_backend_builds_sim_direct_for_a_rig() -> None:
+    from ppcdm_ctrl.params import Rig
+    from sim_plant.backend import DirectPlantBackend
+    from sim_plant.scenario import Scenario
+
+    scenario = Scenario.model_validate({"name": "t", "duration_s": 0.1})
+    backend = registry.create_backend("sim-direct", Rig(), scenario=scenario)
+    assert isinstance(backend, DirectPlantBackend)
+    with pytest.raises(HalBackendNotFoundError, match="sim-direct"):
+        registry.create_backend("nope", Rig())
+
+
+def test_sim_direct_resolves_to_the_direct_plant_backend() -> None:
+    cls = backend_class("sim-direct")
+    from sim_plant.backend import DirectPlantBackend
+
+    assert cls is DirectPlantBackend
+    assert issubclass(cls, RigInterface)
+
+
+def _fresh_python(code: str) -> str:
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
+    )
+    return out.stdout.strip()
+
+
+def test_the_registry_imports_no_backend_until_asked() -> None:
+    """Importing the HAL (or the offline composition root) loads no backend module; asking for
+    ``sim-direct`` imports the simulator then, and still no CAN stack."""
+    code = (
+        "import sys\n"
+        "def loaded(*roots):\n"
+        "    return sorted(m for m in sys.modules if m.split('.')[0] in roots"
+        " or m.startswith('hal.canopen'))\n"
+        "import hal.registry, ppcdm_ctrl.offline\n"
+        "before = loaded('sim_plant', 'can', 'canopen')\n"
+        "cls = hal.registry.backend_class('sim-direct')\n"
+        "after = 'sim_plant.backend' in sys.modules\n"
+        "print(before, after, loaded('can', 'canopen'), cls.__module__, cls.__name__)\n"
+    )
+    assert _fresh_python(code) == "[] True [] sim_plant.backend DirectPlantBackend"
