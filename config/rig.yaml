@@ -88,3 +88,14 @@ hal:
   backend: sim-direct          # or: can (CANopen drives and sensors on the bus below)
   bus: {interface: virtual, channel: ppcdm, bitrate: 1000000}
   node_timeout_s: 2.0
+daemon:
+  record_dir: recordings
+  record: true
+  can_log: true
+  rotate_mb: 64.0
+  rotate_s: 3600.0
+  status_socket: ppcdm-status.sock     # on the rig: /run/ppcdm/status.sock (RuntimeDirectory)
+  status_group: null
+  realtime: {enabled: true, priority: 80, cpu: null}
+  duration_s: null
+plant: null                            # the rig has no plant; see config/demo.yaml

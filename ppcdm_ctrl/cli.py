@@ -42,6 +42,19 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", metavar="FILE.csv", help="write one row per physics step")
     sim.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     sim.add_argument("--compare", action="store_true", help="run without and with the controller")
+    run = sub.add_parser("run", help="the rig daemon: the control loop in real time")
+    run.add_argument("--config", required=True, metavar="FILE", help="rig file (e.g. demo.yaml)")
+
+    st = sub.add_parser("status", help="the running daemon's state (local unix socket)")
+    st.add_argument("--socket", metavar="PATH", help="status socket (default: from --config)")
+    st.add_argument("--config", default=str(DEFAULT_RIG), metavar="FILE", help="rig file")
+    st.add_argument("--json", action="store_true", help="print the raw status document")
+
+    try:  # the simulator is not installed on every rig computer
+        from sim_plant.devices.cli import configure_parser
+    except ImportError:  # pragma: no cover
+        return p
+    configure_parser(sub.add_parser("plant", help="the software rig as CANopen devices on a bus"))
     return p
 
 
@@ -99,6 +112,23 @@ def cmd_check_config(files: Sequence[str]) -> int:
     return EXIT_BAD_INPUT if bad else EXIT_OK
 
 
+def cmd_status(args: argparse.Namespace) -> int:
+    """Print the running daemon's status; exit 1 when no daemon answers."""
+    import json
+
+    from ppcdm_ctrl.params import load_rig
+    from ppcdm_ctrl.status import format_status, query
+
+    path = args.socket or load_rig(args.config).daemon.status_socket
+    try:
+        doc = query(path)
+    except OSError as exc:
+        print(f"no ppcdm daemon answers on {path}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    print(json.dumps(doc, indent=2) if args.json else format_status(doc))
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``ppcdm`` program."""
     args = _parser().parse_args(argv)
@@ -109,6 +139,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             from ppcdm_ctrl.sim_command import cmd_sim
 
             return cmd_sim(args)
+        if args.command == "run":
+            from ppcdm_ctrl.daemon import main as run_daemon
+
+            return run_daemon(args.config)
+        if args.command == "status":
+            return cmd_status(args)
+        if args.command == "plant":
+            from sim_plant.devices.cli import run as run_plant
+
+            return run_plant(args)
     except ConfigError as exc:
         print(str(exc), file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -120,6 +120,27 @@ class Controller:
         }
 
     # --- operator requests (between ticks) --------------------------------------------------
+    def apply_tuning(self, cfg) -> None:
+        """Swap in new controller tuning (a validated ``params.Controller``) between two ticks.
+
+        Gains, estimator noise, limits and loop settings take effect at the next tick; the
+        state (estimate, integrals, supervisor state) carries on.
+        """
+        lim = cfg.limits
+        self.estimator.set_noise(
+            math.radians(cfg.estimator.sigma_meas_deg),
+            cfg.estimator.q_accel_deg2_s3 * (math.pi / 180) ** 2,
+        )
+        self.alloc_limits = AllocationLimits(
+            t_min_n=lim.t_min_n,
+            t_max_n=lim.t_max_n,
+            lift_max_n=lim.lift_fraction * self.rig.weight_n,
+            t_pre_n=lim.t_pre_n,
+            pretension=lim.pretension,
+        )
+        self.supervisor.limits = lim
+        self.cfg = cfg
+
     def start(self, now_s: float) -> None:
         self.supervisor.start(now_s)
 
@@ -139,6 +160,13 @@ class Controller:
         if state in (State.IDLE, State.FAULT, State.SAFE):
             self._passive(state, cmd)
             rec.state = int(sup.state)
+            return cmd
+        if state == State.PRETENSION and sup.waiting:
+            # start-up, not every sensor has spoken: no geometry yet, keep the cables as they are
+            target = self._shape_target(now_s, state, None, snap)
+            self._tension_loop(target, (0.0, 0.0, 0.0), snap.tension_n, dt, cmd, False)
+            rec.state = int(sup.state)
+            rec.target_tension_n = target
             return cmd
         hoist_rate = self._hoist_rate.update(snap.hoist_m, dt)
         roll_acc = self._roll_acc.update(snap.roll_rate_rad_s, dt)
@@ -312,9 +340,9 @@ class Controller:
             pretension=base.pretension,
         )
 
-    def _shape_target(self, now_s, state, res: AllocationResult, snap):
+    def _shape_target(self, now_s, state, res: AllocationResult | None, snap):
         """Pretension ramp on start, stop ramp on stop; otherwise the allocator's tensions."""
-        target = res.tensions_n
+        target = res.tensions_n if res is not None else (self.cfg.limits.t_pre_n,) * 3
         ramp = None
         if state == State.PRETENSION:
             ramp = self.cfg.pretension_ramp_s

@@ -252,6 +252,38 @@ class HalSettings(Section):
     node_timeout_s: float = Field(2.0, gt=0, le=60, description="configure: wait for nodes")
 
 
+class RealtimeSettings(Section):
+    """Real-time set-up of the daemon's process (each step optional, its outcome logged)."""
+
+    enabled: bool = Field(True, description="try SCHED_FIFO, mlockall, timer slack, gc freeze")
+    priority: int = Field(80, ge=1, le=99, description="SCHED_FIFO priority")
+    cpu: int | None = Field(None, ge=0, le=1023, description="pin the process to this CPU")
+
+
+class DaemonSettings(Section):
+    """The rig daemon (``ppcdm run``): recording, status socket, real-time set-up."""
+
+    record_dir: str = Field("recordings", min_length=1, description="where recordings go")
+    record: bool = Field(True, description="record every tick (Arrow IPC stream)")
+    can_log: bool = Field(True, description="log the raw CAN traffic (candump .log format)")
+    rotate_mb: float = Field(64.0, gt=0, le=1e5, description="rotate a recording at this size")
+    rotate_s: float = Field(3600.0, gt=0, le=1e6, description="rotate a recording at this age")
+    status_socket: str = Field(
+        "ppcdm-status.sock", min_length=1, description="unix socket for `ppcdm status`"
+    )
+    status_group: str | None = Field(None, description="group allowed to read the status")
+    realtime: RealtimeSettings = Field(default_factory=RealtimeSettings)
+    duration_s: float | None = Field(
+        None, gt=0, le=1e7, description="stop safely after this long (demo runs); none: forever"
+    )
+
+
+class PlantSettings(Section):
+    """The emulated rig inside the daemon's process (demo and tests only; absent on the rig)."""
+
+    scenario: str = Field("table4-5deg", min_length=1, description="scenario name or path")
+
+
 class Rig(Section):
     """One rig: the crane, payload, cables, winches and sensors (``kind: rig``)."""
 
@@ -265,6 +297,8 @@ class Rig(Section):
     sensors: Sensors = Field(default_factory=Sensors)
     controller: Controller = Field(default_factory=Controller)
     hal: HalSettings = Field(default_factory=HalSettings)
+    daemon: DaemonSettings = Field(default_factory=DaemonSettings)
+    plant: PlantSettings | None = Field(None, description="emulated rig in-process (demo)")
 
     @property
     def weight_n(self) -> float:

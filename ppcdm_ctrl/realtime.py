@@ -63,7 +63,7 @@ def setup_realtime(
             log.warning("real-time: cannot pin to CPU %d (%s)", cpu, exc.strerror or exc)
     libc = _libc()
     if lock_memory:
-        if libc is not None and libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
+        if libc is not None and libc.mlockall(MCL_CURRENT) == 0:
             rep.steps["mlockall"] = "ok"
             log.info("real-time: memory locked (mlockall)")
         else:

@@ -30,7 +30,7 @@ from sim_plant.scenario import Scenario
 from sim_plant.sensors import SampledSensor
 from sim_plant.ship_factory import build_ship
 
-CHUNK_STEPS = 1000
+CHUNK_STEPS = 250  # kinematics evaluated ahead per chunk (~3 ms each: keeps real time smooth)
 
 
 class PlantError(Exception):

@@ -67,9 +67,11 @@ class CanBackend(RigInterface):
         bus_settings=None,
         node_timeout_s: float = 2.0,
         heartbeat_timeout_s: float = p.HEARTBEAT_TIMEOUT_S,
+        hold_torque_n_m: float = 0.0,
     ) -> None:
         super().__init__()
         self.drum_radius_m = drum_radius_m
+        self.hold_torque_n_m = hold_torque_n_m
         self._bus = bus
         self._own_bus = bus is None
         self._bus_settings = bus_settings
@@ -101,6 +103,7 @@ class CanBackend(RigInterface):
             bus=bus,
             bus_settings=rig.hal.bus,
             node_timeout_s=rig.hal.node_timeout_s,
+            hold_torque_n_m=rig.winch.drum_radius_m * rig.controller.limits.t_pre_n,
             **kwargs,
         )
 
@@ -165,7 +168,8 @@ class CanBackend(RigInterface):
                 )
 
     def activate(self) -> None:
-        """NMT start, cyclic synchronous torque, CiA 402 walk to Operation enabled.
+        """NMT start, cyclic synchronous torque at the hold torque, CiA 402 walk to Operation
+        enabled.
 
         :raises HalActivationError: a drive stays in FAULT or does not reach Operation enabled.
         """
@@ -176,7 +180,8 @@ class CanBackend(RigInterface):
             sdo = self.nodes[nid].sdo
             sdo[p.MODES_OF_OPERATION].raw = p.MODE_CST
             self._mode_sent[nid] = p.MODE_CST
-            sdo[p.TARGET_TORQUE].raw = 0
+            # enabled drives hold the pretension torque until the first cyclic command
+            sdo[p.TARGET_TORQUE].raw = p.saturate_i16(self.hold_torque_n_m / p.TORQUE_SCALE_N_M)
             if p.cia402_state(sdo[p.STATUSWORD].raw) == "FAULT":
                 sdo[p.CONTROLWORD].raw = p.CW_FAULT_RESET
             for word, state in (

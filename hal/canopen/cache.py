@@ -56,6 +56,7 @@ class BusCache:
         self.sensor_sync = dict.fromkeys(p.SENSOR_IDS, -1)
         self.heartbeat_wall_s = dict.fromkeys(p.ALL_IDS, math.nan)
         self.heartbeat_state = dict.fromkeys(p.ALL_IDS, -1)
+        self.frames_received = 0  # every frame seen (after the decoders ran)
         self.malformed = 0
         self.implausible = 0
         self.unknown = 0
@@ -97,6 +98,7 @@ class BusCache:
 
         class _Monitor(can.Listener):
             def on_message_received(self, msg: can.Message) -> None:
+                cache.frames_received += 1
                 if msg.is_error_frame:
                     cache.error_frames += 1
                 elif msg.arbitration_id not in cache._known:

@@ -184,13 +184,17 @@ DEVICE_TYPE = {  # 0x1000: profile number in the low word
 
 
 def saturate_i16(x: float) -> int:
-    """Round to the nearest INTEGER16, saturating instead of wrapping."""
+    """Round to the nearest INTEGER16, saturating instead of wrapping (non-finite: 0)."""
+    if x != x or x in (float("inf"), float("-inf")):
+        return 0
     v = round(x)
     return -32768 if v < -32768 else (32767 if v > 32767 else v)
 
 
 def saturate_i32(x: float) -> int:
-    """Round to the nearest INTEGER32, saturating instead of wrapping."""
+    """Round to the nearest INTEGER32, saturating instead of wrapping (non-finite: 0)."""
+    if x != x or x in (float("inf"), float("-inf")):
+        return 0
     v = round(x)
     return -(2**31) if v < -(2**31) else (2**31 - 1 if v > 2**31 - 1 else v)
 
@@ -199,6 +203,8 @@ def cia402_state(statusword: int) -> str:
     """The CiA 402 state name a statusword encodes."""
     if statusword & SW_FAULT_MASK == SW_FAULT:
         return "FAULT"
+    if statusword & SW_FAULT_MASK == 0x000F:
+        return "FAULT REACTION ACTIVE"
     s = statusword & SW_MASK
     return {
         SW_OPERATION_ENABLED: "OPERATION ENABLED",

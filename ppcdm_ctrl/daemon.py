@@ -1,0 +1,442 @@
+"""``ppcdm run``: the rig daemon. Validate config, configure the HAL, pretension, ACTIVE, and
+run the fixed-rate loop in real time until told to stop; then stop safely.
+
+* systemd's notify protocol: ``READY=1`` once the drives are enabled and the loop runs in
+  ACTIVE, ``STATUS=`` once a second, ``WATCHDOG=1`` from the loop itself while the supervisor
+  reports healthy (never from a free-running thread), ``STOPPING=1``, ``RELOADING=1``.
+* SIGTERM / SIGINT: safe stop (law off, tensions ramp to the pretension, drives disabled in
+  order), exit 0; a second signal during the stop is logged and does not skip the ramp.
+* SIGHUP: reload the tuning (the ``controller`` section) in a helper thread; a file that fails
+  validation, or that changes more than tuning, is refused with the reason and the running
+  config stays; a valid one is applied between two ticks.
+* Logs go to stderr with ``<N>`` syslog prefixes under journald (``JOURNAL_STREAM``), plain
+  otherwise; no colour.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from hal.registry import create_backend
+from hal.types import SensorSnapshot
+from ppcdm_ctrl.clock import MonotonicClock
+from ppcdm_ctrl.config_loader import ConfigError
+from ppcdm_ctrl.controller import Controller
+from ppcdm_ctrl.loop import FixedRateLoop
+from ppcdm_ctrl.params import Rig, load_rig
+from ppcdm_ctrl.realtime import freeze_gc, setup_realtime, thaw_gc
+from ppcdm_ctrl.sdnotify import SystemdNotifier
+from ppcdm_ctrl.status import StatusServer
+from ppcdm_ctrl.supervisor import State
+
+log = logging.getLogger("ppcdm")
+
+RECORD_COLUMNS = (
+    "t_s state theta_x_meas_rad theta_y_meas_rad theta_x_est_rad theta_y_est_rad "
+    "rate_x_est_rad_s rate_y_est_rad_s T1_meas_n T2_meas_n T3_meas_n T_lift_meas_n "
+    "T1_target_n T2_target_n T3_target_n torque1_n_m torque2_n_m torque3_n_m "
+    "v1_cmd_m_s v2_cmd_m_s v3_cmd_m_s Fx_demand_n Fy_demand_n gamma roll_rad pitch_rad "
+    "hoist_m slew_rad luff_rad latency_s compute_s"
+).split()
+HEALTHY = (State.PRETENSION, State.ACTIVE, State.HOLD, State.STOPPING)
+SYSLOG_LEVEL = {
+    logging.DEBUG: 7,
+    logging.INFO: 6,
+    logging.WARNING: 4,
+    logging.ERROR: 3,
+    logging.CRITICAL: 2,
+}
+
+
+class _JournalFormatter(logging.Formatter):
+    def format(self, record: logging.LogRecord) -> str:
+        return f"<{SYSLOG_LEVEL.get(record.levelno, 6)}>{super().format(record)}"
+
+
+def setup_logging(level: int = logging.INFO) -> None:
+    """stderr, in a form journald keeps well: ``<N>`` level prefixes under systemd."""
+    handler = logging.StreamHandler(sys.stderr)
+    if os.environ.get("JOURNAL_STREAM"):
+        handler.setFormatter(_JournalFormatter("%(name)s: %(message)s"))
+    else:
+        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)-7s %(name)s: %(message)s"))
+    root = logging.getLogger()
+    root.handlers[:] = [handler]
+    root.setLevel(level)
+    logging.getLogger("canopen").setLevel(logging.WARNING)  # its INFO is one line per SDO
+
+
+class Daemon:
+    """One run of the rig daemon."""
+
+    def __init__(self, config_path: str | Path, rig: Rig) -> None:
+        self.config_path = Path(config_path)
+        self.rig = rig
+        self.notifier = SystemdNotifier()
+        self.stop_signals = 0
+        self.stop_cause = ""
+        self._reload_event = threading.Event()
+        self._pending_tuning = None
+        self._reload_lock = threading.Lock()
+        self.reloads_applied = 0
+        self.reloads_refused = 0
+        self.started_wall = time.monotonic()
+        self.ready_sent = False
+        self.exit_code = 0
+        self.emulated = None
+        self.recorder = None
+        self.can_logger = None
+        self.backend = None
+        self.controller: Controller | None = None
+        self.loop: FixedRateLoop | None = None
+        self.snap = SensorSnapshot()
+        self._t0 = math.nan  # monotonic time of the first tick
+        self._last_wd = -math.inf
+        self._last_status = -math.inf
+
+    # --- signals ----------------------------------------------------------------------------
+    def _on_stop_signal(self, signum: int, frame) -> None:
+        self.stop_signals += 1
+        if self.stop_signals == 1:
+            self.stop_cause = f"{signal.Signals(signum).name} received"
+        # logging from a signal handler is unsafe; the loop reports the second signal
+
+    def _on_hup(self, signum: int, frame) -> None:
+        self._reload_event.set()
+
+    def _reload_worker(self) -> None:
+        while True:
+            self._reload_event.wait()
+            self._reload_event.clear()
+            self.notifier.reloading()
+            try:
+                new = load_rig(self.config_path)
+                problem = _tuning_only(self.rig, new)
+                if problem:
+                    raise ConfigError(self.config_path, [problem])
+            except ConfigError as exc:
+                self.reloads_refused += 1
+                log.error("reload refused, running config kept: %s", exc)
+                self.notifier.ready("reload refused")
+                continue
+            with self._reload_lock:
+                self._pending_tuning = new
+            log.info("reload validated; applying between two ticks")
+
+    # --- lifecycle --------------------------------------------------------------------------
+    def run(self) -> int:
+        rig = self.rig
+        signal.signal(signal.SIGTERM, self._on_stop_signal)
+        signal.signal(signal.SIGINT, self._on_stop_signal)
+        signal.signal(signal.SIGHUP, self._on_hup)
+        threading.Thread(target=self._reload_worker, name="ppcdm-reload", daemon=True).start()
+        scenario = None
+        bus = None
+        if rig.plant is not None:
+            scenario, bus = self._start_plant()
+        base_z = scenario.base_height_m if scenario is not None else 0.0
+        log.info("configuring the HAL (%s)", rig.hal.backend)
+        kwargs = {"bus": bus} if rig.hal.backend == "can" else {"scenario": scenario}
+        self.backend = create_backend(rig.hal.backend, rig, **kwargs)
+        self.backend.configure()
+        self.backend.activate()
+        log.info("drives enabled")
+        self._start_recording()
+        self.controller = Controller(rig, base_z_m=base_z)
+        status = StatusServer(
+            rig.daemon.status_socket, self.status_document, rig.daemon.status_group
+        ).start()
+        log.info("status on %s", rig.daemon.status_socket)
+        rt = rig.daemon.realtime
+        if rt.enabled:
+            setup_realtime(rt.priority, rt.cpu)
+        self.loop = FixedRateLoop(1.0 / rig.controller.rate_hz, MonotonicClock(), self._tick)
+        freeze_gc()
+        try:
+            self.loop.run()
+        finally:
+            thaw_gc()
+            self._shutdown(status)
+        return self.exit_code
+
+    def _start_plant(self):
+        """The demo's emulated rig on the same (virtual) bus, in this process."""
+        import can
+
+        from sim_plant.devices.emulated_rig import EmulatedRig
+        from sim_plant.scenario import load_scenario
+
+        scenario = load_scenario(self.rig.plant.scenario)
+        b = self.rig.hal.bus
+        if self.rig.hal.backend != "can" or b.interface != "virtual":
+            return scenario, None
+        rig_bus = can.Bus(interface="virtual", channel=b.channel)
+        self._plant_bus = rig_bus
+        period = 1.0 / self.rig.controller.rate_hz
+        # the physics advances one control period per SYNC the controller sends: in step with
+        # the real-time loop, and immune to this process's scheduling of a second physics thread
+        self.emulated = EmulatedRig(rig_bus, self.rig, scenario, period, clocking="sync")
+        log.info("emulated rig on virtual:%s, scenario %s", b.channel, scenario.name)
+        return scenario, can.Bus(interface="virtual", channel=b.channel)
+
+    def _start_recording(self) -> None:
+        d = self.rig.daemon
+        if d.record:
+            from ppcdm_ctrl.telemetry import Recorder
+
+            self.recorder = Recorder(
+                d.record_dir,
+                RECORD_COLUMNS,
+                rotate_bytes=int(d.rotate_mb * 2**20),
+                rotate_s=d.rotate_s,
+            ).start()
+            log.info("recording ticks to %s", d.record_dir)
+        net = getattr(self.backend, "network", None)
+        if d.can_log and net is not None:
+            import can
+
+            Path(d.record_dir).mkdir(parents=True, exist_ok=True)
+            stamp = time.strftime("%Y%m%d-%H%M%S")
+            self.can_logger = can.SizedRotatingLogger(
+                str(Path(d.record_dir) / f"can-{stamp}.log"), max_bytes=int(d.rotate_mb * 2**20)
+            )
+            net.notifier.add_listener(self.can_logger)
+            log.info("logging raw CAN traffic (candump format) to %s", d.record_dir)
+
+    # --- the tick -----------------------------------------------------------------------------
+    def _tick(self, now: float, dt: float) -> bool:
+        ctl = self.controller
+        sup = ctl.supervisor
+        if self._pending_tuning is not None:
+            with self._reload_lock:
+                new, self._pending_tuning = self._pending_tuning, None
+            ctl.apply_tuning(new.controller)
+            self.rig = new
+            self.reloads_applied += 1
+            self.notifier.ready("tuning reloaded")
+        if math.isnan(self._t0):
+            self._t0 = now
+            ctl.start(now)
+        limit = self.rig.daemon.duration_s
+        if limit is not None and now - self._t0 >= limit and not self.stop_signals:
+            self.stop_signals = 1
+            self.stop_cause = f"duration {limit:g} s reached"
+        if self.stop_signals and sup.state not in (State.STOPPING, State.IDLE, State.SAFE):
+            ctl.request_stop(now, self.stop_cause)
+            self.notifier.stopping(f"safe stop: {self.stop_cause}")
+        snap = self.snap
+        self.backend.read(now, snap)
+        cmd = ctl.tick(now, dt, snap)
+        self.backend.write(now, cmd)
+        state = sup.state
+        if state == State.ACTIVE and not self.ready_sent:
+            self.ready_sent = True
+            self.notifier.ready("ACTIVE")
+        self._feed_watchdog(now, state)
+        if self.recorder is not None:
+            self._record(now, snap, cmd)
+        if self.stop_signals:
+            if state == State.IDLE:
+                return False
+            if state == State.SAFE:
+                self.exit_code = 1 if "safe state" in sup.cause else 0
+                return False
+        return True
+
+    def _feed_watchdog(self, now: float, state: State) -> None:
+        n = self.notifier
+        healthy = state in HEALTHY and self.backend.healthy()
+        if n.watchdog_s is not None and healthy and now - self._last_wd >= n.watchdog_s / 2:
+            self._last_wd = now
+            n.watchdog()
+        if now - self._last_status >= 1.0:
+            self._last_status = now
+            sup = self.controller.supervisor
+            s = self.snap
+            n.status(
+                f"{sup.state.name}: theta {math.degrees(s.theta_x_rad):+.2f}/"
+                f"{math.degrees(s.theta_y_rad):+.2f} deg, T {s.tension_n[0]:.0f}/"
+                f"{s.tension_n[1]:.0f}/{s.tension_n[2]:.0f} N"
+            )
+
+    def _record(self, now, snap, cmd) -> None:
+        ctl = self.controller
+        rec = ctl.last
+        loop = self.loop
+        i = (loop.ticks - 1) % len(loop._latency_s) if loop.ticks else 0
+        self.recorder.put(
+            (
+                now,
+                float(ctl.supervisor.state),
+                snap.theta_x_rad,
+                snap.theta_y_rad,
+                rec.theta_x_rad,
+                rec.theta_y_rad,
+                rec.rate_x_rad_s,
+                rec.rate_y_rad_s,
+                snap.tension_n[0],
+                snap.tension_n[1],
+                snap.tension_n[2],
+                snap.lift_tension_n,
+                *rec.target_tension_n,
+                *cmd.torque_n_m,
+                *cmd.cable_speed_m_s,
+                *rec.force_demand_n,
+                rec.gamma,
+                snap.roll_rad,
+                snap.pitch_rad,
+                snap.hoist_m,
+                snap.slew_rad,
+                snap.luff_rad,
+                float(loop._latency_s[i]) if loop.ticks else math.nan,
+                float(loop._compute_s[i]) if loop.ticks else math.nan,
+            )
+        )
+
+    def _shutdown(self, status: StatusServer) -> None:
+        sup = self.controller.supervisor
+        if self.stop_signals > 1:
+            log.warning(
+                "%d stop signals received; the safe stop was not cut short", self.stop_signals
+            )
+        log.info("loop ended in %s (%s)", sup.state.name, sup.cause)
+        self.notifier.stopping(f"stopped: {sup.cause}")
+        try:
+            self.backend.deactivate()
+            log.info("drives disabled")
+        finally:
+            close = getattr(self.backend, "close", None)
+            if close is not None:
+                close()
+            if self.emulated is not None:
+                self._summarise_plant()
+                self.emulated.close()
+                self._plant_bus.shutdown()
+            if self.recorder is not None:
+                self.recorder.close()
+                log.info(
+                    "recorded %d ticks (%d dropped) in %s",
+                    self.recorder.written,
+                    self.recorder.dropped,
+                    ", ".join(str(p) for p in self.recorder.files),
+                )
+            if self.can_logger is not None:
+                self.can_logger.stop()
+            status.close()
+            for t in sup.transitions:
+                log.info(
+                    "transition %.3f s %s -> %s: %s",
+                    t.t_s - self._t0,
+                    t.source.name,
+                    t.target.name,
+                    t.cause,
+                )
+
+    def _summarise_plant(self) -> None:
+        """What the emulated rig's truth says about the run (demo only)."""
+        from sim_plant.metrics import compute_metrics
+
+        rec = self.emulated.record()
+        sup = self.controller.supervisor
+        active = [t.t_s - self._t0 for t in sup.transitions if t.target == State.ACTIVE]
+        left = [t.t_s - self._t0 for t in sup.transitions if t.source == State.ACTIVE]
+        if active:  # plant time runs with the SYNCs, so it matches the loop's time from t0
+            t_from, t_to = active[0], left[0] if left else rec[-1, 0]
+            rec = rec[(rec[:, 0] >= t_from) & (rec[:, 0] <= t_to)]
+        if len(rec) < 2:
+            return
+        m = compute_metrics(rec, self.rig.weight_n, True)
+        log.info(
+            "emulated rig while ACTIVE, %.1f s: theta_x [%.2f, %.2f] deg, "
+            "theta_y [%.2f, %.2f] deg, "
+            "swing space %.2f cm^2, cable tensions [%.1f, %.1f] N, lifting cable [%.1f, %.1f] N",
+            m["duration_s"],
+            *m["theta_x_range_deg"],
+            *m["theta_y_range_deg"],
+            m["swing_space_cm2"],
+            m["cable_tension_min_n"],
+            m["cable_tension_max_n"],
+            *m["lift_tension_range_n"],
+        )
+
+    # --- status -----------------------------------------------------------------------------
+    def status_document(self) -> dict:
+        ctl = self.controller
+        loop = self.loop
+        if ctl is None or loop is None:
+            return {"state": "STARTING"}
+        st = loop.stats()
+        sup = ctl.supervisor
+        s = self.snap
+        us = 1e6
+        return {
+            "state": sup.state.name,
+            "cause": sup.cause,
+            "law": ctl.law,
+            "uptime_s": time.monotonic() - self.started_wall,
+            "rate_hz": 1.0 / loop.period_s,
+            "ticks": st.ticks,
+            "overruns": st.overruns,
+            "skipped_cycles": st.skipped_cycles,
+            "latency_us": {
+                "p50": st.latency_p50_s * us,
+                "p99": st.latency_p99_s * us,
+                "p999": st.latency_p999_s * us,
+                "max": st.latency_max_s * us,
+            },
+            "compute_us": {
+                "p50": st.compute_p50_s * us,
+                "p99": st.compute_p99_s * us,
+                "max": st.compute_max_s * us,
+            },
+            "tension_n": list(s.tension_n),
+            "lift_tension_n": s.lift_tension_n,
+            "swing_deg": [math.degrees(s.theta_x_rad), math.degrees(s.theta_y_rad)],
+            "active_faults": [sup.cause]
+            if sup.state in (State.HOLD, State.FAULT, State.SAFE)
+            else [],
+            "transitions": [_describe(t, self._t0) for t in list(sup.transitions)[-10:]],
+            "recorded": self.recorder.written if self.recorder else 0,
+            "dropped": self.recorder.dropped if self.recorder else 0,
+            "reloads": {"applied": self.reloads_applied, "refused": self.reloads_refused},
+        }
+
+
+def _describe(t, t0: float) -> str:
+    return f"{t.t_s - t0:.3f} s {t.source.name}->{t.target.name}: {t.cause}"
+
+
+def _tuning_only(old: Rig, new: Rig) -> str:
+    """'' when *new* differs from *old* only in reloadable tuning, else why not."""
+    a, b = old.model_dump(), new.model_dump()
+    for key in a:
+        if key != "controller" and a[key] != b[key]:
+            return f"{key}: only the controller tuning can be reloaded; restart for this change"
+    for key in ("law", "rate_hz"):
+        if a["controller"][key] != b["controller"][key]:
+            return f"controller.{key}: cannot change while running; restart for this change"
+    return ""
+
+
+def main(config_path: str) -> int:
+    """``ppcdm run --config FILE``."""
+    setup_logging()
+    try:
+        rig = load_rig(config_path)
+    except ConfigError as exc:
+        log.error("%s", exc)
+        return 2
+    daemon = Daemon(config_path, rig)
+    try:
+        return daemon.run()
+    except Exception as exc:  # the daemon says why it stopped
+        log.critical("stopped: %s: %s", type(exc).__name__, exc)
+        daemon.notifier.stopping(f"failed: {exc}")
+        return 1

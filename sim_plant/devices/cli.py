@@ -1,0 +1,186 @@
+"""``ppcdm plant``: the software rig as CANopen devices on a bus, in real time.
+
+    ppcdm plant --config config/rig.yaml --scenario table4-5deg --bus socketcan:vcan0 [--rate HZ]
+
+Runs :class:`~sim_plant.devices.emulated_rig.EmulatedRig` with ``clocking="realtime"`` until
+SIGINT / SIGTERM or the scenario's end, with a one-line status on stderr every few seconds.
+``--bus virtual[:CHANNEL]`` (python-can's in-process bus: useful only when the controller runs
+in the same process) or ``socketcan:IFACE``. ``--rate`` is the controller's SYNC rate (default:
+the rig file's ``controller.rate_hz``), for the status line. Exit 0; bad input: message, 2; the
+bus cannot be opened: message, 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import signal
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from ppcdm_ctrl.config_loader import ConfigError
+
+EXIT_OK = 0
+EXIT_FAILURE = 1
+EXIT_BAD_INPUT = 2
+DEFAULT_RIG = Path(__file__).resolve().parents[2] / "config" / "rig.yaml"
+DEFAULT_VIRTUAL_CHANNEL = "ppcdm"
+STATUS_PERIOD_S = 5.0
+
+
+def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add ``ppcdm plant``'s options to *p* (for a subparser of the main CLI)."""
+    p.add_argument("--config", default=str(DEFAULT_RIG), metavar="FILE", help="rig file")
+    p.add_argument("--scenario", required=True, metavar="NAME", help="scenario name or YAML")
+    p.add_argument(
+        "--bus",
+        default="socketcan:vcan0",
+        metavar="BUS",
+        help="virtual[:CHANNEL] or socketcan:IFACE (default: %(default)s)",
+    )
+    p.add_argument("--rate", type=_rate, metavar="HZ", help="SYNC rate (default: the rig's)")
+    p.add_argument(
+        "--clocking",
+        choices=("realtime", "sync"),
+        default="realtime",
+        help="physics paced by the wall clock, or advanced one control period per SYNC",
+    )
+    p.add_argument("--record", metavar="FILE.npy", help="save the plant's truth at the end")
+    p.add_argument(
+        "--status-period",
+        type=_rate,
+        default=STATUS_PERIOD_S,
+        metavar="S",
+        help="seconds between status lines (default: %(default)s)",
+    )
+    return p
+
+
+def _rate(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
+    return value
+
+
+def parse_bus(spec: str) -> dict[str, str]:
+    """``virtual[:CHANNEL]`` or ``socketcan:IFACE`` -> python-can ``Bus`` arguments.
+
+    :raises ValueError: any other form.
+    """
+    kind, _, channel = spec.partition(":")
+    if kind == "virtual":
+        return {"interface": "virtual", "channel": channel or DEFAULT_VIRTUAL_CHANNEL}
+    if kind == "socketcan" and channel:
+        return {"interface": "socketcan", "channel": channel}
+    raise ValueError(f"--bus: {spec!r} is not virtual[:CHANNEL] or socketcan:IFACE")
+
+
+def _status(rig, expected_hz: float, last: dict, now: float) -> str:
+    s = rig.stats()
+    dt = now - last.get("wall", now)
+    rate = (s["syncs"] - last.get("syncs", 0)) / dt if dt > 0 else 0.0
+    last.update(wall=now, syncs=s["syncs"])
+    nmt = " ".join(f"{nid}:{node.nmt.state[:4]}" for nid, node in rig.nodes.items())
+    drives = " ".join(f"{d.id}:{d.state}" for d in rig.drives)
+    return (
+        f"plant t={s['t_s']:.1f}s sync={s['syncs']} ({rate:.0f}/s of {expected_hz:g}) "
+        f"tpdo={s['tpdos_sent']} skipped={s['tpdos_skipped']} rpdo={s['rpdos_received']} "
+        f"bad={s['rpdos_bad']} dropped={s['frames_dropped']} late={s['late_episodes']} "
+        f"(max {1000 * s['max_lag_s']:.1f} ms) nmt[{nmt}] drives[{drives}]"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``ppcdm plant`` with parsed arguments."""
+    import can
+    import canopen
+
+    from ppcdm_ctrl.params import load_rig
+    from sim_plant.devices.emulated_rig import NOTIFIER_CYCLE_S, EmulatedRig
+    from sim_plant.plant import PlantError
+    from sim_plant.scenario import load_scenario
+
+    try:
+        rig = load_rig(args.config)
+        scenario = load_scenario(args.scenario)
+        bus_args = parse_bus(args.bus)
+    except (ConfigError, ValueError) as exc:
+        print(f"ppcdm plant: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    rate = args.rate or rig.controller.rate_hz
+    try:
+        bus = can.Bus(receive_own_messages=False, **bus_args)
+    except (can.CanError, OSError, ValueError, ImportError) as exc:
+        where = f"{bus_args['interface']}:{bus_args['channel']}"
+        print(f"ppcdm plant: cannot open CAN bus {where}: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    network = canopen.Network(bus)
+    network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
+    stop = threading.Event()
+    previous = {}
+    try:
+        network.connect()
+        try:
+            emulated = EmulatedRig(network, rig, scenario, 1.0 / rate, clocking=args.clocking)
+        except (PlantError, ValueError) as exc:
+            print(f"ppcdm plant: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            # not in the main thread, signal() refuses: then only the scenario's end stops us
+            with contextlib.suppress(ValueError):
+                previous[sig] = signal.signal(sig, lambda *_: stop.set())
+        print(
+            f"ppcdm plant: {scenario.name} ({scenario.duration_s:g} s) on {args.bus}, "
+            f"nodes {sorted(emulated.nodes)}",
+            file=sys.stderr,
+        )
+        last: dict = {}
+        _status(emulated, rate, last, time.monotonic())
+        if args.clocking == "realtime":
+            emulated.start()
+        next_status = time.monotonic() + args.status_period
+        while not stop.is_set() and not emulated.finished.is_set():
+            stop.wait(0.05)
+            now = time.monotonic()
+            if now >= next_status:
+                print(_status(emulated, rate, last, now), file=sys.stderr, flush=True)
+                next_status = now + args.status_period
+        why = "scenario ended" if emulated.finished.is_set() else "stopped"
+        print(f"{_status(emulated, rate, last, time.monotonic())} ({why})", file=sys.stderr)
+        emulated.close()
+        if args.record:
+            import numpy as np
+
+            np.save(args.record, emulated.record())
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if network.notifier is not None:
+            network.notifier.stop(1.0)
+        bus.shutdown()
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``ppcdm plant [options]``; *argv* without the program and subcommand names."""
+    parser = configure_parser(
+        argparse.ArgumentParser(
+            prog="ppcdm plant", description="The software rig as CANopen devices, in real time."
+        )
+    )
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    return run(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

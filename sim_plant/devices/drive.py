@@ -1,0 +1,274 @@
+"""An emulated CiA 402 winch drive on the rig's bus, driving one of the plant's winches.
+
+The controlword walks the CiA 402 state machine (shutdown, switch on, enable operation, disable
+voltage, quick stop, fault reset on the rising edge of bit 7); the statusword reports the state
+with the profile's bits (plus voltage enabled, bit 4, and remote, bit 9). Modes of operation 9
+(CSV) and 10 (CST) come from RPDO2 or SDO; others are refused (SDO abort 0x06090030, RPDO
+counted as rejected). In OPERATION ENABLED the drive applies, per SYNC (RPDO1 is synchronous):
+
+* CST: target torque, per mille of the rated torque (0x6076, mN m) -> ``plant.set_drive(i,
+  'torque', N m)``, positive hauls in;
+* CSV: target velocity, drum mrad/s -> cable m/s = omega * r -> ``plant.set_drive(i,
+  'velocity', m/s)``, positive pays out;
+
+and in any other state the brake holds (``set_drive(i, 'brake', 0)``). TPDO1 reports the
+statusword, the torque the drive gives (the torque command, or its speed loop's torque, clipped
+to the torque limit; per mille) and the drum velocity (mrad/s); TPDO2 the drum encoder
+(``plant.sensors['winch_encoder']``, counts of ``ENCODER_COUNTS_PER_REV``). Leaving NMT
+OPERATIONAL disables the drive (SWITCH ON DISABLED, brake). An emergency puts it in FAULT (brake,
+0x603F = the code) until the cause is gone and a fault reset arrives; then EMCY "no error".
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+
+from canopen.objectdictionary import ObjectDictionary
+from canopen.sdo import SdoAbortedError
+
+from hal.canopen import profile as p
+from sim_plant.cables import velocity_loop_torque
+from sim_plant.devices.sensor_nodes import (
+    ABORT_VALUE_RANGE,
+    ABORT_VALUE_TOO_LOW,
+    STALE_PERIODS,
+    DeviceNode,
+    Key,
+)
+from sim_plant.payload import DRIVE_TORQUE, PP_DRIVE_MODE
+from sim_plant.plant import Plant
+
+# the plant's state vector per winch i (sim_plant.payload): l_i at 6 + i, l_dot at 9 + i,
+# the speed loop's integral at 12 + i
+STATE_L_DOT = 9
+STATE_INTEGRAL = 12
+
+NOT_READY = "NOT READY"
+SWITCH_ON_DISABLED = "SWITCH ON DISABLED"
+READY_TO_SWITCH_ON = "READY TO SWITCH ON"
+SWITCHED_ON = "SWITCHED ON"
+OPERATION_ENABLED = "OPERATION ENABLED"
+QUICK_STOP_ACTIVE = "QUICK STOP ACTIVE"
+FAULT = "FAULT"
+
+SW_VOLTAGE_ENABLED = 0x0010
+SW_REMOTE = 0x0200
+STATUSWORD = {
+    NOT_READY: p.SW_NOT_READY,
+    SWITCH_ON_DISABLED: p.SW_SWITCH_ON_DISABLED,
+    READY_TO_SWITCH_ON: p.SW_READY_TO_SWITCH_ON | SW_VOLTAGE_ENABLED,
+    SWITCHED_ON: p.SW_SWITCHED_ON | SW_VOLTAGE_ENABLED,
+    OPERATION_ENABLED: p.SW_OPERATION_ENABLED | SW_VOLTAGE_ENABLED,
+    QUICK_STOP_ACTIVE: p.SW_QUICK_STOP_ACTIVE | SW_VOLTAGE_ENABLED,
+    FAULT: p.SW_FAULT,
+}
+SUPPORTED_MODES = (p.MODE_CSV, p.MODE_CST)
+
+CW_SWITCH_ON_BIT = 0x01
+CW_ENABLE_VOLTAGE_BIT = 0x02
+CW_QUICK_STOP_BIT = 0x04  # 0: quick stop
+CW_ENABLE_OPERATION_BIT = 0x08
+CW_FAULT_RESET_BIT = 0x80
+
+
+def statusword(state: str) -> int:
+    """The statusword a drive in *state* reports."""
+    return STATUSWORD[state] | SW_REMOTE
+
+
+def cia402_next(state: str, controlword: int, previous: int, fault_active: bool) -> str:
+    """The CiA 402 state after *controlword* (previous controlword: for the reset edge).
+
+    :param fault_active: the fault's cause is still there (a fault reset does not clear it).
+    """
+    if state == FAULT:
+        if controlword & CW_FAULT_RESET_BIT and not previous & CW_FAULT_RESET_BIT:
+            return FAULT if fault_active else SWITCH_ON_DISABLED
+        return FAULT
+    if state == NOT_READY:
+        return SWITCH_ON_DISABLED
+    if not controlword & CW_ENABLE_VOLTAGE_BIT:  # disable voltage (x0x)
+        return SWITCH_ON_DISABLED
+    if not controlword & CW_QUICK_STOP_BIT:  # quick stop (01x)
+        return (
+            QUICK_STOP_ACTIVE
+            if state in (OPERATION_ENABLED, QUICK_STOP_ACTIVE)
+            else (SWITCH_ON_DISABLED)
+        )
+    if not controlword & CW_SWITCH_ON_BIT:  # shutdown (x110)
+        if state in (SWITCH_ON_DISABLED, SWITCHED_ON, OPERATION_ENABLED):
+            return READY_TO_SWITCH_ON
+        return state
+    if not controlword & CW_ENABLE_OPERATION_BIT:  # switch on (0111)
+        if state in (READY_TO_SWITCH_ON, OPERATION_ENABLED):
+            return SWITCHED_ON
+        return state
+    # enable operation (1111); from READY TO SWITCH ON through SWITCHED ON (transitions 3 + 4)
+    if state in (READY_TO_SWITCH_ON, SWITCHED_ON, QUICK_STOP_ACTIVE):
+        return OPERATION_ENABLED
+    return state
+
+
+class DriveNode(DeviceNode):
+    """One winch drive (CiA 402) on the bus, node id in ``profile.DRIVE_IDS``."""
+
+    image_keys = frozenset(
+        (i, 0)
+        for i in (
+            p.STATUSWORD,
+            p.MODES_DISPLAY,
+            p.POSITION_ACTUAL,
+            p.VELOCITY_ACTUAL,
+            p.TORQUE_ACTUAL,
+            p.ERROR_CODE,
+        )
+    )
+
+    def __init__(
+        self,
+        node_id: int,
+        plant: Plant,
+        lock: threading.RLock,
+        od: ObjectDictionary | None = None,
+    ) -> None:
+        if node_id not in p.DRIVE_IDS:
+            raise ValueError(f"node {node_id} is not a drive ({p.DRIVE_IDS})")
+        self.axis = p.DRIVE_IDS.index(node_id)
+        self.drum_radius_m = plant.cable.drum_radius_m
+        self.torque_limit_n_m = plant.rig.winch.torque_limit_n_m
+        self.encoder = plant.sensors["winch_encoder"]
+        self.stale_after_s = self.encoder.delay_s + STALE_PERIODS * self.encoder.period_s + 1e-9
+        self.state = SWITCH_ON_DISABLED
+        self.controlword = 0
+        self.target_torque = 0
+        self.target_velocity = 0
+        self.mode = p.MODE_CSV
+        self.rated_torque_mnm = p.RATED_TORQUE_MNM
+        self.error_code = 0
+        self.applied: tuple[str, float] = ("brake", 0.0)
+        super().__init__(node_id, plant, lock, od)
+        self.reset_application()
+
+    # --- state machine ---------------------------------------------------------------------
+    @property
+    def statusword(self) -> int:
+        return statusword(self.state)
+
+    def set_controlword(self, word: int) -> None:
+        previous, self.controlword = self.controlword, word
+        new = cia402_next(self.state, word, previous, bool(self.emergency_code))
+        if self.state == FAULT and new != FAULT:
+            self.error_code = 0
+            self.error_reset()
+        self.state = new
+
+    def actuate(self) -> None:
+        """Give the plant what the drive does now (under the lock)."""
+        i = self.axis
+        if self.state == OPERATION_ENABLED:
+            if self.mode == p.MODE_CST:
+                value = self.target_torque * self.rated_torque_mnm * 1e-6
+                self.plant.set_drive(i, "torque", value)
+                self.applied = ("torque", value)
+            else:
+                value = self.target_velocity * p.VELOCITY_SCALE_RAD_S * self.drum_radius_m
+                self.plant.set_drive(i, "velocity", value)
+                self.applied = ("velocity", value)
+        else:
+            self.plant.set_drive(i, "brake", 0.0)
+            self.applied = ("brake", 0.0)
+
+    def _take(self, values: list[tuple[Key, int]]) -> None:
+        word = None
+        for (index, _), value in values:
+            if index == p.CONTROLWORD:
+                word = value
+            elif index == p.TARGET_TORQUE:
+                self.target_torque = value
+            elif index == p.TARGET_VELOCITY:
+                self.target_velocity = value
+            elif index == p.MODES_OF_OPERATION:
+                self.mode = value
+        if word is not None:  # after the targets: enabling uses the new ones
+            self.set_controlword(word)
+
+    # --- DeviceNode hooks ------------------------------------------------------------------
+    def check_values(self, values: list[tuple[Key, int]]) -> bool:
+        return all(
+            value in SUPPORTED_MODES
+            for (index, _), value in values
+            if index == p.MODES_OF_OPERATION
+        )
+
+    def apply_values(self, values: list[tuple[Key, int]]) -> None:
+        self._take(values)
+        self.actuate()
+
+    def write_app(self, index: int, subindex: int, value) -> None:
+        if index == p.MODES_OF_OPERATION and value not in SUPPORTED_MODES:
+            raise SdoAbortedError(ABORT_VALUE_RANGE)
+        if index == p.RATED_TORQUE:
+            if value <= 0:
+                raise SdoAbortedError(ABORT_VALUE_TOO_LOW)
+            self.rated_torque_mnm = value
+        else:
+            self._take([((index, subindex), value)])
+        self.actuate()
+
+    def left_operational(self) -> None:
+        if self.state != FAULT:
+            self.state = SWITCH_ON_DISABLED
+        self.actuate()
+
+    def reset_application(self) -> None:
+        od = self.object_dictionary
+        self.controlword = 0
+        self.target_torque = 0
+        self.target_velocity = 0
+        self.mode = od[p.MODES_OF_OPERATION].default
+        self.rated_torque_mnm = od[p.RATED_TORQUE].default
+        if self.emergency_code:
+            self.state = FAULT
+            self.error_code = self.emergency_code
+        else:
+            self.state = SWITCH_ON_DISABLED
+            self.error_code = 0
+        self.actuate()
+
+    def on_emergency(self, code: int) -> None:
+        self.state = FAULT
+        self.error_code = code
+        self.actuate()
+
+    def on_emergency_cleared(self) -> bool:
+        return self.state == FAULT  # latched until a fault reset
+
+    def refresh(self) -> None:
+        pl = self.plant
+        i = self.axis
+        image = self.image
+        l_dot = float(pl.state[STATE_L_DOT + i])
+        command = float(pl.command[i])
+        if pl.payload_params[PP_DRIVE_MODE + i] == DRIVE_TORQUE:
+            tau = command
+        else:
+            tau = velocity_loop_torque(
+                pl.cable_params, command, l_dot, float(pl.state[STATE_INTEGRAL + i])
+            )
+        lim = self.torque_limit_n_m
+        tau = -lim if tau < -lim else (lim if tau > lim else tau)
+        image[(p.STATUSWORD, 0)] = self.statusword
+        image[(p.MODES_DISPLAY, 0)] = self.mode
+        image[(p.ERROR_CODE, 0)] = self.error_code
+        image[(p.TORQUE_ACTUAL, 0)] = p.saturate_i16(tau / (self.rated_torque_mnm * 1e-6))
+        image[(p.VELOCITY_ACTUAL, 0)] = p.saturate_i32(
+            l_dot / self.drum_radius_m / p.VELOCITY_SCALE_RAD_S
+        )
+        r = self.encoder.latest()
+        key = (p.POSITION_ACTUAL, 0)
+        if r is None or pl.t - r.t_sample_s > self.stale_after_s or not math.isfinite(r.values[i]):
+            self.stale = {key}
+        else:
+            image[key] = p.saturate_i32(r.values[i] / (2 * math.pi) * p.ENCODER_COUNTS_PER_REV)
+            self.stale = set()

@@ -1,0 +1,317 @@
+"""The software rig as CANopen devices on a bus: the plant behind three drives and four sensors.
+
+``EmulatedRig(network, rig, scenario, control_period_s, clocking)`` builds the plant (cables
+attached, drives braked until enabled), one :class:`~sim_plant.devices.drive.DriveNode` per
+winch and one :class:`~sim_plant.devices.sensor_nodes.SensorNode` per sensor node, all on the
+given canopen ``Network`` (or python-can bus), boots them (boot-up frame, PRE-OPERATIONAL,
+heartbeat) and answers every SYNC: pending synchronous RPDOs take effect, then (``clocking=
+"sync"``) the physics advances by ``control_period_s``, then the due TPDOs go out. The plant's
+truth is recorded every physics step, as :class:`~sim_plant.backend.DirectPlantBackend` does.
+
+``clocking="sync"`` is lockstep and deterministic (tests): the master's SYNC is the clock;
+:meth:`EmulatedRig.wait_answered` waits until SYNC n has been answered. ``clocking="realtime"``:
+:meth:`EmulatedRig.start` runs the physics in a thread paced by ``time.monotonic()`` (in chunks
+when late, counting the late episodes); SYNC only samples and transmits.
+
+Device faults: the scenario's ``device_faults`` at their start times (plant time), and at run
+time :meth:`~EmulatedRig.silence`, :meth:`~EmulatedRig.emergency`,
+:meth:`~EmulatedRig.bus_quiet` and :meth:`~EmulatedRig.restore`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from typing import Literal
+
+import can
+import canopen
+import numpy as np
+
+from hal.canopen import profile as p
+from ppcdm_ctrl.params import Rig
+from sim_plant.devices.drive import DriveNode
+from sim_plant.devices.sensor_nodes import DeviceNode, SensorNode
+from sim_plant.observe import N_TRUTH
+from sim_plant.plant import Plant
+from sim_plant.scenario import DeviceFault, Scenario
+
+Clocking = Literal["sync", "realtime"]
+CHUNK_S = 0.002  # realtime: physics stepped per lock hold
+LATE_S = 0.005  # realtime: a backlog beyond this is a late episode
+NOTIFIER_CYCLE_S = 0.1  # receive timeout of a network made here (bounds close())
+
+
+class EmulatedRig:
+    """The rig's seven CANopen devices around one plant.
+
+    :param network: a canopen ``Network`` (connected, i.e. with a notifier) or a python-can bus
+        (then a network is made and connected here, and disconnected by :meth:`close`).
+    :param control_period_s: the SYNC period; ``sync`` clocking advances the physics this much
+        per SYNC.
+    :param record: keep the truth of every physics step (:meth:`record`).
+    """
+
+    def __init__(
+        self,
+        network: canopen.Network | can.BusABC,
+        rig: Rig,
+        scenario: Scenario,
+        control_period_s: float,
+        clocking: Clocking = "sync",
+        record: bool = True,
+    ) -> None:
+        if clocking not in ("sync", "realtime"):
+            raise ValueError(f"clocking must be 'sync' or 'realtime', not {clocking!r}")
+        if not control_period_s > 0:
+            raise ValueError(f"control_period_s must be > 0, not {control_period_s!r}")
+        bad = [f for f in scenario.device_faults if f.node is not None and f.node not in p.ALL_IDS]
+        if bad:
+            nodes = ", ".join(str(f.node) for f in bad)
+            raise ValueError(f"device_faults name node(s) {nodes} not on the bus {p.ALL_IDS}")
+        self._own_network = isinstance(network, can.BusABC)
+        if self._own_network:
+            network = canopen.Network(network)
+            network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
+            network.connect()
+        self.network: canopen.Network = network
+        self.rig = rig
+        self.scenario = scenario
+        self.control_period_s = control_period_s
+        self.clocking: Clocking = clocking
+        self.lock = threading.RLock()
+        self.plant = Plant(rig, scenario, cables_attached=True, drive_mode="velocity")
+        for i in range(len(p.DRIVE_IDS)):
+            self.plant.set_drive(i, "brake", 0.0)
+        self.dt = scenario.physics_dt_s
+        n = round(scenario.duration_s / self.dt) + 1
+        self._record = np.empty((n, N_TRUTH)) if record else None
+        self._n = 0
+        self._append()
+        self._t_target = self.plant.t
+        self.drives = [DriveNode(nid, self.plant, self.lock) for nid in p.DRIVE_IDS]
+        self.sensors = [SensorNode(nid, self.plant, self.lock) for nid in p.SENSOR_IDS]
+        self.nodes: dict[int, DeviceNode] = {n.id: n for n in (*self.drives, *self.sensors)}
+        self._faults = list(scenario.device_faults)
+        self._fault_state = ["pending"] * len(self._faults)
+        self.quiet = False
+        self.syncs = 0
+        self._answered = 0
+        self._answered_cond = threading.Condition()
+        self.late_episodes = 0
+        self.max_lag_s = 0.0
+        self.finished = threading.Event()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        for node in self.nodes.values():
+            self.network.add_node(node)
+        self.network.subscribe(p.SYNC_COB_ID, self._on_sync)
+        with self.lock:
+            self._check_faults()
+        for node in self.nodes.values():
+            node.boot()
+
+    # --- physics ---------------------------------------------------------------------------
+    def _append(self) -> None:
+        if self._record is not None and self._n < len(self._record):
+            self._record[self._n] = self.plant.truth()
+            self._n += 1
+
+    def record(self) -> np.ndarray:
+        """The truth of every physics step so far (rows in TRUTH_COLUMNS order)."""
+        if self._record is None:
+            raise RuntimeError("this rig was built with record=False")
+        with self.lock:
+            return self._record[: self._n].copy()
+
+    def _step(self) -> None:
+        self.plant.step()
+        self._append()
+
+    def advance(self, seconds: float) -> None:
+        """Step the physics by *seconds* (to the nearest step; under the lock)."""
+        with self.lock:
+            self._t_target = min(self._t_target + seconds, self.scenario.duration_s)
+            half = 0.5 * self.dt
+            while self.plant.t < self._t_target - half:
+                self._step()
+            self._check_faults()
+            if self.plant.t >= self.scenario.duration_s - half:
+                self.finished.set()  # the scenario's end (sync clocking: physics stops here)
+
+    # --- SYNC ------------------------------------------------------------------------------
+    def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        out = []
+        with self.lock:
+            self.syncs += 1
+            for node in self.nodes.values():
+                node.sync_apply()
+            if self.clocking == "sync":
+                self.advance(self.control_period_s)
+            for node in self.nodes.values():
+                out.append((node, node.sync_frames()))
+        for node, frames in out:
+            node.transmit(frames)
+        with self._answered_cond:
+            self._answered += 1
+            self._answered_cond.notify_all()
+
+    @property
+    def answered(self) -> int:
+        """How many SYNCs the rig has answered (physics advanced, TPDOs sent)."""
+        return self._answered
+
+    def wait_answered(self, n: int, timeout: float = 1.0) -> bool:
+        """Wait until SYNC number *n* (counting from 1) has been answered."""
+        with self._answered_cond:
+            return self._answered_cond.wait_for(lambda: self._answered >= n, timeout)
+
+    # --- realtime --------------------------------------------------------------------------
+    def start(self) -> None:
+        """``realtime`` clocking: run the physics in a thread, paced by ``time.monotonic()``."""
+        if self.clocking != "realtime":
+            raise RuntimeError("start() is for clocking='realtime'; SYNC drives 'sync' clocking")
+        if self._thread is not None:
+            raise RuntimeError("already started")
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="emulated-rig-physics", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the physics thread (the devices keep answering)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(5.0)
+            self._thread = None
+
+    def _run(self) -> None:
+        dt = self.dt
+        plant = self.plant
+        chunk = max(1, round(CHUNK_S / dt))
+        late_steps = max(2, round(LATE_S / dt))
+        end_step = round(self.scenario.duration_s / dt)
+        t0 = time.monotonic() - plant.step_index * dt
+        behind = False
+        while not self._stop.is_set():
+            due = min(int((time.monotonic() - t0) / dt), end_step) - plant.step_index
+            if due > 0:
+                if due > late_steps:
+                    if not behind:
+                        self.late_episodes += 1
+                        behind = True
+                    self.max_lag_s = max(self.max_lag_s, due * dt)
+                else:
+                    behind = False
+                with self.lock:
+                    for _ in range(min(due, chunk)):
+                        self._step()
+                    self._t_target = plant.t
+                    self._check_faults()
+                continue
+            if plant.step_index >= end_step:
+                self.finished.set()
+                return
+            deadline = t0 + (plant.step_index + 1) * dt
+            wait = deadline - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+
+    # --- device faults ---------------------------------------------------------------------
+    def _check_faults(self) -> None:
+        t = self.plant.t + 1e-9
+        for k, f in enumerate(self._faults):
+            state = self._fault_state[k]
+            if state == "pending" and t >= f.start_s:
+                if t < f.start_s + f.duration_s:
+                    self._activate(f, True)
+                    self._fault_state[k] = "active"
+                else:
+                    self._fault_state[k] = "done"
+            elif state == "active" and t >= f.start_s + f.duration_s:
+                self._activate(f, False)
+                self._fault_state[k] = "done"
+
+    def _activate(self, f: DeviceFault, on: bool) -> None:
+        if f.kind == "bus_quiet":
+            self._set_quiet(on)
+            return
+        node = self.nodes[f.node]
+        if f.kind == "silent":
+            node.set_silenced(on)
+        elif on:
+            node.emergency()
+        else:
+            node.clear_emergency()
+
+    def _set_quiet(self, on: bool) -> None:
+        self.quiet = on
+        for node in self.nodes.values():
+            node.set_quiet(on)
+
+    def _node(self, node_id: int) -> DeviceNode:
+        try:
+            return self.nodes[node_id]
+        except KeyError:
+            raise ValueError(f"node {node_id} is not on the bus {p.ALL_IDS}") from None
+
+    def silence(self, node_id: int) -> None:
+        """The node falls silent: no PDO, no heartbeat, no SDO answer; it hears nothing."""
+        self._node(node_id).set_silenced(True)
+
+    def emergency(self, node_id: int, code: int = 0x2310) -> None:
+        """The node raises an emergency (EMCY); a drive goes to FAULT and brakes. The cause
+        stays until :meth:`restore`; a drive then needs a fault reset."""
+        self._node(node_id).emergency(code)
+
+    def bus_quiet(self) -> None:
+        """Nothing is transmitted at all (the devices still hear the bus)."""
+        self._set_quiet(True)
+
+    def restore(self) -> None:
+        """End every device fault (run-time and scheduled ones that have started)."""
+        with self.lock:
+            for k, state in enumerate(self._fault_state):
+                if state == "active":
+                    self._fault_state[k] = "done"
+        self._set_quiet(False)
+        for node in self.nodes.values():
+            node.set_silenced(False)
+            node.clear_emergency()
+
+    # --- status ----------------------------------------------------------------------------
+    def stats(self) -> dict[str, float | int]:
+        """Counters for a status line."""
+        nodes = self.nodes.values()
+        return {
+            "t_s": self.plant.t,
+            "syncs": self.syncs,
+            "tpdos_sent": sum(n.tpdos_sent for n in nodes),
+            "tpdos_skipped": sum(n.tpdos_skipped for n in nodes),
+            "rpdos_received": sum(n.rpdos_received for n in nodes),
+            "rpdos_bad": sum(n.rpdos_bad_length + n.rpdos_rejected for n in nodes),
+            "frames_dropped": sum(n.frames_dropped for n in nodes),
+            "send_errors": sum(n.send_errors for n in nodes),
+            "late_episodes": self.late_episodes,
+            "max_lag_s": self.max_lag_s,
+        }
+
+    # --- lifetime --------------------------------------------------------------------------
+    def close(self) -> None:
+        """Stop the physics, take the nodes off the network (and disconnect one made here)."""
+        self.stop()
+        net = self.network
+        with contextlib.suppress(KeyError, ValueError):
+            net.unsubscribe(p.SYNC_COB_ID, self._on_sync)
+        for node_id in list(self.nodes):
+            self.nodes[node_id].shutdown()
+            if node_id in net:
+                del net[node_id]
+        if self._own_network and net.notifier is not None:
+            net.notifier.stop()
+
+    def __enter__(self) -> EmulatedRig:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

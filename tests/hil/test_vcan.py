@@ -1,0 +1,105 @@
+"""SocketCAN tier: the emulated rig and the controller daemon as two processes on vcan0.
+
+Runs where the kernel has vcan (a rig computer, most desktops: ``modprobe vcan``), or inside the
+guest of ``../shared/tools/vcan-guest`` on machines without it (``.ci/run`` does that):
+
+    ../shared/tools/vcan-guest uml .venv/bin/python -m pytest -m vcan -p no:cacheprovider tests/hil
+
+Without a vcan0 interface the test fails with a message (it is never silently skipped).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from ppcdm_ctrl.params import Rig, load_rig
+from ppcdm_ctrl.telemetry import read_recording
+from sim_plant.metrics import compute_metrics
+from sim_plant.observe import TRUTH_INDEX
+from sim_plant.run import run_scenario
+from sim_plant.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIO = "table4-5deg"
+RUN_S = 6.0
+
+pytestmark = pytest.mark.vcan
+
+
+def _vcan_present() -> bool:
+    return Path("/sys/class/net/vcan0").exists()
+
+
+def _config(tmp_path: Path) -> Path:
+    data = yaml.safe_load((ROOT / "config" / "rig.yaml").read_text())
+    data["hal"] = {
+        "backend": "can",
+        "bus": {"interface": "socketcan", "channel": "vcan0", "bitrate": 1_000_000},
+        "node_timeout_s": 5.0,
+    }
+    data["daemon"].update(
+        record_dir=str(tmp_path / "rec"),
+        status_socket=str(tmp_path / "status.sock"),
+        duration_s=RUN_S,
+    )
+    path = tmp_path / "vcan.yaml"
+    path.write_text(yaml.safe_dump(data))
+    load_rig(path)  # the file the daemon gets is valid
+    return path
+
+
+def test_plant_and_controller_as_two_processes_on_vcan0(tmp_path: Path) -> None:
+    assert _vcan_present(), "no vcan0: run this tier where the kernel has vcan, or via vcan-guest"
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    truth_file = tmp_path / "truth.npy"
+    plant = subprocess.Popen(
+        [sys.executable, "-m", "ppcdm_ctrl.cli", "plant", "--scenario", SCENARIO,
+         "--bus", "socketcan:vcan0", "--clocking", "sync", "--record", str(truth_file)],
+        cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        time.sleep(1.0)  # the nodes boot and answer before the master looks for them
+        assert plant.poll() is None, plant.stderr.read()
+        ctl = subprocess.run(
+            [sys.executable, "-m", "ppcdm_ctrl.cli", "run", "--config", str(_config(tmp_path))],
+            cwd=ROOT, env=env, capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+    finally:
+        plant.send_signal(signal.SIGTERM)
+        _, plant_err = plant.communicate(timeout=60)
+    assert ctl.returncode == 0, ctl.stderr[-3000:]
+    assert plant.returncode == 0, plant_err[-3000:]
+    log = ctl.stderr
+    assert "PRETENSION -> ACTIVE" in log and "STOPPING -> IDLE" in log, log[-3000:]
+    assert "FAULT" not in log.split("drives enabled", 1)[1], log[-3000:]
+
+    # the plant's truth: the swing is far below the open-loop run's over the same time
+    rig = Rig()
+    record = np.load(truth_file)
+    t_end = min(record[-1, 0], RUN_S)
+    window = record[(record[:, 0] >= 1.0) & (record[:, 0] <= t_end)]
+    controlled = compute_metrics(window, rig.weight_n, True)
+    scenario = load_scenario(SCENARIO).model_copy(update={"duration_s": float(t_end)})
+    base = run_scenario(rig, scenario).record
+    open_loop = compute_metrics(base[base[:, 0] >= 1.0], rig.weight_n, False)
+    for axis in ("theta_x_pp_deg", "theta_y_pp_deg"):
+        assert controlled[axis] < 0.2 * open_loop[axis], (axis, controlled, open_loop)
+    tensions = window[:, [TRUTH_INDEX[f"T{i}_N"] for i in (1, 2, 3)]]
+    assert tensions.min() > 0.0
+    assert tensions.max() <= rig.controller.limits.t_max_n
+
+    # the recording and the raw CAN log are there and readable
+    recordings = sorted((tmp_path / "rec").glob("ticks-*.arrows"))
+    assert recordings, list((tmp_path / "rec").iterdir())
+    table = read_recording(recordings[0])
+    assert table.num_rows > 0.5 * RUN_S * rig.controller.rate_hz
+    assert sorted((tmp_path / "rec").glob("can-*.log"))
