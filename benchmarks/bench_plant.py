@@ -148,32 +148,42 @@ def per_call_floor(n: int) -> float:
     return 1e6 * (time.perf_counter() - t0) / n
 
 
+def best_us_per_step(fn, steps: int, rounds: int = 7) -> float:
+    """µs per step of *fn* (which does *steps* steps): best of *rounds*, as the best total."""
+    best = float("inf")
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return 1e6 * best / steps
+
+
 def breakdown(rig: Rig, sc: Scenario, py_steps: int, total: float) -> None:
     """Where one open-loop step (*total* µs) goes; plain Python against numba for rk4_step."""
     plant = Plant(rig, sc, cables_attached=False)
     dt = sc.physics_dt_s
-    chunks = 5
-    t0 = time.perf_counter()
-    for c in range(chunks):
-        chunk = plant.kinematics.chunk(c * CHUNK_STEPS * dt, CHUNK_STEPS, dt)
-    t_chunk = 1e6 * (time.perf_counter() - t0) / (chunks * CHUNK_STEPS)
+    chunk = plant.kinematics.chunk(0.0, CHUNK_STEPS, dt)
     rows, out_rows = chunk.rows, chunk.out_rows
     s0 = plant.state.copy()
     cmd, pp, cp = plant.command, plant.payload_params, plant.cable_params
     base_z = plant.base[2]
-    n_rounds = 20
-    s = s0
-    t0 = time.perf_counter()
-    for _ in range(n_rounds):
+
+    def chunks() -> None:
+        for c in range(1, 5):
+            plant.kinematics.chunk(c * CHUNK_STEPS * dt, CHUNK_STEPS, dt)
+
+    def rk4s() -> None:
         s = s0
         for k in range(CHUNK_STEPS):
             s = rk4_step(rows, k, s, cmd, pp, cp, dt)
-    t_rk4 = 1e6 * (time.perf_counter() - t0) / (n_rounds * CHUNK_STEPS)
-    t0 = time.perf_counter()
-    for _ in range(n_rounds):
+
+    def observes() -> None:
         for k in range(CHUNK_STEPS):
-            observe(k * dt, rows[2 * k], out_rows[k], s, cmd, pp, cp, base_z)
-    t_obs = 1e6 * (time.perf_counter() - t0) / (n_rounds * CHUNK_STEPS)
+            observe(k * dt, rows[2 * k], out_rows[k], s0, cmd, pp, cp, base_z)
+
+    t_chunk = best_us_per_step(chunks, 4 * CHUNK_STEPS)
+    t_rk4 = best_us_per_step(rk4s, CHUNK_STEPS)
+    t_obs = best_us_per_step(observes, CHUNK_STEPS)
 
     py_rk4 = pure_python(rk4_step)
     n_py = min(py_steps, CHUNK_STEPS)
@@ -189,7 +199,10 @@ def breakdown(rig: Rig, sc: Scenario, py_steps: int, total: float) -> None:
     floor = per_call_floor(100_000)
 
     rest = total - t_chunk - t_rk4 - t_obs
-    print("\nwhere one open-loop step goes (sea-state kinematics, µs per step):")
+    print(
+        "\nwhere one open-loop step goes (µs per step, each part timed alone, best of 7;"
+        f" kinematics in chunks of {CHUNK_STEPS} steps):"
+    )
     print(f"  kinematics chunk (per step share)  {t_chunk:7.2f}")
     print(f"  rk4_step (numba), called alone     {t_rk4:7.2f}")
     print(f"  observe (numba), called alone      {t_obs:7.2f}")

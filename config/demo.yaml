@@ -73,6 +73,7 @@ controller:
     freeze_after_s: 0.5
     slack_margin_n: 2.0
     overload_margin_n: 30.0
+    headroom_n: 40.0           # allocation targets stay below t_max - 40 N (tracking overshoot)
   tension_loop:
     mode: torque
     proportional: 0.0

@@ -139,8 +139,9 @@ def describe_errors(model: type[pydantic.BaseModel], exc: pydantic.ValidationErr
                 f"{tag_key}: value {err.get('ctx', {}).get('tag')!r} is not allowed: "
                 f"use one of {tags}"
             )
-        elif kind == "value_error" and not loc:
-            lines.append(msg.removeprefix("Value error, "))
+        elif kind == "value_error":  # a model's own rule: its message names keys and values
+            text = msg.removeprefix("Value error, ")
+            lines.append(text if not loc else f"{key}: {text}")
         else:
             lines.append(f"{key}: value {value!r} is not allowed: {msg}")
     return lines

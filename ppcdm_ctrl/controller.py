@@ -81,7 +81,7 @@ class Controller:
         lim = c.limits
         self.alloc_limits = AllocationLimits(
             t_min_n=lim.t_min_n,
-            t_max_n=lim.t_max_n,
+            t_max_n=lim.t_max_n - lim.headroom_n,
             lift_max_n=lim.lift_fraction * rig.weight_n,
             t_pre_n=lim.t_pre_n,
             pretension=lim.pretension,
@@ -133,7 +133,7 @@ class Controller:
         )
         self.alloc_limits = AllocationLimits(
             t_min_n=lim.t_min_n,
-            t_max_n=lim.t_max_n,
+            t_max_n=lim.t_max_n - lim.headroom_n,
             lift_max_n=lim.lift_fraction * self.rig.weight_n,
             t_pre_n=lim.t_pre_n,
             pretension=lim.pretension,
@@ -420,7 +420,9 @@ class Controller:
                 force -= m_eq * acc
             if tl.friction_feedforward:
                 force -= visc * rate + coul * math.tanh(rate / (r * 0.05))
-            torques[i] = r * force
+            # a tension-controlled winch only ever pulls, and never beyond the tension limit
+            t_cap = self.cfg.limits.t_max_n
+            torques[i] = r * (0.0 if force < 0.0 else (t_cap if force > t_cap else force))
             speeds[i] = rate
         cmd.enable = True
         cmd.mode = DriveMode.TORQUE

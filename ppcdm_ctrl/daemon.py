@@ -24,7 +24,7 @@ import threading
 import time
 from pathlib import Path
 
-from hal.registry import create_backend
+from hal.registry import backend_class
 from hal.types import SensorSnapshot
 from ppcdm_ctrl.clock import MonotonicClock
 from ppcdm_ctrl.config_loader import ConfigError
@@ -142,9 +142,15 @@ class Daemon:
         if rig.plant is not None:
             scenario, bus = self._start_plant()
         base_z = scenario.base_height_m if scenario is not None else 0.0
+        backend_cls = backend_class(rig.hal.backend)  # import it before memory is locked
+        rt = rig.daemon.realtime
+        if rt.enabled:
+            # before the bus threads start: locking the memory stalls the process for up to
+            # a second, which would age every heartbeat past its timeout (measured: 0.8 s)
+            setup_realtime(rt.priority, rt.cpu)
         log.info("configuring the HAL (%s)", rig.hal.backend)
         kwargs = {"bus": bus} if rig.hal.backend == "can" else {"scenario": scenario}
-        self.backend = create_backend(rig.hal.backend, rig, **kwargs)
+        self.backend = backend_cls.from_rig(rig, **kwargs)
         self.backend.configure()
         self.backend.activate()
         log.info("drives enabled")
@@ -154,9 +160,6 @@ class Daemon:
             rig.daemon.status_socket, self.status_document, rig.daemon.status_group
         ).start()
         log.info("status on %s", rig.daemon.status_socket)
-        rt = rig.daemon.realtime
-        if rt.enabled:
-            setup_realtime(rt.priority, rt.cpu)
         self.loop = FixedRateLoop(1.0 / rig.controller.rate_hz, MonotonicClock(), self._tick)
         freeze_gc()
         try:
@@ -307,6 +310,19 @@ class Daemon:
                 "%d stop signals received; the safe stop was not cut short", self.stop_signals
             )
         log.info("loop ended in %s (%s)", sup.state.name, sup.cause)
+        st = self.loop.stats()
+        log.info(
+            "loop: %d ticks, %d overruns (%d cycles skipped), wake-up p50 %.0f us, p99 %.0f us, "
+            "max %.0f us; tick p50 %.0f us, max %.0f us",
+            st.ticks,
+            st.overruns,
+            st.skipped_cycles,
+            st.latency_p50_s * 1e6,
+            st.latency_p99_s * 1e6,
+            st.latency_max_s * 1e6,
+            st.compute_p50_s * 1e6,
+            st.compute_max_s * 1e6,
+        )
         self.notifier.stopping(f"stopped: {sup.cause}")
         try:
             self.backend.deactivate()

@@ -12,7 +12,7 @@ import math
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ppcdm_ctrl.config_loader import ConfigError, load_model, read_yaml
 
@@ -181,6 +181,19 @@ class Limits(Section):
     overload_margin_n: float = Field(
         30.0, ge=0, le=1e5, description="measured tension above t_max + this: FAULT"
     )
+    headroom_n: float = Field(
+        40.0, ge=0, le=1e5, description="targets stay this far below t_max (tracking overshoot)"
+    )
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Limits:
+        top = self.t_max_n - self.headroom_n
+        if not self.t_min_n <= self.t_pre_n < top:
+            raise ValueError(
+                f"limits: need t_min_n <= t_pre_n < t_max_n - headroom_n, got t_min_n "
+                f"{self.t_min_n}, t_pre_n {self.t_pre_n}, t_max_n - headroom_n {top}"
+            )
+        return self
 
 
 class TensionLoop(Section):

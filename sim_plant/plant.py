@@ -113,6 +113,17 @@ class Plant:
             ),
         }
         self._sensor_list = list(self.sensors.values())
+        # compile (or load) the physics kernels now, not on the first step: a first SYNC that
+        # waits seconds for numba would stall a device emulator's heartbeats
+        rk4_step(
+            self._chunk.rows,
+            0,
+            self.state.copy(),
+            self.command,
+            self.payload_params,
+            self.cable_params,
+            self.dt,
+        )
         self._truth = self._observe()
         self._offer_sensors()
 

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import can
 import canopen
+from canopen.sdo.exceptions import SdoError
 
 from hal.base import RigInterface
 from hal.canopen import profile as p
@@ -126,15 +127,31 @@ class CanBackend(RigInterface):
         for nid, kind in NODE_KINDS.items():
             self.nodes[nid] = net.add_node(nid, str(EDS_DIR / f"{kind}.eds"))
         net.nmt.state = "PRE-OPERATIONAL"  # broadcast: every node stops its PDOs
+        self._wait_for_nodes()
         for nid, node in self.nodes.items():
             self._check_node(nid, node)
+
+    def _wait_for_nodes(self) -> None:
+        """Wait (up to node_timeout_s) until every node has sent a heartbeat."""
+        deadline = time.monotonic() + self.node_timeout_s
+        hb = self.cache.heartbeat_wall_s
+        while True:
+            missing = [nid for nid in p.ALL_IDS if math.isnan(hb[nid])]
+            if not missing:
+                return
+            if time.monotonic() > deadline:
+                names = ", ".join(f"{nid} ({NODE_KINDS[nid]})" for nid in missing)
+                raise HalConfigurationError(
+                    f"no heartbeat within {self.node_timeout_s:g} s from node(s) {names}"
+                )
+            time.sleep(0.01)
 
     def _check_node(self, nid: int, node: canopen.RemoteNode) -> None:
         kind = NODE_KINDS[nid]
         node.sdo.RESPONSE_TIMEOUT = self.node_timeout_s
         try:
             device_type = node.sdo[0x1000].raw
-        except (canopen.SdoError, can.CanError) as exc:
+        except (SdoError, can.CanError) as exc:
             raise HalConfigurationError(f"node {nid} ({kind}) does not answer SDO: {exc}") from exc
         expected = p.DEVICE_TYPE[DEVICE_TYPE_KIND.get(kind, kind)]
         if device_type != expected:
@@ -155,7 +172,7 @@ class CanBackend(RigInterface):
                 count = node.sdo[index][0].raw
                 entries = [node.sdo[index][k].raw for k in range(1, count + 1)]
                 comm = node.sdo[index - 0x200][1].raw & 0x7FF
-            except (canopen.SdoError, can.CanError, KeyError) as exc:
+            except (SdoError, can.CanError, KeyError) as exc:
                 raise HalConfigurationError(
                     f"node {nid} ({kind}): cannot read PDO mapping 0x{index:04X}: {exc}"
                 ) from exc
@@ -212,7 +229,7 @@ class CanBackend(RigInterface):
         for nid in p.DRIVE_IDS:
             try:
                 self.nodes[nid].sdo[p.CONTROLWORD].raw = p.CW_SHUTDOWN
-            except (canopen.SdoError, can.CanError) as exc:
+            except (SdoError, can.CanError) as exc:
                 log.warning("drive %d did not take the shutdown command: %s", nid, exc)
         self.network.nmt.state = "PRE-OPERATIONAL"
 
@@ -238,27 +255,36 @@ class CanBackend(RigInterface):
             return math.nan
         return self._sync_times[index % SYNC_HISTORY]
 
+    def _sensor_time(self, nid: int) -> float:
+        """Sample time of a sensor node's values; NaN (never/stale) once its heartbeat is lost,
+        so the supervisor's staleness rules decide (HOLD for the swing sensor, FAULT for the
+        load cells)."""
+        age = time.monotonic() - self.cache.heartbeat_wall_s[nid]
+        if not age <= self.heartbeat_timeout_s:
+            return math.nan
+        return self._sync_time(self.cache.sensor_sync[nid])
+
     def _read_internal(self, now_s: float, snap: SensorSnapshot) -> Status:
         c = self.cache
         vals = c.sensor_values
         v = vals.get(p.INCLINOMETER_ID)
         if v is not None:
-            snap.swing_t_s = self._sync_time(c.sensor_sync[p.INCLINOMETER_ID])
+            snap.swing_t_s = self._sensor_time(p.INCLINOMETER_ID)
             snap.theta_x_rad, snap.theta_y_rad = v[0] * DEG, v[1] * DEG
         v = vals.get(p.LOAD_CELL_ID)
         if v is not None:
-            snap.load_t_s = self._sync_time(c.sensor_sync[p.LOAD_CELL_ID])
+            snap.load_t_s = self._sensor_time(p.LOAD_CELL_ID)
             t = snap.tension_n
             t[0], t[1], t[2] = v[0], v[1], v[2]
             snap.lift_tension_n = v[3]
         v = vals.get(p.SHIP_MOTION_ID)
         if v is not None:
-            snap.ship_t_s = self._sync_time(c.sensor_sync[p.SHIP_MOTION_ID])
+            snap.ship_t_s = self._sensor_time(p.SHIP_MOTION_ID)
             snap.roll_rad, snap.pitch_rad = v[0] * DEG, v[1] * DEG
             snap.roll_rate_rad_s, snap.pitch_rate_rad_s = v[2] * DEG, v[3] * DEG
         v = vals.get(p.CRANE_ENCODER_ID)
         if v is not None:
-            snap.crane_t_s = self._sync_time(c.sensor_sync[p.CRANE_ENCODER_ID])
+            snap.crane_t_s = self._sensor_time(p.CRANE_ENCODER_ID)
             snap.hoist_m, snap.slew_rad, snap.luff_rad = v[0], v[1] * DEG, v[2] * DEG
         two_pi = 2.0 * math.pi
         newest = -1
@@ -280,7 +306,7 @@ class CanBackend(RigInterface):
             return f"bus error: {self.last_error}"
         wall = time.monotonic()
         c = self.cache
-        for nid in p.ALL_IDS:
+        for nid in p.DRIVE_IDS:  # a sensor node's lost heartbeat makes its data stale instead
             age = wall - c.heartbeat_wall_s[nid]
             if not age <= self.heartbeat_timeout_s:
                 what = "never received" if math.isnan(age) else f"{1000 * age:.0f} ms old"

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 import can
 import canopen.network
+from can.broadcastmanager import ThreadBasedCyclicSendTask
 from canopen import LocalNode
 from canopen.nmt import COMMAND_TO_STATE
 from canopen.objectdictionary import ObjectDictionary
@@ -104,6 +105,29 @@ class _NullTask:
         pass
 
 
+class _ThreadPeriodic:
+    """A periodic frame (the heartbeat) sent by a thread, not by the kernel's CAN_BCM.
+
+    python-can's SocketCAN ``send_periodic`` needs the can-bcm module, which some kernels (the
+    user-mode-linux guest of the vcan tier among them) lack; a device emulator should not
+    depend on it.
+    """
+
+    def __init__(self, bus: can.BusABC, can_id: int, data: bytes, period_s: float) -> None:
+        self.msg = can.Message(arbitration_id=can_id, data=bytes(data), is_extended_id=False)
+        self._task = ThreadBasedCyclicSendTask(bus, threading.Lock(), self.msg, period_s)
+
+    def update(self, data: bytes) -> None:
+        if bytes(data) != bytes(self.msg.data):
+            self.msg = can.Message(
+                arbitration_id=self.msg.arbitration_id, data=bytes(data), is_extended_id=False
+            )
+            self._task.modify_data(self.msg)
+
+    def stop(self) -> None:
+        self._task.stop()
+
+
 class _Gate:
     """The network as the node's canopen services see it: nothing gets out while muted."""
 
@@ -116,7 +140,7 @@ class _Gate:
     def send_periodic(self, can_id: int, data: bytes, period: float, remote: bool = False):
         if self._node.muted:
             return _NullTask()
-        return self._node.network.send_periodic(can_id, data, period, remote)
+        return _ThreadPeriodic(self._node.network.bus, can_id, data, period)
 
     def __getattr__(self, name: str):
         return getattr(self._node.network, name)

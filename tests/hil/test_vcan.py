@@ -14,6 +14,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -50,7 +51,15 @@ def _config(tmp_path: Path) -> Path:
         record_dir=str(tmp_path / "rec"),
         status_socket=str(tmp_path / "status.sock"),
         duration_s=RUN_S,
+        # the vcan guest has one CPU: a SCHED_FIFO controller there starves the plant process
+        # (its heartbeats came 0.25 s apart even idle), which is not what this tier tests
+        realtime={"enabled": False, "priority": 80, "cpu": None},
     )
+    # the guest's clock ticks coarsely (wake-ups 13 ms late at p99 at 200 Hz, measured), so
+    # this tier runs the loop at 100 Hz with a longer staleness limit; it tests the two
+    # processes on SocketCAN, the timing figures come from bench_hil_timing.py on real hosts
+    data["controller"]["rate_hz"] = 100.0
+    data["controller"]["limits"]["stale_after_s"] = 0.15
     path = tmp_path / "vcan.yaml"
     path.write_text(yaml.safe_dump(data))
     load_rig(path)  # the file the daemon gets is valid
@@ -63,20 +72,29 @@ def test_plant_and_controller_as_two_processes_on_vcan0(tmp_path: Path) -> None:
     truth_file = tmp_path / "truth.npy"
     plant = subprocess.Popen(
         [sys.executable, "-m", "ppcdm_ctrl.cli", "plant", "--scenario", SCENARIO,
-         "--bus", "socketcan:vcan0", "--clocking", "sync", "--record", str(truth_file)],
+         "--bus", "socketcan:vcan0", "--clocking", "sync", "--rate", "100",
+         "--record", str(truth_file)],
         cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(plant.stderr), daemon=True)
+    reader.start()
     try:
-        time.sleep(1.0)  # the nodes boot and answer before the master looks for them
-        assert plant.poll() is None, plant.stderr.read()
+        deadline = time.monotonic() + 240.0  # the first start compiles the physics kernels
+        while not any("ppcdm plant:" in line for line in lines):
+            assert plant.poll() is None, "".join(lines)
+            assert time.monotonic() < deadline, "the plant did not start: " + "".join(lines)
+            time.sleep(0.1)
         ctl = subprocess.run(
             [sys.executable, "-m", "ppcdm_ctrl.cli", "run", "--config", str(_config(tmp_path))],
             cwd=ROOT, env=env, capture_output=True, text=True, timeout=300,
         )  # fmt: skip
     finally:
         plant.send_signal(signal.SIGTERM)
-        _, plant_err = plant.communicate(timeout=60)
-    assert ctl.returncode == 0, ctl.stderr[-3000:]
+        plant.wait(timeout=60)
+        reader.join(10.0)
+    plant_err = "".join(lines)
+    assert ctl.returncode == 0, ctl.stderr[-3000:] + "\n--- plant:\n" + plant_err[-1500:]
     assert plant.returncode == 0, plant_err[-3000:]
     log = ctl.stderr
     assert "PRETENSION -> ACTIVE" in log and "STOPPING -> IDLE" in log, log[-3000:]
@@ -101,5 +119,5 @@ def test_plant_and_controller_as_two_processes_on_vcan0(tmp_path: Path) -> None:
     recordings = sorted((tmp_path / "rec").glob("ticks-*.arrows"))
     assert recordings, list((tmp_path / "rec").iterdir())
     table = read_recording(recordings[0])
-    assert table.num_rows > 0.5 * RUN_S * rig.controller.rate_hz
+    assert table.num_rows > 0.5 * RUN_S * 100.0
     assert sorted((tmp_path / "rec").glob("can-*.log"))

@@ -41,12 +41,15 @@ class Frames:
 
     def __init__(self, net: canopen.Network, cob_ids) -> None:
         self.q: dict[int, queue.Queue] = {}
+        self.tpdos = 0  # TPDOs received (all nodes)
         for cob in cob_ids:
             self.q[cob] = queue.Queue()
             net.subscribe(cob, self._on)
 
     def _on(self, can_id: int, data: bytearray, timestamp: float) -> None:
         self.q[can_id].put(bytes(data))
+        if 0x180 <= can_id < 0x500:
+            self.tpdos += 1
 
     def get(self, cob: int, timeout: float = 0.5) -> bytes | None:
         try:
@@ -103,6 +106,11 @@ class Bench:
             k = self.rig.answered + 1
             self.master.sync.transmit()
             assert self.rig.wait_answered(k, 1.0), "the rig did not answer SYNC"
+            # and every TPDO the rig sent has reached the master (delivery is asynchronous)
+            deadline = time.monotonic() + 1.0
+            sent = sum(node.tpdos_sent for node in self.rig.nodes.values())
+            while self.frames.tpdos < sent and time.monotonic() < deadline:
+                time.sleep(0.0005)
 
     def start(self, *node_ids: int) -> None:
         for nid in node_ids or p.ALL_IDS:
@@ -239,6 +247,7 @@ def test_walk_drive_to_operation_enabled_with_rpdos(bench: Bench) -> None:
 def test_target_torque_reaches_the_plant(bench: Bench) -> None:
     bench.enable(D1, p.MODE_CST)
     plant = bench.rig.plant
+    bench.frames.drain(p.drive_tpdo1(D1).cob_id)  # answers to earlier SYNCs still queued
     bench.rpdo1(D1, p.CW_ENABLE_OPERATION, torque=500)
     bench.sync()
     assert plant.payload_params[PP_DRIVE_MODE] == DRIVE_TORQUE
@@ -353,6 +362,7 @@ def test_emergency_emcy_and_fault(bench: Bench) -> None:
     code, register = int.from_bytes(emcy[0:2], "little"), emcy[2]
     assert code == 0x2310
     assert register & 0x03 == 0x03  # generic + current
+    bench.frames.drain(p.drive_tpdo1(D1).cob_id)  # answers to earlier SYNCs still queued
     bench.rpdo1(D1, p.CW_ENABLE_OPERATION, torque=300)
     bench.sync()
     sw, _, _ = bench.tpdo1(D1)
