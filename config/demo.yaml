@@ -41,7 +41,7 @@ sensors:
   load_cell:     {noise_std: 0.3,  resolution: 0.05, rate_hz: 500.0, delay_s: 0.001}   # N
   ship_motion:   {noise_std: 0.02, resolution: 0.01, rate_hz: 100.0, delay_s: 0.005}   # deg
   crane_encoder: {noise_std: 0.0,  resolution: 0.0,  rate_hz: 200.0, delay_s: 0.0}     # m, deg
-  winch_encoder_rate_hz: 1000.0
+  winch_encoder_rate_hz: 200.0
 controller:
   rate_hz: 200.0
   law: hold                    # acat (the paper's) or hold (position hold, beyond the paper)

@@ -98,6 +98,7 @@ class Daemon:
         self.loop: FixedRateLoop | None = None
         self.snap = SensorSnapshot()
         self._t0 = math.nan  # monotonic time of the first tick
+        self._reported = 0  # supervisor transitions already logged
         self._last_wd = -math.inf
         self._last_status = -math.inf
 
@@ -130,6 +131,33 @@ class Daemon:
                 self._pending_tuning = new
             log.info("reload validated; applying between two ticks")
 
+    def _report_transitions(self) -> None:
+        """Log the supervisor's transitions as they happen, from a thread (the tick never logs)."""
+        while not self._reporter_stop.wait(0.2):
+            n = self.controller.supervisor.n_transitions
+            self._log_new_transitions(self._reported)
+            self._reported = n
+
+    def _log_new_transitions(self, seen: int) -> None:
+        sup = self.controller.supervisor
+        new = sup.n_transitions - seen
+        if new <= 0:
+            return
+        for t in list(sup.transitions)[-new:]:
+            level = (
+                logging.WARNING
+                if t.target in (State.HOLD, State.FAULT, State.SAFE)
+                else logging.INFO
+            )
+            log.log(
+                level,
+                "transition %.3f s %s -> %s: %s",
+                t.t_s - self._t0,
+                t.source.name,
+                t.target.name,
+                t.cause,
+            )
+
     # --- lifecycle --------------------------------------------------------------------------
     def run(self) -> int:
         rig = self.rig
@@ -148,24 +176,32 @@ class Daemon:
             # before the bus threads start: locking the memory stalls the process for up to
             # a second, which would age every heartbeat past its timeout (measured: 0.8 s)
             setup_realtime(rt.priority, rt.cpu)
-        log.info("configuring the HAL (%s)", rig.hal.backend)
-        kwargs = {"bus": bus} if rig.hal.backend == "can" else {"scenario": scenario}
-        self.backend = backend_cls.from_rig(rig, **kwargs)
-        self.backend.configure()
-        self.backend.activate()
-        log.info("drives enabled")
-        self._start_recording()
+        # everything that can fail on config comes before the drives are enabled
         self.controller = Controller(rig, base_z_m=base_z)
         status = StatusServer(
             rig.daemon.status_socket, self.status_document, rig.daemon.status_group
         ).start()
         log.info("status on %s", rig.daemon.status_socket)
         self.loop = FixedRateLoop(1.0 / rig.controller.rate_hz, MonotonicClock(), self._tick)
-        freeze_gc()
+        self._reporter_stop = threading.Event()
+        reporter = threading.Thread(
+            target=self._report_transitions, name="ppcdm-report", daemon=True
+        )
+        reporter.start()
         try:
+            log.info("configuring the HAL (%s)", rig.hal.backend)
+            kwargs = {"bus": bus} if rig.hal.backend == "can" else {"scenario": scenario}
+            self.backend = backend_cls.from_rig(rig, **kwargs)
+            self.backend.configure()
+            self._start_recording()
+            self.backend.activate()
+            log.info("drives enabled")
+            freeze_gc()
             self.loop.run()
         finally:
             thaw_gc()
+            self._reporter_stop.set()
+            reporter.join(1.0)
             self._shutdown(status)
         return self.exit_code
 
@@ -304,6 +340,7 @@ class Daemon:
         )
 
     def _shutdown(self, status: StatusServer) -> None:
+        """Disable the drives (whatever happened), close everything, say why we stopped."""
         sup = self.controller.supervisor
         if self.stop_signals > 1:
             log.warning(
@@ -325,8 +362,9 @@ class Daemon:
         )
         self.notifier.stopping(f"stopped: {sup.cause}")
         try:
-            self.backend.deactivate()
-            log.info("drives disabled")
+            if self.backend is not None:
+                self.backend.deactivate()
+                log.info("drives disabled")
         finally:
             close = getattr(self.backend, "close", None)
             if close is not None:
@@ -346,14 +384,8 @@ class Daemon:
             if self.can_logger is not None:
                 self.can_logger.stop()
             status.close()
-            for t in sup.transitions:
-                log.info(
-                    "transition %.3f s %s -> %s: %s",
-                    t.t_s - self._t0,
-                    t.source.name,
-                    t.target.name,
-                    t.cause,
-                )
+            self._log_new_transitions(self._reported)  # what the reporter had not logged yet
+            self._reported = sup.n_transitions
 
     def _summarise_plant(self) -> None:
         """What the emulated rig's truth says about the run (demo only)."""

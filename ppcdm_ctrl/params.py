@@ -126,7 +126,7 @@ class Sensors(Section):
     crane_encoder: SensorSpec = Field(
         default_factory=_crane_encoder, description="hoist (m), slew and luff (deg)"
     )
-    winch_encoder_rate_hz: float = Field(1000.0, gt=0, le=100000, description="winch encoders")
+    winch_encoder_rate_hz: float = Field(200.0, gt=0, le=100000, description="winch encoders")
 
 
 class Estimator(Section):

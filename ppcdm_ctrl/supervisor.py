@@ -66,6 +66,7 @@ class Supervisor:
         self.law_needs_ship = law_needs_ship
         self.state = State.IDLE
         self.transitions: deque[Transition] = deque(maxlen=256)
+        self.n_transitions = 0  # all ever made (the deque keeps the last 256)
         self.cause = "start-up"
         self._hold_clear_since = math.nan
         self._last_angles = (math.nan, math.nan)
@@ -80,6 +81,7 @@ class Supervisor:
         if target == self.state:
             return
         self.transitions.append(Transition(now_s, self.state, target, cause))
+        self.n_transitions += 1
         self.state = target
         self.cause = cause
         if target == State.HOLD:

@@ -105,17 +105,24 @@ class Recorder:
             self._close_file()
 
     def _run(self) -> None:
+        """Drain the queue into batches; write a batch every FLUSH_EVERY_S (or at stop).
+
+        The interval is measured from the end of the previous write, and each turn takes every
+        row waiting, so a slow disk gives bigger batches, not a backlog of one-row writes.
+        """
         rows: list[tuple[float, ...]] = []
         last = time.monotonic()
+        q = self._queue
         try:
-            while not (self._stop.is_set() and self._queue.empty()):
+            while not (self._stop.is_set() and q.empty()):
                 with contextlib.suppress(queue.Empty):
-                    rows.append(self._queue.get(timeout=0.05))
-                now = time.monotonic()
-                if rows and (now - last >= FLUSH_EVERY_S or self._stop.is_set()):
+                    rows.append(q.get(timeout=0.05))
+                    while True:
+                        rows.append(q.get_nowait())
+                if rows and (time.monotonic() - last >= FLUSH_EVERY_S or self._stop.is_set()):
                     self._write(rows)
                     rows = []
-                    last = now
+                    last = time.monotonic()
             if rows:
                 self._write(rows)
         except BaseException as exc:  # recorded, reported by the daemon's status

@@ -88,14 +88,22 @@ class Plant:
         self.command = np.zeros(3)
         self.state = self._initial_state()
         seeds = np.random.SeedSequence([scenario.seed, 0x5EED]).spawn(5)
+
+        def clock() -> float:
+            return self.step_index * self.dt
+
         s = rig.sensors
         faults = scenario.faults
         self.sensors = {
-            "swing_angle": SampledSensor("swing_angle", 2, s.swing_angle, _rng(seeds[0]), faults),
-            "load_cell": SampledSensor("load_cell", 4, s.load_cell, _rng(seeds[1]), faults),
-            "ship_motion": SampledSensor("ship_motion", 4, s.ship_motion, _rng(seeds[2]), faults),
+            "swing_angle": SampledSensor(
+                "swing_angle", 2, s.swing_angle, _rng(seeds[0]), faults, clock
+            ),
+            "load_cell": SampledSensor("load_cell", 4, s.load_cell, _rng(seeds[1]), faults, clock),
+            "ship_motion": SampledSensor(
+                "ship_motion", 4, s.ship_motion, _rng(seeds[2]), faults, clock
+            ),
             "crane_encoder": SampledSensor(
-                "crane_encoder", 3, s.crane_encoder, _rng(seeds[3]), faults
+                "crane_encoder", 3, s.crane_encoder, _rng(seeds[3]), faults, clock
             ),
             "winch_encoder": SampledSensor(
                 "winch_encoder",
@@ -110,9 +118,11 @@ class Plant:
                 ),
                 _rng(seeds[4]),
                 faults,
+                clock,
             ),
         }
         self._sensor_list = list(self.sensors.values())
+        self._next_sensor_s = 0.0
         # compile (or load) the physics kernels now, not on the first step: a first SYNC that
         # waits seconds for numba would stall a device emulator's heartbeats
         rk4_step(
@@ -213,9 +223,9 @@ class Plant:
 
     def _offer_sensors(self) -> None:
         t = self.t
-        sn = self._sensor_list
-        if not (sn[0].due(t) or sn[1].due(t) or sn[2].due(t) or sn[3].due(t) or sn[4].due(t)):
+        if t + 1e-9 < self._next_sensor_s:  # most steps: no sensor has anything to do
             return
+        sn = self._sensor_list
         tr = self._truth.tolist()
         deg = 180.0 / math.pi
         r = self.cable.drum_radius_m
@@ -226,9 +236,14 @@ class Plant:
             (tr[22], tr[23] * deg, tr[24] * deg),
             (tr[25] / r, tr[26] / r, tr[27] / r),
         )
+        nxt = math.inf
         for sensor, v in zip(sn, values, strict=True):
             if sensor.due(t):
                 sensor.offer(t, v)
+            e = sensor.next_event_s
+            if e < nxt:
+                nxt = e
+        self._next_sensor_s = nxt
 
 
 __all__ = ["TRUTH_COLUMNS", "TRUTH_INDEX", "Plant", "PlantError"]

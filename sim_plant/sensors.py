@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -40,8 +40,12 @@ class SampledSensor:
         spec: SensorSpec,
         rng: np.random.Generator,
         faults: Sequence[Fault] = (),
+        clock: Callable[[], float] | None = None,
     ) -> None:
         self.name = name
+        # with a clock, deliveries happen when someone reads (latest()), not on every offer:
+        # the plant then only calls the sensor at its sample times
+        self._clock = clock
         self.n = n_channels
         self.noise = spec.noise_std
         self.resolution = spec.resolution
@@ -78,15 +82,27 @@ class SampledSensor:
                 return f
         return None
 
+    @property
+    def next_event_s(self) -> float:
+        """Plant time of the next thing this sensor must be offered values for."""
+        t = self._k_next * self.period_s
+        if self._clock is None and self._pending and self._pending[0][0] < t:
+            return self._pending[0][0]
+        return t
+
     def due(self, t: float) -> bool:
         """Whether offering values at *t* would do anything (a sample due or one arriving)."""
-        return t + TIME_EPS_S >= self._k_next * self.period_s or bool(self._pending)
+        return t + TIME_EPS_S >= self.next_event_s
 
     def offer(self, t: float, truth: Sequence[float]) -> None:
         """Give the sensor the true values at plant time *t*; it samples when due."""
         if t + TIME_EPS_S >= self._k_next * self.period_s:
             self._k_next = math.floor((t + TIME_EPS_S) / self.period_s) + 1
             self._sample(t, truth)
+        if self._clock is None:
+            self._deliver(t)
+
+    def _deliver(self, t: float) -> None:
         pending = self._pending
         while pending and pending[0][0] <= t + TIME_EPS_S:
             self._latest = pending.popleft()[1]
@@ -114,4 +130,6 @@ class SampledSensor:
 
     def latest(self) -> Reading | None:
         """The newest sample that has reached the controller, or None before the first."""
+        if self._clock is not None:
+            self._deliver(self._clock())
         return self._latest
