@@ -34,10 +34,10 @@ from ppcdm_ctrl.params import load_rig
 RIG_FILE = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "config", "rig.yaml"))
 SCENARIOS = ("table4-5deg", "table4-10deg", "sea-state-1", "sea-state-2", "sea-state-3", "push")
 CONTROLLERS = ("none", "acat", "hold")
-# How the controller reaches the rig. "direct" = the sim-direct HAL backend in-process. A later
-# issue adds "bus" (the same law through the CAN backend against emulated drives): add it here
-# and fill the "via bus" column of the table (COLUMNS below) from those runs.
-TRANSPORTS = ("direct",)
+# How the controller reaches the rig. "direct" = the sim-direct HAL backend in-process; "bus" =
+# the same law through the CAN backend against the emulated CANopen devices on python-can's
+# virtual bus (ppcdm_ctrl.hil, lockstep clock).
+TRANSPORTS = ("direct", "bus")
 SETTLE_DEG = 1.0  # push scenario: settled once both swing angles stay below this
 
 # The paper's reported figures (MODEL.md, top); fractions in %.
@@ -125,8 +125,6 @@ def run_job(job: tuple[str, str, str]) -> dict:
     from sim_plant.scenario import load_scenario
 
     name, controller, transport = job
-    if transport != "direct":
-        raise NotImplementedError(f"transport {transport!r} (a later issue)")
     rig = load_rig(RIG_FILE)
     sc = load_scenario(name)
     t0 = time.perf_counter()
@@ -140,7 +138,12 @@ def run_job(job: tuple[str, str, str]) -> dict:
         from ppcdm_ctrl.offline import run_closed_loop
         from ppcdm_ctrl.supervisor import State
 
-        run = run_closed_loop(rig, sc, controller)
+        if transport == "bus":
+            from ppcdm_ctrl.hil import run_hil
+
+            run = run_hil(rig, sc, controller, clocking="sync")
+        else:
+            run = run_closed_loop(rig, sc, controller)
         record = run.record
         metrics = compute_metrics(record, rig.weight_n, True, t_from_s=sc.metrics_from_s)
         out["transitions"] = [
@@ -208,7 +211,7 @@ def _left(r: dict, notes: list[str]) -> str:
     return f"yes {len(left)}x [{len(notes)}]"
 
 
-# (header, width, cell(row, notes)) - one entry per column; add the bus column's cell here.
+# (header, width, cell(row, notes)) - one entry per column.
 COLUMNS = [
     ("scenario", 13, lambda r, n: r["scenario"]),
     ("ctrl", 5, lambda r, n: r["controller"]),
@@ -248,7 +251,7 @@ COLUMNS = [
     ("|L'| I/II/III m/s", 17, lambda r, n: _speeds(r["metrics"])),
     ("slack", 5, lambda r, n: str(r["metrics"].get("slack_events", "-"))),
     ("left ACTIVE", 12, _left),
-    ("via bus", 7, lambda r, n: "n/a"),  # placeholder: the later "through the bus" issue
+    ("via", 6, lambda r, n: r["transport"]),
     ("wall s", 6, lambda r, n: f"{r['wall_s']:.1f}"),
 ]
 
@@ -281,6 +284,7 @@ def main() -> None:
     ap.add_argument("--scenarios", default=",".join(SCENARIOS), help="comma-separated names")
     ap.add_argument("--out", metavar="results.json", help="write every run's figures as JSON")
     ap.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    ap.add_argument("--no-bus", action="store_true", help="skip the runs through the CAN bus")
     args = ap.parse_args()
     wall0 = time.perf_counter()
     names = [n for n in args.scenarios.split(",") if n]
@@ -299,7 +303,10 @@ def main() -> None:
     )
     if s.swing_angle.noise_std <= 0 or s.load_cell.noise_std <= 0:
         print("WARNING: sensor noise is off in this rig file")
-    jobs = [(n, c, tr) for n in names for c in CONTROLLERS for tr in TRANSPORTS]
+    transports = TRANSPORTS if not args.no_bus else ("direct",)
+    # the open-loop crane has no bus: its one run is the baseline of both transports
+    jobs = [(n, c, tr) for n in names for c in CONTROLLERS for tr in transports]
+    jobs = [j for j in jobs if not (j[1] == "none" and j[2] == "bus")]
     order = sorted(jobs, key=_cost, reverse=True)
     results: dict[tuple[str, str, str], dict] = {}
     ctx = mp.get_context("spawn")
@@ -318,7 +325,7 @@ def main() -> None:
     rows = []
     for job in jobs:
         r = results[job]
-        base = results[(job[0], "none", job[2])]
+        base = results[(job[0], "none", "direct")]
         if job[1] != "none":
             add_reductions(base["metrics"], r["metrics"])
             r["eta_space_paper"] = _space_paper(base["metrics"], r["metrics"])

@@ -92,6 +92,7 @@ def run_hil(
     progress: ProgressHook | None = None,
     on_tick: Callable[[int, float], None] | None = None,
     keep: dict | None = None,
+    channel: str | None = None,
 ) -> ClosedLoopRun:
     """The closed loop through the CAN backend and the emulated rig on a virtual bus.
 
@@ -101,7 +102,7 @@ def run_hil(
     from sim_plant.devices.emulated_rig import EmulatedRig
 
     period = 1.0 / rig.controller.rate_hz
-    rig_bus, ctl_bus, _ = virtual_pair()
+    rig_bus, ctl_bus, _ = virtual_pair(channel)
     counting = CountingBus(rig_bus)
     emu = EmulatedRig(rig_bus, rig, scenario, period, clocking=clocking)
     backend = create_backend("can", rig, bus=ctl_bus)

@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 from sim_plant.cables import cable_tension
-from sim_plant.payload import N_WORK, PP_ATTACHED, applied_forces, lift_tension
+from sim_plant.payload import N_WORK, PP_ATTACHED, applied_forces, lift_tension, rk4_step
 
 TRUTH_COLUMNS = [
     "t_s",
@@ -107,3 +107,11 @@ def observe(t, row, out, s, torques, pp, cp, base_z):
     res[27] = s[8]
     res[28] = rn - out[22]
     return res
+
+
+@njit(cache=True)
+def step_and_observe(rows, out_rows, k, s, cmd, pp, cp, dt, t_next, base_z):
+    """One RK4 step from step k of the chunk and the observables at its end, in one call
+    (saves a round trip through Python per physics step)."""
+    s_next = rk4_step(rows, k, s, cmd, pp, cp, dt)
+    return s_next, observe(t_next, rows[2 * k + 2], out_rows[k + 1], s_next, cmd, pp, cp, base_z)

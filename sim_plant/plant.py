@@ -18,7 +18,7 @@ from ppcdm_ctrl.params import Rig
 from sim_plant.cables import CableWinchModel
 from sim_plant.crane import JointTrajectory
 from sim_plant.kinematics import KinematicChunk, Kinematics
-from sim_plant.observe import TRUTH_COLUMNS, TRUTH_INDEX, observe
+from sim_plant.observe import TRUTH_COLUMNS, TRUTH_INDEX, observe, step_and_observe
 from sim_plant.payload import (
     DRIVE_TORQUE,
     DRIVE_VELOCITY,
@@ -30,7 +30,8 @@ from sim_plant.scenario import Scenario
 from sim_plant.sensors import SampledSensor
 from sim_plant.ship_factory import build_ship
 
-CHUNK_STEPS = 250  # kinematics evaluated ahead per chunk (~3 ms each: keeps real time smooth)
+CHUNK_STEPS = 1000  # kinematics evaluated ahead per chunk (~12 ms each)
+REALTIME_CHUNK_STEPS = 250  # smaller chunks for a plant paced by the wall clock (~3 ms each)
 
 
 class PlantError(Exception):
@@ -46,10 +47,12 @@ class Plant:
         scenario: Scenario,
         cables_attached: bool = True,
         drive_mode: str = "torque",
+        chunk_steps: int = CHUNK_STEPS,
     ) -> None:
         if drive_mode not in ("torque", "velocity"):
             raise ValueError(f"drive_mode must be 'torque' or 'velocity', not {drive_mode!r}")
         self.drive_mode = drive_mode
+        self.chunk_steps = chunk_steps
         self.rig = rig
         self.scenario = scenario
         self.dt = scenario.physics_dt_s
@@ -83,7 +86,7 @@ class Plant:
             drive_mode=DRIVE_VELOCITY if drive_mode == "velocity" else DRIVE_TORQUE,
         )
         self.step_index = 0
-        self._chunk: KinematicChunk = self.kinematics.chunk(0.0, CHUNK_STEPS, self.dt)
+        self._chunk: KinematicChunk = self.kinematics.chunk(0.0, chunk_steps, self.dt)
         self._chunk_start = 0
         self.command = np.zeros(3)
         self.state = self._initial_state()
@@ -177,7 +180,7 @@ class Plant:
 
     def _advance_chunk(self) -> None:
         self._chunk_start = self.step_index
-        self._chunk = self.kinematics.chunk(self.t, CHUNK_STEPS, self.dt)
+        self._chunk = self.kinematics.chunk(self.t, self.chunk_steps, self.dt)
 
     def step(self, command: tuple[float, float, float] | np.ndarray | None = None) -> None:
         """Advance by one physics step; *command* is held until changed.
@@ -188,20 +191,22 @@ class Plant:
         if command is not None:
             self.command[:] = command
         k = self.step_index - self._chunk_start
-        if k >= CHUNK_STEPS:
+        if k >= self.chunk_steps:
             self._advance_chunk()
             k = 0
-        self.state = rk4_step(
+        self.state, self._truth = step_and_observe(
             self._chunk.rows,
+            self._chunk.out_rows,
             k,
             self.state,
             self.command,
             self.payload_params,
             self.cable_params,
             self.dt,
+            (self.step_index + 1) * self.dt,
+            self.base[2],
         )
         self.step_index += 1
-        self._truth = self._observe()
         self._offer_sensors()
 
     def truth(self) -> np.ndarray:

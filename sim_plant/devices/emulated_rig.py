@@ -34,7 +34,7 @@ from ppcdm_ctrl.params import Rig
 from sim_plant.devices.drive import DriveNode
 from sim_plant.devices.sensor_nodes import DeviceNode, SensorNode
 from sim_plant.observe import N_TRUTH
-from sim_plant.plant import Plant
+from sim_plant.plant import CHUNK_STEPS, REALTIME_CHUNK_STEPS, Plant
 from sim_plant.scenario import DeviceFault, Scenario
 
 Clocking = Literal["sync", "realtime"]
@@ -81,7 +81,13 @@ class EmulatedRig:
         self.control_period_s = control_period_s
         self.clocking: Clocking = clocking
         self.lock = threading.RLock()
-        self.plant = Plant(rig, scenario, cables_attached=True, drive_mode="velocity")
+        self.plant = Plant(
+            rig,
+            scenario,
+            cables_attached=True,
+            drive_mode="velocity",
+            chunk_steps=REALTIME_CHUNK_STEPS if clocking == "realtime" else CHUNK_STEPS,
+        )
         for i in range(len(p.DRIVE_IDS)):
             self.plant.set_drive(i, "brake", 0.0)
         self.dt = scenario.physics_dt_s
