@@ -451,7 +451,8 @@ class Daemon:
             if sup.state in (State.HOLD, State.FAULT, State.SAFE)
             else [],
             "transitions": [_describe(t, self._t0) for t in list(sup.transitions)[-10:]],
-            "recorded": self.recorder.written if self.recorder else 0,
+            "recorded": self.recorder.accepted if self.recorder else 0,
+            "written": self.recorder.written if self.recorder else 0,
             "dropped": self.recorder.dropped if self.recorder else 0,
             "reloads": {"applied": self.reloads_applied, "refused": self.reloads_refused},
         }

@@ -48,7 +48,8 @@ class Recorder:
         self.prefix = prefix
         self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
         self.dropped = 0
-        self.written = 0
+        self.accepted = 0  # rows handed to the writer
+        self.written = 0  # rows on disk (flushed)
         self.files: list[Path] = []
         self.error: BaseException | None = None
         self._stop = threading.Event()
@@ -65,6 +66,7 @@ class Recorder:
         """Hand one row to the writer; never blocks (a full queue drops and counts)."""
         try:
             self._queue.put_nowait(row)
+            self.accepted += 1
         except queue.Full:
             self.dropped += 1
 
