@@ -223,7 +223,8 @@ class Daemon:
         # the real-time loop, and immune to this process's scheduling of a second physics thread
         self.emulated = EmulatedRig(rig_bus, self.rig, scenario, period, clocking="sync")
         log.info("emulated rig on virtual:%s, scenario %s", b.channel, scenario.name)
-        return scenario, can.Bus(interface="virtual", channel=b.channel)
+        # the controller's side sees its own frames too, so the CAN log has both directions
+        return scenario, can.Bus(interface="virtual", channel=b.channel, receive_own_messages=True)
 
     def _start_recording(self) -> None:
         d = self.rig.daemon
@@ -239,12 +240,12 @@ class Daemon:
             log.info("recording ticks to %s", d.record_dir)
         net = getattr(self.backend, "network", None)
         if d.can_log and net is not None:
-            import can
-
             Path(d.record_dir).mkdir(parents=True, exist_ok=True)
             stamp = time.strftime("%Y%m%d-%H%M%S")
-            self.can_logger = can.SizedRotatingLogger(
-                str(Path(d.record_dir) / f"can-{stamp}.log"), max_bytes=int(d.rotate_mb * 2**20)
+            from ppcdm_ctrl.telemetry import can_log_writer
+
+            self.can_logger = can_log_writer(
+                Path(d.record_dir) / f"can-{stamp}.log", int(d.rotate_mb * 2**20), d.rotate_s
             )
             net.notifier.add_listener(self.can_logger)
             log.info("logging raw CAN traffic (candump format) to %s", d.record_dir)

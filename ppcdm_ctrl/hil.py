@@ -80,7 +80,7 @@ def virtual_pair(channel: str | None = None) -> tuple[can.BusABC, can.BusABC, st
     """Two python-can ``virtual`` buses on one (fresh) channel: (rig side, controller side)."""
     name = channel or f"ppcdm-hil-{uuid.uuid4().hex[:8]}"
     rig_bus = can.Bus(interface="virtual", channel=name)
-    ctl_bus = can.Bus(interface="virtual", channel=name)
+    ctl_bus = can.Bus(interface="virtual", channel=name, receive_own_messages=True)
     return rig_bus, ctl_bus, name
 
 

@@ -157,3 +157,24 @@ def to_parquet(path: str | Path, out: str | Path) -> None:
     import pyarrow.parquet as pq
 
     pq.write_table(read_recording(path), str(out))
+
+
+def can_log_writer(base: str | Path, max_bytes: int, max_age_s: float):
+    """python-can's size-rotating candump/ASC/BLF logger, rotating by age as well."""
+    import can
+
+    class _SizeAndAgeRotatingLogger(can.SizedRotatingLogger):
+        def __init__(self) -> None:
+            self._opened_s = time.monotonic()
+            super().__init__(str(base), max_bytes=max_bytes)
+
+        def should_rollover(self, msg: can.Message) -> bool:
+            if time.monotonic() - self._opened_s >= max_age_s:
+                return True
+            return super().should_rollover(msg)
+
+        def do_rollover(self) -> None:
+            super().do_rollover()
+            self._opened_s = time.monotonic()
+
+    return _SizeAndAgeRotatingLogger()

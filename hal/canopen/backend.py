@@ -47,9 +47,13 @@ def open_bus(interface: str, channel: str, bitrate: int) -> can.BusABC:
     :raises HalConfigurationError: when the interface cannot be opened (e.g. no vcan0).
     """
     try:
+        # own frames come back to the receive thread, so the CAN log has both directions; the
+        # cache does not count them (BusCache.monitor)
         if interface == "virtual":
-            return can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
-        return can.Bus(interface=interface, channel=channel, bitrate=bitrate)
+            return can.Bus(interface="virtual", channel=channel, receive_own_messages=True)
+        return can.Bus(
+            interface=interface, channel=channel, bitrate=bitrate, receive_own_messages=True
+        )
     except (can.CanError, OSError, ValueError) as exc:
         raise HalConfigurationError(f"cannot open CAN bus {interface}:{channel}: {exc}") from exc
 

@@ -65,6 +65,7 @@ class BusCache:
         self.emcy_events: list[tuple[int, int]] = []  # (node, code), bounded
         self._lock = threading.Lock()
         self._known: set[int] = set()
+        self._own: set[int] = set()
         self._tpdo1 = {p.drive_tpdo1(i).cob_id: i for i in p.DRIVE_IDS}
         self._tpdo2 = {p.drive_tpdo2(i).cob_id: i for i in p.DRIVE_IDS}
         self._sensor = {lay.cob_id: nid for nid, lay in p.SENSOR_TPDOS.items()}
@@ -90,6 +91,10 @@ class BusCache:
         self._known |= {p.drive_rpdo1(n).cob_id for n in p.DRIVE_IDS}
         self._known |= {p.drive_rpdo2(n).cob_id for n in p.DRIVE_IDS}
         self._known.add(0x000)  # NMT
+        self._own = {p.SYNC_COB_ID, 0x000}
+        self._own |= {p.SDO_RX_BASE + n for n in p.ALL_IDS}
+        self._own |= {p.drive_rpdo1(n).cob_id for n in p.DRIVE_IDS}
+        self._own |= {p.drive_rpdo2(n).cob_id for n in p.DRIVE_IDS}
         return table
 
     def monitor(self) -> can.Listener:
@@ -98,6 +103,8 @@ class BusCache:
 
         class _Monitor(can.Listener):
             def on_message_received(self, msg: can.Message) -> None:
+                if msg.arbitration_id in cache._own:
+                    return  # our own SYNC, RPDOs, SDO requests, NMT (receive_own_messages)
                 cache.frames_received += 1
                 if msg.is_error_frame:
                     cache.error_frames += 1

@@ -352,13 +352,6 @@ def test_the_raw_can_traffic_is_a_candump_log_readable_by_python_can(time_rotate
     assert abs(drive1 - (DURATION_S + STOP_RAMP_S) * RATE_HZ) < 0.05 * RATE_HZ * DURATION_S
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="GAP daemon.py _start_recording: the candump log is a listener on the CAN "
-    "network's notifier, and the bus is opened with receive_own_messages=False "
-    "(hal/canopen/backend.py), so the frames the controller sends (SYNC 0x080, the drives' "
-    "RPDOs, SDO requests, NMT) are never logged: the 'raw CAN traffic' has one direction only",
-)
 def test_the_can_log_has_both_directions(time_rotated):
     msgs = [m for f in time_rotated.can_logs for m in read_can_log(f)[0]]
     ids = {m.arbitration_id for m in msgs}
@@ -366,11 +359,6 @@ def test_the_can_log_has_both_directions(time_rotated):
     assert any(not m.is_rx for m in msgs)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="GAP daemon.py _start_recording: the candump log is a can.SizedRotatingLogger, "
-    "which rotates by size only; daemon.rotate_s rotates the tick recording but not it",
-)
 def test_the_can_log_rotates_by_time_too(time_rotated):
     assert len(time_rotated.can_logs) >= 3, time_rotated.can_logs
 
