@@ -14,7 +14,7 @@ import numpy as np
 from hal.base import RigInterface
 from hal.types import DriveCommand, DriveMode, SensorSnapshot, Status
 from ppcdm_ctrl.params import Rig
-from sim_plant.observe import N_TRUTH
+from sim_plant.observe import TruthRecord
 from sim_plant.payload import DRIVE_TORQUE, DRIVE_VELOCITY, PP_DRIVE_MODE
 from sim_plant.plant import Plant
 from sim_plant.scenario import Scenario
@@ -29,9 +29,7 @@ class DirectPlantBackend(RigInterface):
         super().__init__()
         self.plant = Plant(rig, scenario, cables_attached=True, drive_mode="velocity")
         self.dt = scenario.physics_dt_s
-        n = round(scenario.duration_s / self.dt) + 1
-        self._record = np.empty((n, N_TRUTH)) if record else None
-        self._n = 0
+        self._record = TruthRecord(scenario.duration_s, self.dt) if record else None
         self._append()
         self._enabled = False
         self._velocity = np.zeros(3)
@@ -47,15 +45,14 @@ class DirectPlantBackend(RigInterface):
 
     # --- physics ----------------------------------------------------------------------------
     def _append(self) -> None:
-        if self._record is not None and self._n < len(self._record):
-            self._record[self._n] = self.plant.truth()
-            self._n += 1
+        if self._record is not None:
+            self._record.append(self.plant.truth())
 
     def record(self) -> np.ndarray:
         """The truth of every physics step so far (rows in TRUTH_COLUMNS order)."""
         if self._record is None:
             raise RuntimeError("this backend was built with record=False")
-        return self._record[: self._n]
+        return self._record.view()
 
     def advance_to(self, t_s: float) -> None:
         """Step the physics until plant time reaches *t_s* (within half a step)."""

@@ -49,6 +49,23 @@ TRUTH_INDEX = {name: i for i, name in enumerate(TRUTH_COLUMNS)}
 N_TRUTH = len(TRUTH_COLUMNS)
 
 
+class TruthRecord:
+    """The plant's truth at every physics step of a run, in a preallocated array."""
+
+    def __init__(self, duration_s: float, dt_s: float) -> None:
+        self._rows = np.empty((round(duration_s / dt_s) + 1, N_TRUTH))
+        self._n = 0
+
+    def append(self, truth: np.ndarray) -> None:
+        if self._n < len(self._rows):
+            self._rows[self._n] = truth
+            self._n += 1
+
+    def view(self) -> np.ndarray:
+        """The rows recorded so far (TRUTH_COLUMNS order); a view, not a copy."""
+        return self._rows[: self._n]
+
+
 @njit(cache=True)
 def observe(t, row, out, s, torques, pp, cp, base_z):
     """True observables at time t; *row* is the kinematic row, *out* the output row."""

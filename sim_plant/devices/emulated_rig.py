@@ -33,7 +33,7 @@ from hal.canopen import profile as p
 from ppcdm_ctrl.params import Rig
 from sim_plant.devices.drive import DriveNode
 from sim_plant.devices.sensor_nodes import DeviceNode, SensorNode
-from sim_plant.observe import N_TRUTH
+from sim_plant.observe import TruthRecord
 from sim_plant.plant import CHUNK_STEPS, REALTIME_CHUNK_STEPS, Plant
 from sim_plant.scenario import DeviceFault, Scenario
 
@@ -91,9 +91,7 @@ class EmulatedRig:
         for i in range(len(p.DRIVE_IDS)):
             self.plant.set_drive(i, "brake", 0.0)
         self.dt = scenario.physics_dt_s
-        n = round(scenario.duration_s / self.dt) + 1
-        self._record = np.empty((n, N_TRUTH)) if record else None
-        self._n = 0
+        self._record = TruthRecord(scenario.duration_s, self.dt) if record else None
         self._append()
         self._t_target = self.plant.t
         self.drives = [DriveNode(nid, self.plant, self.lock) for nid in p.DRIVE_IDS]
@@ -120,16 +118,15 @@ class EmulatedRig:
 
     # --- physics ---------------------------------------------------------------------------
     def _append(self) -> None:
-        if self._record is not None and self._n < len(self._record):
-            self._record[self._n] = self.plant.truth()
-            self._n += 1
+        if self._record is not None:
+            self._record.append(self.plant.truth())
 
     def record(self) -> np.ndarray:
         """The truth of every physics step so far (rows in TRUTH_COLUMNS order)."""
         if self._record is None:
             raise RuntimeError("this rig was built with record=False")
         with self.lock:
-            return self._record[: self._n].copy()
+            return self._record.view().copy()
 
     def _step(self) -> None:
         self.plant.step()
