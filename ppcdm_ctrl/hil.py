@@ -125,6 +125,8 @@ def run_hil(
         def finish() -> np.ndarray:
             if clocking == "sync":
                 emu.advance(max(0.0, scenario.duration_s - emu.plant.t))
+            else:  # the physics thread may be a step or two behind the loop's last tick
+                emu.finished.wait(2.0)
             return emu.record()
 
         return run_loop(rig, scenario, law, backend, clock, finish, progress, on_tick=on_tick)
