@@ -219,9 +219,9 @@ class Daemon:
         rig_bus = can.Bus(interface="virtual", channel=b.channel)
         self._plant_bus = rig_bus
         period = 1.0 / self.rig.controller.rate_hz
-        # the physics advances one control period per SYNC the controller sends: in step with
+        # the physics advances by the wall time between the SYNCs the controller sends: in step with
         # the real-time loop, and immune to this process's scheduling of a second physics thread
-        self.emulated = EmulatedRig(rig_bus, self.rig, scenario, period, clocking="sync")
+        self.emulated = EmulatedRig(rig_bus, self.rig, scenario, period, clocking="sync-wall")
         log.info("emulated rig on virtual:%s, scenario %s", b.channel, scenario.name)
         # the controller's side sees its own frames too, so the CAN log has both directions
         return scenario, can.Bus(interface="virtual", channel=b.channel, receive_own_messages=True)

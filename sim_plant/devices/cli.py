@@ -44,9 +44,10 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--rate", type=_rate, metavar="HZ", help="SYNC rate (default: the rig's)")
     p.add_argument(
         "--clocking",
-        choices=("realtime", "sync"),
+        choices=("realtime", "sync", "sync-wall"),
         default="realtime",
-        help="physics paced by the wall clock, or advanced one control period per SYNC",
+        help="physics paced by the wall clock; advanced one control period per SYNC; or "
+        "advanced by the wall time between SYNCs",
     )
     p.add_argument("--record", metavar="FILE.npy", help="save the plant's truth at the end")
     p.add_argument(

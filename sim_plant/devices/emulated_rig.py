@@ -37,7 +37,8 @@ from sim_plant.observe import TruthRecord
 from sim_plant.plant import CHUNK_STEPS, REALTIME_CHUNK_STEPS, Plant
 from sim_plant.scenario import DeviceFault, Scenario
 
-Clocking = Literal["sync", "realtime"]
+Clocking = Literal["sync", "sync-wall", "realtime"]
+MAX_SYNC_GAP_PERIODS = 10  # sync-wall: a longer gap between SYNCs advances at most this much
 CHUNK_S = 0.002  # realtime: physics stepped per lock hold
 LATE_S = 0.005  # realtime: a backlog beyond this is a late episode
 NOTIFIER_CYCLE_S = 0.1  # receive timeout of a network made here (bounds close())
@@ -62,8 +63,10 @@ class EmulatedRig:
         clocking: Clocking = "sync",
         record: bool = True,
     ) -> None:
-        if clocking not in ("sync", "realtime"):
-            raise ValueError(f"clocking must be 'sync' or 'realtime', not {clocking!r}")
+        if clocking not in ("sync", "sync-wall", "realtime"):
+            raise ValueError(
+                f"clocking must be 'sync', 'sync-wall' or 'realtime', not {clocking!r}"
+            )
         if not control_period_s > 0:
             raise ValueError(f"control_period_s must be > 0, not {control_period_s!r}")
         bad = [f for f in scenario.device_faults if f.node is not None and f.node not in p.ALL_IDS]
@@ -80,6 +83,7 @@ class EmulatedRig:
         self.scenario = scenario
         self.control_period_s = control_period_s
         self.clocking: Clocking = clocking
+        self._last_sync_wall: float | None = None
         self.lock = threading.RLock()
         self.plant = Plant(
             rig,
@@ -152,6 +156,17 @@ class EmulatedRig:
                 node.sync_apply()
             if self.clocking == "sync":
                 self.advance(self.control_period_s)
+            elif self.clocking == "sync-wall":
+                # the physics follows the wall clock between SYNCs, so a late or missed SYNC
+                # (an overrun of the controller) is seen by the payload as in real life
+                now = time.monotonic()
+                gap = (
+                    self.control_period_s
+                    if self._last_sync_wall is None
+                    else now - self._last_sync_wall
+                )
+                self._last_sync_wall = now
+                self.advance(min(gap, MAX_SYNC_GAP_PERIODS * self.control_period_s))
             for node in self.nodes.values():
                 out.append((node, node.sync_frames()))
         for node, frames in out:

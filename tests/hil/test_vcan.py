@@ -72,7 +72,7 @@ def test_plant_and_controller_as_two_processes_on_vcan0(tmp_path: Path) -> None:
     truth_file = tmp_path / "truth.npy"
     plant = subprocess.Popen(
         [sys.executable, "-m", "ppcdm_ctrl.cli", "plant", "--scenario", SCENARIO,
-         "--bus", "socketcan:vcan0", "--clocking", "sync", "--rate", "100",
+         "--bus", "socketcan:vcan0", "--clocking", "sync-wall", "--rate", "100",
          "--record", str(truth_file)],
         cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
