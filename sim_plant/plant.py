@@ -24,7 +24,6 @@ from sim_plant.payload import (
     DRIVE_VELOCITY,
     PP_DRIVE_MODE,
     payload_vector,
-    rk4_step,
 )
 from sim_plant.scenario import Scenario
 from sim_plant.sensors import SampledSensor
@@ -127,15 +126,18 @@ class Plant:
         self._sensor_list = list(self.sensors.values())
         self._next_sensor_s = 0.0
         # compile (or load) the physics kernels now, not on the first step: a first SYNC that
-        # waits seconds for numba would stall a device emulator's heartbeats
-        rk4_step(
+        # waits seconds for numba would stall a device emulator
+        step_and_observe(
             self._chunk.rows,
+            self._chunk.out_rows,
             0,
             self.state.copy(),
             self.command,
             self.payload_params,
             self.cable_params,
             self.dt,
+            self.dt,
+            self.base[2],
         )
         self._truth = self._observe()
         self._offer_sensors()

@@ -260,12 +260,9 @@ class CanBackend(RigInterface):
         return self._sync_times[index % SYNC_HISTORY]
 
     def _sensor_time(self, nid: int) -> float:
-        """Sample time of a sensor node's values; NaN (never/stale) once its heartbeat is lost,
-        so the supervisor's staleness rules decide (HOLD for the swing sensor, FAULT for the
-        load cells)."""
-        age = time.monotonic() - self.cache.heartbeat_wall_s[nid]
-        if not age <= self.heartbeat_timeout_s:
-            return math.nan
+        """Sample time of a sensor node's values (the SYNC they answered). A node that falls
+        silent sends no TPDOs, so its data go stale and the supervisor's staleness rules decide
+        (HOLD for the swing sensor, FAULT for the load cells); its heartbeat is not needed."""
         return self._sync_time(self.cache.sensor_sync[nid])
 
     def _read_internal(self, now_s: float, snap: SensorSnapshot) -> Status:

@@ -34,7 +34,7 @@ from ppcdm_ctrl.params import Rig
 from sim_plant.devices.drive import DriveNode
 from sim_plant.devices.sensor_nodes import DeviceNode, SensorNode
 from sim_plant.observe import TruthRecord
-from sim_plant.plant import CHUNK_STEPS, REALTIME_CHUNK_STEPS, Plant
+from sim_plant.plant import REALTIME_CHUNK_STEPS, Plant
 from sim_plant.scenario import DeviceFault, Scenario
 
 Clocking = Literal["sync", "sync-wall", "realtime"]
@@ -90,7 +90,7 @@ class EmulatedRig:
             scenario,
             cables_attached=True,
             drive_mode="velocity",
-            chunk_steps=REALTIME_CHUNK_STEPS if clocking == "realtime" else CHUNK_STEPS,
+            chunk_steps=REALTIME_CHUNK_STEPS,  # a device answers SYNC within a few ms
         )
         for i in range(len(p.DRIVE_IDS)):
             self.plant.set_drive(i, "brake", 0.0)
