@@ -16,14 +16,15 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from sim_plant.devices.drive import DriveNode, cia402_next, statusword
     from sim_plant.devices.emulated_rig import EmulatedRig
-    from sim_plant.devices.sensor_nodes import DeviceNode, SensorNode
+    from sim_plant.devices.node import DeviceNode
+    from sim_plant.devices.sensor_nodes import SensorNode
 
 _WHERE = {
     "DriveNode": "drive",
     "cia402_next": "drive",
     "statusword": "drive",
     "EmulatedRig": "emulated_rig",
-    "DeviceNode": "sensor_nodes",
+    "DeviceNode": "node",
     "SensorNode": "sensor_nodes",
 }
 __all__ = ["DeviceNode", "DriveNode", "EmulatedRig", "SensorNode", "cia402_next", "statusword"]

@@ -29,7 +29,7 @@ from canopen.sdo import SdoAbortedError
 
 from hal.canopen import profile as p
 from sim_plant.cables import velocity_loop_torque
-from sim_plant.devices.sensor_nodes import (
+from sim_plant.devices.node import (
     ABORT_VALUE_RANGE,
     ABORT_VALUE_TOO_LOW,
     STALE_PERIODS,

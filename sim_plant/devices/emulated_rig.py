@@ -32,7 +32,8 @@ import numpy as np
 from hal.canopen import profile as p
 from ppcdm_ctrl.params import Rig
 from sim_plant.devices.drive import DriveNode
-from sim_plant.devices.sensor_nodes import DeviceNode, SensorNode
+from sim_plant.devices.node import DeviceNode
+from sim_plant.devices.sensor_nodes import SensorNode
 from sim_plant.observe import TruthRecord
 from sim_plant.plant import REALTIME_CHUNK_STEPS, Plant
 from sim_plant.scenario import DeviceFault, Scenario

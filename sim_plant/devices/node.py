@@ -1,0 +1,594 @@
+"""The common emulated CANopen device node (drives and sensor nodes build on it).
+
+:class:`DeviceNode` is a canopen ``LocalNode`` (so SDO upload/download, NMT commands, boot-up
+and heartbeat are canopen's own protocol code) with what ``LocalNode`` lacks for a device on a
+SYNC-driven bus (the gaps measured in the shared MEASUREMENTS notes):
+
+* synchronous TPDOs: the rig calls :meth:`DeviceNode.sync_apply` and
+  :meth:`DeviceNode.sync_frames` on every SYNC; a TPDO goes out only in NMT OPERATIONAL, on
+  every n-th SYNC of its transmission type (1..240; the first SYNC after the node became
+  operational sends), packed with the profile's struct codec when its mapping is the
+  profile's (any other mapping written over SDO is packed object by object);
+* PDO settings written over SDO (COB-ID, valid bit, transmission type, mapping) take effect at
+  once; mapping entries are checked (mappable object, <= 64 bits) and refused with an SDO abort;
+* RPDOs: decoded in OPERATIONAL only (otherwise counted as ignored), a wrong length is counted
+  and dropped (never raised); the values are written to ``data_store`` too, so an SDO read sees
+  them; synchronous RPDOs (type <= 240) take effect at the next SYNC, event ones at once;
+* an SDO read of a value the device measures returns the current value (read callback);
+* NMT reset node / reset communication restores the defaults, sends boot-up and restarts the
+  heartbeat (``NmtSlave`` alone stays in INITIALISING); SDO requests are ignored in STOPPED;
+* faults: ``silenced`` (receives nothing, sends nothing: no PDO, heartbeat, SDO answer, EMCY),
+  ``quiet`` (the bus is quiet: sends nothing, still receives), and emergencies (EMCY frame per
+  CiA 301 ``EmcyProducer.send``, error register 0x1001).
+"""
+
+from __future__ import annotations
+
+import logging
+import struct
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import can
+import canopen.network
+from can.broadcastmanager import ThreadBasedCyclicSendTask
+from canopen import LocalNode
+from canopen.nmt import COMMAND_TO_STATE
+from canopen.objectdictionary import ObjectDictionary
+from canopen.sdo import SdoAbortedError
+
+from hal.canopen import profile as p
+from hal.canopen.make_eds import load_node_od, rpdo_layouts, tpdo_layouts
+from hal.canopen.profile import PdoLayout
+from sim_plant.plant import Plant
+
+log = logging.getLogger(__name__)
+
+Key = tuple[int, int]
+NOT_VALID = 1 << 31
+ABORT_NOT_MAPPABLE = 0x06040041
+ABORT_PDO_TOO_LONG = 0x06040042
+ABORT_VALUE_RANGE = 0x06090030
+ABORT_VALUE_TOO_LOW = 0x06090032
+
+STALE_PERIODS = 2.0  # a sample older than delay + this many periods: the sensor has stopped
+
+
+def saturator(bits: int) -> Callable[[float], int]:
+    """The profile's saturating rounding for a signed value of *bits* bits."""
+    return p.saturate_i16 if bits <= 16 else p.saturate_i32
+
+
+def error_register_for(code: int) -> int:
+    """CiA 301 error register (0x1001) bits for an emergency error code."""
+    reg = 0x01  # generic error
+    group = code >> 12
+    if group == 0x2:
+        reg |= 0x02  # current
+    elif group == 0x3:
+        reg |= 0x04  # voltage
+    elif group == 0x4:
+        reg |= 0x08  # temperature
+    elif code >> 8 in (0x81, 0x82):
+        reg |= 0x10  # communication
+    elif code >> 8 == 0xFF:
+        reg |= 0x80  # manufacturer specific
+    return reg
+
+
+class _NullTask:
+    """Stands in for the heartbeat task while the node may not transmit."""
+
+    def stop(self) -> None:
+        pass
+
+    def update(self, data: bytes) -> None:
+        pass
+
+
+class _ThreadPeriodic:
+    """A periodic frame (the heartbeat) sent by a thread, not by the kernel's CAN_BCM.
+
+    python-can's SocketCAN ``send_periodic`` needs the can-bcm module, which some kernels (the
+    user-mode-linux guest of the vcan tier among them) lack; a device emulator should not
+    depend on it.
+    """
+
+    def __init__(self, bus: can.BusABC, can_id: int, data: bytes, period_s: float) -> None:
+        self.msg = can.Message(arbitration_id=can_id, data=bytes(data), is_extended_id=False)
+        self._task = ThreadBasedCyclicSendTask(bus, threading.Lock(), self.msg, period_s)
+
+    def update(self, data: bytes) -> None:
+        if bytes(data) != bytes(self.msg.data):
+            self.msg = can.Message(
+                arbitration_id=self.msg.arbitration_id, data=bytes(data), is_extended_id=False
+            )
+            self._task.modify_data(self.msg)
+
+    def stop(self) -> None:
+        self._task.stop()
+
+
+class _Gate:
+    """The network as the node's canopen services see it: nothing gets out while muted."""
+
+    def __init__(self, node: DeviceNode) -> None:
+        self._node = node
+
+    def send_message(self, can_id: int, data: bytes, remote: bool = False) -> None:
+        self._node.transmit(((can_id, bytes(data)),), count_as_pdo=False)
+
+    def send_periodic(self, can_id: int, data: bytes, period: float, remote: bool = False):
+        if self._node.muted:
+            return _NullTask()
+        return _ThreadPeriodic(self._node.network.bus, can_id, data, period)
+
+    def __getattr__(self, name: str):
+        return getattr(self._node.network, name)
+
+
+@dataclass
+class PdoChannel:
+    """One PDO as configured now (from ``data_store`` / the EDS defaults)."""
+
+    number: int  # 1-based
+    cob_id: int
+    valid: bool
+    trans_type: int
+    objects: tuple[tuple[int, int, int], ...]
+    length: int  # bytes
+    codec: struct.Struct | None  # the profile's codec when the mapping is the profile's
+    keys: tuple[Key, ...]
+    counter: int = 0
+
+    @property
+    def synchronous(self) -> bool:
+        return self.trans_type <= 240
+
+    def reset_counter(self) -> None:
+        self.counter = max(1, self.trans_type) - 1 if self.synchronous else 0
+
+
+class DeviceNode(LocalNode):
+    """One emulated device: a canopen ``LocalNode`` that keeps the rig's bus protocol.
+
+    Subclasses fill :attr:`image` (the measured values by (index, subindex)) in :meth:`refresh`,
+    list the keys of values that are unavailable now in :attr:`stale`, and take written values
+    in :meth:`apply_values` / :meth:`write_app`.
+    """
+
+    image_keys: frozenset[Key] = frozenset()
+
+    def __init__(
+        self,
+        node_id: int,
+        plant: Plant,
+        lock: threading.RLock,
+        od: ObjectDictionary | None = None,
+    ) -> None:
+        super().__init__(node_id, od if od is not None else load_node_od(node_id))
+        self.plant = plant
+        self.lock = lock
+        self.rpdo_layouts: tuple[PdoLayout, ...] = rpdo_layouts(node_id)
+        self.tpdo_layouts: tuple[PdoLayout, ...] = tpdo_layouts(node_id)
+        self.image: dict[Key, int] = dict.fromkeys(self.image_keys, 0)
+        self.stale: set[Key] = set()
+        self.silenced = False
+        self.quiet = False
+        self.emergency_code = 0
+        # counters
+        self.syncs = 0
+        self.tpdos_sent = 0
+        self.tpdos_skipped = 0  # due but a mapped value was unavailable
+        self.rpdos_received = 0
+        self.rpdos_bad_length = 0
+        self.rpdos_rejected = 0  # right length, value refused (e.g. an unsupported mode)
+        self.rpdos_ignored = 0  # not OPERATIONAL
+        self.frames_dropped = 0  # not sent: silenced / bus quiet
+        self.send_errors = 0
+        self._pending: dict[int, list[tuple[Key, int]]] = {}
+        self.rpdos: list[PdoChannel] = []
+        self.tpdos: list[PdoChannel] = []
+        self._rpdo_by_cob: dict[int, PdoChannel] = {}
+        self._subscribed: set[int] = set()
+        self.add_read_callback(self._on_read)
+        self.add_write_callback(self._on_write)
+        self._load_pdo_config()
+
+    # --- network ---------------------------------------------------------------------------
+    def associate_network(self, network: canopen.network.Network) -> None:
+        if self.has_network():
+            raise RuntimeError("Node is already associated with a network")
+        self.network = network
+        gate = _Gate(self)
+        self.sdo.network = gate
+        self.nmt.network = gate
+        self.emcy.network = gate
+        self.tpdo.network = network
+        self.rpdo.network = network
+        network.subscribe(self.sdo.rx_cobid, self._on_sdo)
+        network.subscribe(0, self._on_nmt)
+        self._resubscribe_rpdos()
+
+    def remove_network(self) -> None:
+        if not self.has_network():
+            return
+        self.nmt.stop_heartbeat()
+        net = self.network
+        net.unsubscribe(self.sdo.rx_cobid, self._on_sdo)
+        net.unsubscribe(0, self._on_nmt)
+        for cob in self._subscribed:
+            net.unsubscribe(cob, self._on_rpdo)
+        self._subscribed.clear()
+        uninit = canopen.network._UNINITIALIZED_NETWORK
+        self.network = uninit
+        for service in (self.sdo, self.tpdo, self.rpdo, self.nmt, self.emcy):
+            service.network = uninit
+
+    @property
+    def muted(self) -> bool:
+        return self.silenced or self.quiet
+
+    def transmit(self, frames, count_as_pdo: bool = True) -> None:
+        """Send (cob_id, data) frames unless muted; bus errors are counted, never raised."""
+        if not frames:
+            return
+        if self.muted:
+            self.frames_dropped += len(frames)
+            return
+        net = self.network
+        for cob_id, data in frames:
+            try:
+                net.send_message(cob_id, data)
+            except (can.CanError, OSError, RuntimeError) as exc:
+                self.send_errors += 1
+                log.debug("node %d: send 0x%03X failed: %s", self.id, cob_id, exc)
+                continue
+            if count_as_pdo:
+                self.tpdos_sent += 1
+
+    # --- NMT -------------------------------------------------------------------------------
+    def boot(self) -> None:
+        """Power-on: boot-up message, then PRE-OPERATIONAL with the heartbeat running."""
+        self.nmt.send_command(0x81)  # INITIALISING: sends the boot-up frame
+        self.nmt.send_command(0x80)  # PRE-OPERATIONAL: starts the heartbeat (0x1017)
+
+    def shutdown(self) -> None:
+        """Stop the heartbeat (the node is taken off the bus)."""
+        self.nmt.stop_heartbeat()
+
+    @property
+    def operational(self) -> bool:
+        return self.nmt.state == "OPERATIONAL"
+
+    def _on_nmt(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        if self.silenced or len(data) < 2:
+            return
+        cmd, target = data[0], data[1]
+        if target not in (0, self.id) or cmd not in COMMAND_TO_STATE:
+            return
+        if cmd in (0x81, 0x82):
+            self.reset(communication_only=cmd == 0x82)
+            return
+        old = self.nmt.state
+        self.nmt.on_command(can_id, data, timestamp)
+        new = self.nmt.state
+        if new != old:
+            with self.lock:
+                self._nmt_changed(old, new)
+
+    def _nmt_changed(self, old: str, new: str) -> None:
+        if new == "OPERATIONAL":
+            for ch in self.tpdos:
+                ch.reset_counter()
+        if old == "OPERATIONAL":
+            self._pending.clear()
+            self.left_operational()
+
+    def reset(self, communication_only: bool = False) -> None:
+        """NMT reset node (application + communication) or reset communication."""
+        with self.lock:
+            old = self.nmt.state
+            if communication_only:
+                for index in [i for i in self.data_store if 0x1000 <= i < 0x2000]:
+                    del self.data_store[index]
+            else:
+                self.data_store.clear()
+                self.reset_application()
+            self._load_pdo_config()
+            self._resubscribe_rpdos()
+            if old == "OPERATIONAL":
+                self._nmt_changed(old, "INITIALISING")
+        self.boot()
+
+    def _restart_heartbeat(self) -> None:
+        if self.nmt.state != "INITIALISING" and self.has_network():
+            self.nmt.start_heartbeat(self._value(0x1017, 0))
+
+    # --- faults ----------------------------------------------------------------------------
+    def set_silenced(self, on: bool) -> None:
+        self._set_mute(silenced=on)
+
+    def set_quiet(self, on: bool) -> None:
+        self._set_mute(quiet=on)
+
+    def _set_mute(self, silenced: bool | None = None, quiet: bool | None = None) -> None:
+        was = self.muted
+        if silenced is not None:
+            self.silenced = silenced
+        if quiet is not None:
+            self.quiet = quiet
+        if self.muted and not was:
+            self.nmt.stop_heartbeat()
+        elif was and not self.muted:
+            self._restart_heartbeat()
+
+    def emergency(self, code: int = 0x2310) -> None:
+        """Raise an emergency: error register, EMCY frame (CiA 301), subclass reaction."""
+        with self.lock:
+            self.emergency_code = code
+            reg = error_register_for(code)
+            self._store(0x1001, 0, reg)
+            self.on_emergency(code)
+        self.emcy.send(code, reg)
+
+    def clear_emergency(self) -> None:
+        """The emergency's cause is gone (a drive stays in FAULT until a fault reset)."""
+        with self.lock:
+            if not self.emergency_code:
+                return
+            self.emergency_code = 0
+            latched = self.on_emergency_cleared()
+        if not latched:
+            self.error_reset()
+
+    def error_reset(self) -> None:
+        """Error register cleared, EMCY "error reset / no error" sent."""
+        self._store(0x1001, 0, 0)
+        self.emcy.reset(0)
+
+    # hooks ---------------------------------------------------------------------------------
+    def refresh(self) -> None:
+        """Update :attr:`image` and :attr:`stale` from the plant (called under the lock)."""
+
+    def apply_values(self, values: list[tuple[Key, int]]) -> None:
+        """Take received RPDO values (under the lock)."""
+
+    def check_values(self, values: list[tuple[Key, int]]) -> bool:
+        """Whether received RPDO values are acceptable (False: the RPDO is dropped)."""
+        return True
+
+    def write_app(self, index: int, subindex: int, value) -> None:
+        """An SDO download to an application object (under the lock; raise SdoAbortedError)."""
+
+    def after_sync_apply(self) -> None:
+        """After the pending synchronous RPDOs were applied at a SYNC (under the lock)."""
+
+    def left_operational(self) -> None:
+        """The node left NMT OPERATIONAL (under the lock)."""
+
+    def reset_application(self) -> None:
+        """NMT reset node: application back to power-on (under the lock)."""
+
+    def on_emergency(self, code: int) -> None:
+        """React to an emergency (under the lock)."""
+
+    def on_emergency_cleared(self) -> bool:
+        """The cause is gone; return True when the error stays latched (under the lock)."""
+        return False
+
+    # --- SYNC ------------------------------------------------------------------------------
+    def sync_apply(self) -> None:
+        """At SYNC, first: apply the synchronous RPDOs received since the last one."""
+        if self.silenced:
+            return
+        self.syncs += 1
+        if not self.operational:
+            self._pending.clear()
+            return
+        pending = self._pending
+        if pending:
+            self._pending = {}
+            for values in pending.values():
+                self.apply_values(values)
+        self.after_sync_apply()
+
+    def sync_frames(self) -> list[tuple[int, bytes]]:
+        """At SYNC, then: the synchronous TPDOs due now, as (cob_id, data)."""
+        if self.silenced or not self.operational:
+            return []
+        frames = []
+        refreshed = False
+        for ch in self.tpdos:
+            if not (ch.valid and ch.synchronous and ch.objects):
+                continue
+            ch.counter += 1
+            if ch.counter < max(1, ch.trans_type):
+                continue
+            ch.counter = 0
+            if not refreshed:
+                self.refresh()
+                refreshed = True
+            if self.stale and not self.stale.isdisjoint(ch.keys):
+                self.tpdos_skipped += 1
+                continue
+            frames.append((ch.cob_id, self._pack(ch)))
+        return frames
+
+    def _pack(self, ch: PdoChannel) -> bytes:
+        image = self.image
+        if ch.codec is not None:
+            return ch.codec.pack(*[image[k] for k in ch.keys])
+        out = bytearray()
+        for index, sub, bits in ch.objects:
+            n = bits // 8
+            try:
+                obj = self._find_object(index, sub)
+                if (index, sub) in image:
+                    raw = obj.encode_raw(image[(index, sub)])
+                else:
+                    raw = self.get_data(index, sub)
+            except (SdoAbortedError, ValueError, TypeError):
+                raw = bytes(n)
+            out += raw[:n].ljust(n, b"\0")
+        return bytes(out)
+
+    # --- RPDO ------------------------------------------------------------------------------
+    def _on_rpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        if self.silenced:
+            return
+        ch = self._rpdo_by_cob.get(can_id)
+        if ch is None or not ch.valid:
+            return
+        if not self.operational:
+            self.rpdos_ignored += 1
+            return
+        if len(data) != ch.length:
+            self.rpdos_bad_length += 1
+            return
+        try:
+            values = self._unpack(ch, bytes(data))
+            ok = self.check_values(values)
+        except Exception:  # a malformed frame must never reach the notifier thread
+            log.exception("node %d: RPDO 0x%03X not decodable", self.id, can_id)
+            self.rpdos_rejected += 1
+            return
+        if not ok:
+            self.rpdos_rejected += 1
+            return
+        self.rpdos_received += 1
+        with self.lock:
+            for (index, sub), value in values:
+                self._store(index, sub, value)
+            if ch.synchronous:
+                self._pending[ch.number] = values
+            else:
+                self.apply_values(values)
+
+    def _unpack(self, ch: PdoChannel, data: bytes) -> list[tuple[Key, int]]:
+        if ch.codec is not None:
+            return list(zip(ch.keys, ch.codec.unpack(data), strict=True))
+        values = []
+        offset = 0
+        for index, sub, bits in ch.objects:
+            n = bits // 8
+            chunk = data[offset : offset + n]
+            offset += n
+            if index < 0x1000:  # dummy mapping: skip the bytes
+                continue
+            values.append(((index, sub), self._find_object(index, sub).decode_raw(chunk)))
+        return values
+
+    # --- PDO configuration -----------------------------------------------------------------
+    def _value(self, index: int, sub: int, override: tuple[int, int, bytes] | None = None):
+        obj = self._find_object(index, sub)
+        if override is not None and override[0] == index and override[1] == sub:
+            return obj.decode_raw(override[2])
+        return obj.decode_raw(self.get_data(index, sub))
+
+    def _store(self, index: int, sub: int, value: int) -> None:
+        obj = self._find_object(index, sub)
+        self.data_store.setdefault(index, {})[sub] = obj.encode_raw(value)
+
+    def _channel(
+        self, k: int, com: int, mapping: int, layout: PdoLayout, override=None
+    ) -> PdoChannel:
+        cob = self._value(com + k, 1, override)
+        tt = self._value(com + k, 2, override)
+        n = self._value(mapping + k, 0, override)
+        objects = []
+        for s in range(1, n + 1):
+            e = self._value(mapping + k, s, override)
+            objects.append((e >> 16, (e >> 8) & 0xFF, e & 0xFF))
+        objects_t = tuple(objects)
+        bits = sum(b for _, _, b in objects_t)
+        keys = tuple((i, s) for i, s, _ in objects_t if i >= 0x1000)
+        valid = not cob & NOT_VALID and bits % 8 == 0 and all(b % 8 == 0 for *_, b in objects_t)
+        ch = PdoChannel(
+            number=k + 1,
+            cob_id=cob & 0x7FF,
+            valid=valid,
+            trans_type=tt,
+            objects=objects_t,
+            length=bits // 8,
+            codec=layout.codec if objects_t == layout.objects else None,
+            keys=keys,
+        )
+        ch.reset_counter()
+        return ch
+
+    def _load_pdo_config(self, override=None) -> None:
+        self.rpdos = [
+            self._channel(k, 0x1400, 0x1600, lay, override)
+            for k, lay in enumerate(self.rpdo_layouts)
+        ]
+        self.tpdos = [
+            self._channel(k, 0x1800, 0x1A00, lay, override)
+            for k, lay in enumerate(self.tpdo_layouts)
+        ]
+
+    def _resubscribe_rpdos(self) -> None:
+        self._rpdo_by_cob = {ch.cob_id: ch for ch in self.rpdos if ch.valid}
+        if not self.has_network():
+            return
+        wanted = set(self._rpdo_by_cob)
+        for cob in self._subscribed - wanted:
+            self.network.unsubscribe(cob, self._on_rpdo)
+        for cob in wanted - self._subscribed:
+            self.network.subscribe(cob, self._on_rpdo)
+        self._subscribed = wanted
+
+    def _check_mapping_write(self, index: int, sub: int, data: bytes, rx: bool) -> None:
+        obj = self._find_object(index, sub)
+        value = obj.decode_raw(data)
+        if sub == 0:
+            record = self.object_dictionary[index]
+            if value > len(record) - 1:
+                raise SdoAbortedError(ABORT_VALUE_RANGE)
+            total = 0
+            for s in range(1, value + 1):
+                total += self._value(index, s) & 0xFF
+            if total > 64:
+                raise SdoAbortedError(ABORT_PDO_TOO_LONG)
+            return
+        m_index, m_sub, bits = value >> 16, (value >> 8) & 0xFF, value & 0xFF
+        if m_index == 0 and bits == 0:
+            return  # an empty entry
+        if m_index < 0x1000:
+            if rx:
+                return  # dummy mapping (CiA 301): skips bits in an RPDO
+            raise SdoAbortedError(ABORT_NOT_MAPPABLE)
+        try:
+            target = self._find_object(m_index, m_sub)
+        except SdoAbortedError:
+            raise SdoAbortedError(ABORT_NOT_MAPPABLE) from None
+        usable = target.writable if rx else target.readable
+        if not (target.pdo_mappable and usable and len(target) == bits):
+            raise SdoAbortedError(ABORT_NOT_MAPPABLE)
+
+    def _on_write(self, index: int, subindex: int, od, data: bytes) -> None:
+        if 0x1400 <= index < 0x1C00:
+            rx = index < 0x1800
+            if index & 0x0200:  # 0x16xx / 0x1Axx: mapping
+                self._check_mapping_write(index, subindex, bytes(data), rx)
+            with self.lock:
+                self._load_pdo_config(override=(index, subindex, bytes(data)))
+                self._resubscribe_rpdos()
+        elif index >= 0x2000:
+            with self.lock:
+                self.write_app(index, subindex, od.decode_raw(bytes(data)))
+
+    # --- SDO -------------------------------------------------------------------------------
+    def _on_sdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        if self.silenced or self.nmt.state == "STOPPED":
+            return
+        self.sdo.on_request(can_id, data, timestamp)
+
+    def _on_read(self, index: int, subindex: int, od):
+        key = (index, subindex)
+        if key in self.image_keys:
+            with self.lock:
+                self.refresh()
+                return self.image[key]
+        return None
