@@ -95,7 +95,7 @@ class Controller:
             )
         )
         self.cables = CableModel(ArmGeometry.from_params(rig.crane), base_z_m)
-        self.supervisor = Supervisor(lim, rig.weight_n, law_needs_ship=self.law == "hold")
+        self.supervisor = Supervisor(lim)
         self._hoist_rate = _Derivative(DERIVATIVE_TIME_CONSTANT_S)
         self._roll_acc = _Derivative(DERIVATIVE_TIME_CONSTANT_S)
         self._pitch_acc = _Derivative(DERIVATIVE_TIME_CONSTANT_S)

@@ -60,10 +60,8 @@ STARTUP_TIMEOUT_S = 2.0  # PRETENSION waits this long for every sensor's first s
 class Supervisor:
     """Judges each tick's snapshot and command and decides the state."""
 
-    def __init__(self, limits: Limits, weight_n: float, law_needs_ship: bool) -> None:
+    def __init__(self, limits: Limits) -> None:
         self.limits = limits
-        self.weight_n = weight_n
-        self.law_needs_ship = law_needs_ship
         self.state = State.IDLE
         self.transitions: deque[Transition] = deque(maxlen=256)
         self.n_transitions = 0  # all ever made (the deque keeps the last 256)

@@ -65,13 +65,13 @@ class Feed:
         return s
 
 
-def _supervisor(law_needs_ship: bool = True, limits: Limits = LIM) -> Supervisor:
-    return Supervisor(limits, WEIGHT_N, law_needs_ship=law_needs_ship)
+def _supervisor(limits: Limits = LIM) -> Supervisor:
+    return Supervisor(limits)
 
 
-def _active(law_needs_ship: bool = True, t0: float = 1.0) -> tuple[Supervisor, Feed, float]:
+def _active(t0: float = 1.0) -> tuple[Supervisor, Feed, float]:
     """A supervisor brought IDLE -> PRETENSION -> ACTIVE on clean data; returns (sup, feed, t)."""
-    sup, feed = _supervisor(law_needs_ship), Feed()
+    sup, feed = _supervisor(), Feed()
     sup.start(t0)
     t = t0
     for _ in range(3):
@@ -258,7 +258,7 @@ SOFT_FAULTS = {
 @pytest.mark.parametrize("name", list(SOFT_FAULTS))
 def test_soft_fault_holds_and_recovers_after_recover_s(name: str) -> None:
     make, cause = SOFT_FAULTS[name]
-    sup, feed, t = _active(law_needs_ship=True)
+    sup, feed, t = _active()
     n_before = len(sup.transitions)
     # the fault lasts a while: HOLD at its first tick, and stays
     for i in range(20):
@@ -289,7 +289,7 @@ def test_ship_stale_holds_for_every_law() -> None:
     """Every law uses roll and pitch (cable directions, lift limit): stale ship data is HOLD
     whether or not the law itself needs the ship's rates."""
     make, _ = SOFT_FAULTS["ship stale"]
-    sup, feed, t = _active(law_needs_ship=False)
+    sup, feed, t = _active()
     state = State.ACTIVE
     for _ in range(50):
         t += DT
@@ -376,7 +376,7 @@ def test_hard_fault_wins_over_soft_fault() -> None:
     ],
 )
 def test_pretension_waits_for_sensors_then_times_out(missing: dict, words: str) -> None:
-    sup, feed = _supervisor(law_needs_ship=True), Feed()
+    sup, feed = _supervisor(), Feed()
     t0 = 10.0
     sup.start(t0)
     assert sup.transitions[-1] == Transition(t0, State.IDLE, State.PRETENSION, "start requested")
@@ -398,7 +398,7 @@ def test_pretension_waits_for_sensors_then_times_out(missing: dict, words: str) 
 
 def test_drive_fault_during_pretension_faults_at_once() -> None:
     """Waiting is only for sensors that have not spoken yet; a drive fault is a fault."""
-    sup, feed = _supervisor(law_needs_ship=True), Feed()
+    sup, feed = _supervisor(), Feed()
     sup.start(10.0)
     t = 10.0 + DT
     assert sup.check(t, feed.snap(t, drives_ok=False)) == State.FAULT
