@@ -7,6 +7,7 @@ simulator is imported only by the subcommands that need it, so the rig daemon ne
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -17,6 +18,18 @@ EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_BAD_INPUT = 2
 DEFAULT_RIG = Path(__file__).resolve().parent.parent / "config" / "rig.yaml"
+
+# Tuning and analysis subcommands: (name, module, help). Each module offers
+# ``configure_parser(parser)`` and ``run(args) -> int`` and imports its heavy libraries
+# (Dask, matplotlib, the simulator) inside ``run`` only, so ``ppcdm run`` stays lean.
+ANALYSIS_COMMANDS = (
+    ("tune", "ppcdm_ctrl.tune_command", "sweep controller settings over scenarios and seeds"),
+    (
+        "operability",
+        "ppcdm_ctrl.operability_command",
+        "residual swing over a grid of wave height and period",
+    ),
+)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -49,6 +62,10 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--socket", metavar="PATH", help="status socket (default: from --config)")
     st.add_argument("--config", default=str(DEFAULT_RIG), metavar="FILE", help="rig file")
     st.add_argument("--json", action="store_true", help="print the raw status document")
+
+    for name, module, text in ANALYSIS_COMMANDS:
+        mod = importlib.import_module(module)
+        mod.configure_parser(sub.add_parser(name, help=text, description=text))
 
     try:  # the simulator is not installed on every rig computer
         from sim_plant.devices.cli import configure_parser
@@ -93,9 +110,11 @@ def cmd_check_config(files: Sequence[str]) -> int:
         try:
             data = read_yaml(name)
             if "kind" not in data:
-                raise ConfigError(name, ["kind: required key is missing: use 'rig' or 'scenario'"])
+                raise ConfigError(
+                    name, ["kind: required key is missing: use 'rig', 'overlay' or 'scenario'"]
+                )
             kind = data["kind"]
-            if kind == "rig":
+            if kind in ("rig", "overlay"):
                 load_rig(name)
             elif kind == "scenario":
                 from sim_plant.scenario import load_scenario
@@ -103,7 +122,8 @@ def cmd_check_config(files: Sequence[str]) -> int:
                 load_scenario(name)
             else:
                 raise ConfigError(
-                    name, [f"kind: value {kind!r} is not allowed: use 'rig' or 'scenario'"]
+                    name,
+                    [f"kind: value {kind!r} is not allowed: use 'rig', 'overlay' or 'scenario'"],
                 )
             print(f"{name}: ok ({kind})")
         except ConfigError as exc:
@@ -145,6 +165,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return run_daemon(args.config)
         if args.command == "status":
             return cmd_status(args)
+        if hasattr(args, "handler"):
+            return args.handler(args)
         if args.command == "plant":
             from sim_plant.devices.cli import run as run_plant
 

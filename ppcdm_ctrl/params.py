@@ -321,10 +321,19 @@ class Rig(Section):
 def load_rig(path: str | Path) -> Rig:
     """Load and validate a rig file.
 
+    A ``kind: overlay`` file (a base rig with a few keys changed, see ``ppcdm_ctrl.overlay``)
+    is accepted too and validated merged.
+
     :raises ConfigError: on any problem, naming file, key path and value.
     """
     data = read_yaml(path)
     kind = data.get("kind", "rig")
+    if kind == "overlay":
+        from ppcdm_ctrl.overlay import resolve_overlay
+
+        return load_model(Rig, path, resolve_overlay(path, data))
     if kind != "rig":
-        raise ConfigError(path, [f"kind: value {kind!r} is not allowed: a rig file needs 'rig'"])
+        raise ConfigError(
+            path, [f"kind: value {kind!r} is not allowed: a rig file needs 'rig' or 'overlay'"]
+        )
     return load_model(Rig, path, data)
