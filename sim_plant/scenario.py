@@ -34,12 +34,33 @@ class RegularShipSpec(Section):
 
 
 class WaveShipSpec(Section):
-    """The ship of Table 2 driven by ITTC irregular waves of Table 1 (MODEL.md §2b)."""
+    """The ship of Table 2 driven by ITTC irregular waves of Table 1 (MODEL.md §2b).
+
+    Without ``peak_period_s`` (the default) this is the paper's sea: the ITTC one-parameter
+    spectrum of height h on the Table 1 frequency grid of ``sea_state``.
+
+    With ``peak_period_s`` = Tp the ship is driven by the ITTC two-parameter spectrum
+    S(ω) = (5/16) Hs² ω_p⁴/ω⁵ exp(−5/4 (ω_p/ω)⁴), ω_p = 2π/Tp, with Hs = ``significant_height_m``
+    (default: the sea state's h). The Table 1 grid is not used then, because its band is tied
+    to the one-parameter peak and misses much of the energy for most Tp (e.g. no Table 1 row
+    reaches 3 ω_p for Tp = 5 s). The grid spans [0.6 ω_p, 4 ω_p] (99.5 % of m₀); ``sea_state``
+    sets its resolution: the row's Δω, or finer so that it has at least the row's number of
+    components (`waves.sea_state_grid`). So every Tp in the field's range (2 to 30 s) is
+    accepted with any sea_state, and the grid is the same for every Hs at a given Tp.
+    """
 
     model: Literal["waves"] = "waves"
-    sea_state: int = Field(2, ge=1, le=3, description="Table 1 row: frequency grid and h")
+    sea_state: int = Field(
+        2, ge=1, le=3, description="Table 1 row: frequency grid (resolution with Tp) and h"
+    )
     significant_height_m: float | None = Field(
-        None, gt=0, le=20, description="h; default: MODEL.md's choice for the sea state"
+        None, gt=0, le=20, description="h or Hs; default: MODEL.md's choice for the sea state"
+    )
+    peak_period_s: float | None = Field(
+        None,
+        ge=2.0,
+        le=30.0,
+        description="Tp: use the ITTC two-parameter spectrum (default: one-parameter, h only)",
     )
     pitch_model: Literal["ship", "roll"] = Field("ship", description="pitch equation")
 

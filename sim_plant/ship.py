@@ -288,21 +288,36 @@ class WaveDrivenShip:
         d_omega: float,
         seed: int | None = 1,
         g: float = waves.G_STD,
+        peak_period_s: float | None = None,
         **kwargs: Any,
     ) -> WaveDrivenShip:
-        """ITTC sea of significant height h_sig (m) on the Table 1 grid, phases from seed."""
+        """ITTC sea of significant height h_sig (m) on the given grid, phases from seed.
+
+        peak_period_s (s) switches from the one-parameter ITTC spectrum to the two-parameter
+        one with Hs = h_sig and Tp = peak_period_s (`waves.sea_spectrum`).
+        """
         omega = waves.frequency_grid(omega_min, omega_max, d_omega)
-        psi = waves.slope_amplitudes(omega, h_sig, d_omega, g)
+        psi = waves.slope_amplitudes(omega, h_sig, d_omega, g, peak_period_s)
         roll_ph, pitch_ph = waves.random_phases(omega.size, seed)
         return cls(omega, psi, roll_ph, pitch_ph, g=g, **kwargs)
 
     @classmethod
     def from_table(
-        cls, sea_state: int, seed: int | None = 1, h_sig: float | None = None, **kwargs: Any
+        cls,
+        sea_state: int,
+        seed: int | None = 1,
+        h_sig: float | None = None,
+        peak_period_s: float | None = None,
+        **kwargs: Any,
     ) -> WaveDrivenShip:
-        """Sea state 1, 2 or 3 of `waves.SEA_STATES`; h_sig overrides the chosen height."""
-        w_min, w_max, dw, h = waves.SEA_STATES[sea_state]
-        return cls.from_sea_state(h if h_sig is None else h_sig, w_min, w_max, dw, seed, **kwargs)
+        """Sea state 1, 2 or 3 of `waves.SEA_STATES`; h_sig overrides the chosen height.
+
+        With peak_period_s the two-parameter spectrum (Hs = h_sig or the row's height) is used
+        on the grid of `waves.sea_state_grid`: its band follows ω_p = 2π/Tp, the row sets Δω.
+        """
+        w_min, w_max, dw = waves.sea_state_grid(sea_state, peak_period_s)
+        h = waves.SEA_STATES[sea_state][3] if h_sig is None else h_sig
+        return cls.from_sea_state(h, w_min, w_max, dw, seed, peak_period_s=peak_period_s, **kwargs)
 
     @classmethod
     def regular_wave(

@@ -29,7 +29,11 @@ def build_ship(spec: ShipSpec, seed: int) -> ShipMotion:
         )
     if isinstance(spec, WaveShipSpec):
         return WaveDrivenShip.from_table(
-            spec.sea_state, seed=seed, h_sig=spec.significant_height_m, pitch_model=spec.pitch_model
+            spec.sea_state,
+            seed=seed,
+            h_sig=spec.significant_height_m,
+            peak_period_s=spec.peak_period_s,
+            pitch_model=spec.pitch_model,
         )
     if isinstance(spec, RegularWaveShipSpec):
         return WaveDrivenShip.regular_wave(

@@ -1,6 +1,9 @@
-"""Irregular long-crested waves: ITTC spectrum, discretisation and wave-slope amplitudes.
+"""Irregular long-crested waves: ITTC spectra, discretisation and wave-slope amplitudes.
 
-MODEL.md §2b. Frequencies in rad/s, heights in m, slopes in rad.
+MODEL.md §2b. Frequencies in rad/s, heights in m, periods in s, slopes in rad.
+Two spectra: the paper's ITTC one-parameter spectrum (h only; the period follows from h) and,
+for sea states given by height *and* period, the ITTC two-parameter (Bretschneider /
+Pierson–Moskowitz form) spectrum in Hs and the peak period Tp.
 """
 
 from __future__ import annotations
@@ -19,6 +22,10 @@ SEA_STATES: dict[int, tuple[float, float, float, float]] = {
     2: (0.25, 2.33, 0.08, 3.75),
     3: (0.1, 1.66, 0.06, 6.0),
 }
+
+# Band of the frequency grid of the two-parameter spectrum, in units of ω_p: it holds 99.5 % of
+# m₀ (the fraction above b·ω_p is 1 − exp(−5/(4b⁴)) = 0.49 % for b = 4; below 0.6 ω_p, 7e-5).
+PEAK_GRID_BAND = (0.6, 4.0)
 
 
 def ittc_spectrum(omega: ArrayLike, h_sig: float, g: float = G_STD) -> NDArray[np.float64]:
@@ -43,6 +50,66 @@ def ittc_m0(h_sig: float, g: float = G_STD) -> float:
     return ITTC_A * g**2 * h_sig**2 / (4.0 * ITTC_B)
 
 
+def two_parameter_spectrum(omega: ArrayLike, hs: float, tp: float) -> NDArray[np.float64]:
+    """ITTC two-parameter spectrum S(ω) = (5/16) Hs² ω_p⁴/ω⁵ exp(−5/4 (ω_p/ω)⁴) in m² s.
+
+    ω_p = 2π/Tp is the peak frequency; S(0) is taken as its limit 0, so ω = 0 is allowed.
+    """
+    w = np.asarray(omega, dtype=float)
+    wp4 = (2.0 * np.pi / tp) ** 4
+    out = np.zeros_like(w)
+    pos = w > 0.0
+    wq = w[pos]
+    out[pos] = 5.0 / 16.0 * hs**2 * wp4 / wq**5 * np.exp(-1.25 * wp4 / wq**4)
+    return out
+
+
+def two_parameter_m0(hs: float) -> float:
+    """Closed-form zeroth moment of `two_parameter_spectrum`: Hs²/16 in m² (4√m₀ = Hs exactly)."""
+    return hs**2 / 16.0
+
+
+def sea_spectrum(
+    omega: ArrayLike, h_sig: float, peak_period_s: float | None = None, g: float = G_STD
+) -> NDArray[np.float64]:
+    """`ittc_spectrum` (h_sig only) or, when peak_period_s is given, `two_parameter_spectrum`."""
+    if peak_period_s is None:
+        return ittc_spectrum(omega, h_sig, g)
+    return two_parameter_spectrum(omega, h_sig, peak_period_s)
+
+
+def peak_grid_bounds(
+    peak_period_s: float, d_omega_max: float, n_min: int
+) -> tuple[float, float, float]:
+    """(ω_min, ω_max, Δω) of the grid for a two-parameter sea of peak period Tp.
+
+    The band is `PEAK_GRID_BAND` × ω_p. Δω is the smaller of d_omega_max and the step that puts
+    n_min components across the band, so the grid is never coarser than d_omega_max and never
+    has fewer than n_min components (`frequency_grid` of the result gives the grid).
+    """
+    if peak_period_s <= 0.0 or d_omega_max <= 0.0 or n_min < 2:
+        raise ValueError("need peak_period_s > 0, d_omega_max > 0 and n_min >= 2")
+    wp = 2.0 * np.pi / peak_period_s
+    lo, hi = PEAK_GRID_BAND[0] * wp, PEAK_GRID_BAND[1] * wp
+    return lo, hi, min(d_omega_max, (hi - lo) / (n_min - 1))
+
+
+def sea_state_grid(
+    sea_state: int, peak_period_s: float | None = None
+) -> tuple[float, float, float]:
+    """(ω_min, ω_max, Δω) for a Table 1 sea state, optionally with a two-parameter peak period.
+
+    Without peak_period_s: the row's own grid (MODEL.md §2b). With it: `peak_grid_bounds` with
+    the row's Δω as the coarsest step and the row's component count as the minimum, i.e. the
+    band follows ω_p while the row keeps setting the resolution.
+    """
+    w_min, w_max, dw, _ = SEA_STATES[sea_state]
+    if peak_period_s is None:
+        return w_min, w_max, dw
+    n_table = frequency_grid(w_min, w_max, dw).size
+    return peak_grid_bounds(peak_period_s, dw, n_table)
+
+
 def frequency_grid(omega_min: float, omega_max: float, d_omega: float) -> NDArray[np.float64]:
     """ω_min, ω_min+Δω, … up to ω_max inclusive (endpoint kept despite float rounding)."""
     if d_omega <= 0.0 or omega_max < omega_min:
@@ -56,18 +123,26 @@ def frequency_grid(omega_min: float, omega_max: float, d_omega: float) -> NDArra
 
 
 def wave_amplitudes(
-    omega: ArrayLike, h_sig: float, d_omega: float, g: float = G_STD
+    omega: ArrayLike,
+    h_sig: float,
+    d_omega: float,
+    g: float = G_STD,
+    peak_period_s: float | None = None,
 ) -> NDArray[np.float64]:
-    """Component wave amplitudes ξ_i = √(2 S(ω_i) Δω) in m."""
-    return np.sqrt(2.0 * ittc_spectrum(omega, h_sig, g) * d_omega)
+    """Component wave amplitudes ξ_i = √(2 S(ω_i) Δω) in m (S: `sea_spectrum`)."""
+    return np.sqrt(2.0 * sea_spectrum(omega, h_sig, peak_period_s, g) * d_omega)
 
 
 def slope_amplitudes(
-    omega: ArrayLike, h_sig: float, d_omega: float, g: float = G_STD
+    omega: ArrayLike,
+    h_sig: float,
+    d_omega: float,
+    g: float = G_STD,
+    peak_period_s: float | None = None,
 ) -> NDArray[np.float64]:
     """Component wave-slope amplitudes ψ_i = (ω_i²/g) ξ_i in rad (deep water, k = ω²/g)."""
     w = np.asarray(omega, dtype=float)
-    return w**2 / g * wave_amplitudes(w, h_sig, d_omega, g)
+    return w**2 / g * wave_amplitudes(w, h_sig, d_omega, g, peak_period_s)
 
 
 def pitch_factor(omega: ArrayLike, ship_length_m: float, g: float = G_STD) -> NDArray[np.float64]:

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from ppcdm_ctrl.config_loader import ConfigError, load_model
 from sim_plant import waves
+from sim_plant.scenario import Scenario, WaveShipSpec
 from sim_plant.ship import (
     RegularCompoundMotion,
     ShipAngles,
@@ -15,6 +17,7 @@ from sim_plant.ship import (
     damped_free_response,
     roll_parameters,
 )
+from sim_plant.ship_factory import build_ship
 
 MU = 0.1202
 T_ROLL = 12.5
@@ -270,3 +273,70 @@ def test_angles_at_equals_angles(motion) -> None:
         fast = motion.angles_at(float(tk))
         assert all(isinstance(v, float) for v in fast)
         assert np.allclose(fast, cols[k], rtol=1e-12, atol=1e-15)
+
+
+def test_default_wave_spec_is_the_one_parameter_sea_bit_for_bit() -> None:
+    """Without peak_period_s nothing changes: Table 1 grid, ITTC one-parameter amplitudes."""
+    spec = WaveShipSpec(sea_state=2)
+    assert spec.peak_period_s is None
+    ship = build_ship(spec, seed=1)
+    w_min, w_max, dw, h = waves.SEA_STATES[2]
+    omega = waves.frequency_grid(w_min, w_max, dw)
+    psi = omega**2 / waves.G_STD * np.sqrt(2.0 * waves.ittc_spectrum(omega, h) * dw)
+    assert np.array_equal(ship.omega, omega)
+    assert np.array_equal(ship.slope_amplitudes, psi)
+    ref = WaveDrivenShip(omega, psi, *waves.random_phases(omega.size, 1))
+    t = np.linspace(0.0, 120.0, 241)
+    a, b = ship.angles(t), ref.angles(t)
+    assert np.array_equal(a.roll, b.roll) and np.array_equal(a.pitch_acc, b.pitch_acc)
+
+
+def test_peak_period_spec_builds_two_parameter_ship() -> None:
+    spec = WaveShipSpec(sea_state=2, significant_height_m=3.0, peak_period_s=9.0)
+    ship = build_ship(spec, seed=4)
+    lo, hi, dw = waves.sea_state_grid(2, 9.0)
+    omega = waves.frequency_grid(lo, hi, dw)
+    assert np.array_equal(ship.omega, omega)
+    xi = np.sqrt(2.0 * waves.two_parameter_spectrum(omega, 3.0, 9.0) * dw)
+    assert np.allclose(ship.slope_amplitudes, omega**2 / waves.G_STD * xi, rtol=1e-15)
+    assert np.array_equal(ship.roll_phases, waves.random_phases(omega.size, 4)[0])
+    direct = WaveDrivenShip.from_table(2, seed=4, h_sig=3.0, peak_period_s=9.0)
+    assert np.array_equal(direct.slope_amplitudes, ship.slope_amplitudes)
+    # Hs defaults to the sea state's h; the variance of the components is then h²/16.
+    dflt = WaveDrivenShip.from_table(2, seed=1, peak_period_s=9.0)
+    m0 = float(np.sum((dflt.slope_amplitudes * waves.G_STD / dflt.omega**2) ** 2) / 2.0)
+    assert m0 == pytest.approx(3.75**2 / 16.0, rel=0.01)
+
+
+def test_peak_period_ship_is_exact_and_scales_with_hs() -> None:
+    ship = WaveDrivenShip.from_table(1, seed=2, h_sig=2.0, peak_period_s=12.0)
+    err_rate, err_acc = _fd_check(ship.angles, np.linspace(0.5, 60.0, 50))
+    assert err_rate < 1e-6 and err_acc < 1e-5
+    t = np.linspace(0.0, 60.0, 121)
+    twice = WaveDrivenShip.from_table(1, seed=2, h_sig=4.0, peak_period_s=12.0).angles(t)
+    assert np.allclose(twice.roll, 2.0 * ship.angles(t).roll, rtol=1e-12, atol=1e-15)
+    # A sea peaked near the roll period (12.5 s) rolls the ship more than a short one.
+    short = WaveDrivenShip.from_table(1, seed=2, h_sig=2.0, peak_period_s=5.0)
+    t = np.linspace(0.0, 600.0, 6001)
+    assert np.std(ship.angles(t).roll) > 2.0 * np.std(short.angles(t).roll)
+
+
+def test_peak_period_from_yaml_dict_and_validation() -> None:
+    data = {
+        "name": "ws",
+        "duration_s": 120.0,
+        "ship": {"model": "waves", "sea_state": 2, "significant_height_m": 2.0, "peak_period_s": 9},
+    }
+    sc = load_model(Scenario, "ws.yaml", data)
+    assert isinstance(sc.ship, WaveShipSpec) and sc.ship.peak_period_s == 9.0
+    dumped = sc.model_dump()
+    dumped["ship"]["peak_period_s"] = 11.0
+    assert load_model(Scenario, "ws.yaml", dumped).ship.peak_period_s == 11.0
+    for bad in (1.5, 31.0, "9"):
+        data["ship"]["peak_period_s"] = bad
+        with pytest.raises(ConfigError, match="peak_period_s"):
+            load_model(Scenario, "ws.yaml", data)
+    with pytest.raises(ConfigError, match="peak_period_s"):
+        load_model(
+            Scenario, "ws.yaml", {"name": "r", "ship": {"model": "regular", "peak_period_s": 9.0}}
+        )

@@ -108,3 +108,95 @@ def test_random_phases_seeded() -> None:
     other = waves.random_phases(27, 2)
     assert np.array_equal(again[0], roll) and np.array_equal(again[1], pitch)
     assert not np.allclose(other[0], roll)
+
+
+@pytest.mark.parametrize(
+    ("hs", "tp"), [(0.5, 3.0), (1.0, 5.0), (2.0, 9.0), (4.0, 13.0), (8.0, 20.0)]
+)
+def test_two_parameter_m0_integral_is_hs_squared_over_16(hs: float, tp: float) -> None:
+    wp = 2.0 * math.pi / tp
+    lo, _ = quad(
+        lambda w: float(waves.two_parameter_spectrum(w, hs, tp)), 0.0, wp, epsabs=0, epsrel=1e-12
+    )
+    hi, _ = quad(
+        lambda w: float(waves.two_parameter_spectrum(w, hs, tp)),
+        wp,
+        np.inf,
+        epsabs=0,
+        epsrel=1e-12,
+    )
+    assert lo + hi == pytest.approx(hs**2 / 16.0, rel=1e-8)
+    assert waves.two_parameter_m0(hs) == hs**2 / 16.0
+    assert 4.0 * math.sqrt(waves.two_parameter_m0(hs)) == pytest.approx(hs, rel=1e-15)
+
+
+def test_two_parameter_spectrum_shape() -> None:
+    hs, tp = 3.0, 9.0
+    wp = 2.0 * math.pi / tp
+    s = waves.two_parameter_spectrum(np.array([0.0, 0.05, wp, 5.0]), hs, tp)
+    assert s[0] == 0.0 and s[1] < 1e-30 and np.all(s[2:] > 0.0)
+    # Peak at ω_p = 2π/Tp, value (5/16) Hs²/ω_p e^{-5/4}
+    assert s[2] == pytest.approx(5.0 / 16.0 * hs**2 / wp * math.exp(-1.25), rel=1e-14)
+    assert s[2] > float(waves.two_parameter_spectrum(wp * 1.01, hs, tp))
+    assert s[2] > float(waves.two_parameter_spectrum(wp * 0.99, hs, tp))
+    # ω⁻⁵ tail
+    far = waves.two_parameter_spectrum(np.array([20.0 * wp, 40.0 * wp]), hs, tp)
+    assert far[0] / far[1] == pytest.approx(32.0, rel=1e-5)
+
+
+def test_sea_spectrum_dispatch_and_default_amplitudes_unchanged() -> None:
+    w = waves.frequency_grid(0.25, 2.33, 0.08)
+    assert np.array_equal(waves.sea_spectrum(w, 3.75), waves.ittc_spectrum(w, 3.75))
+    assert np.array_equal(
+        waves.sea_spectrum(w, 3.75, 9.0), waves.two_parameter_spectrum(w, 3.75, 9.0)
+    )
+    # Without a peak period the amplitudes are the one-parameter ones, bit for bit.
+    assert np.array_equal(
+        waves.wave_amplitudes(w, 3.75, 0.08), np.sqrt(2.0 * waves.ittc_spectrum(w, 3.75) * 0.08)
+    )
+    psi = waves.slope_amplitudes(w, 3.0, 0.08, peak_period_s=9.0)
+    xi = np.sqrt(2.0 * waves.two_parameter_spectrum(w, 3.0, 9.0) * 0.08)
+    assert np.allclose(psi, w**2 / G * xi, rtol=1e-15)
+
+
+@pytest.mark.parametrize("state", [1, 2, 3])
+def test_sea_state_grid_without_peak_period_is_table1(state: int) -> None:
+    assert waves.sea_state_grid(state) == waves.SEA_STATES[state][:3]
+
+
+@pytest.mark.parametrize("state", [1, 2, 3])
+@pytest.mark.parametrize("tp", [2.0, 5.0, 7.0, 9.0, 11.0, 13.0, 20.0, 30.0])
+def test_peak_period_grid_band_and_resolution(state: int, tp: float) -> None:
+    w_min, w_max, dw_table, _ = waves.SEA_STATES[state]
+    n_table = waves.frequency_grid(w_min, w_max, dw_table).size
+    lo, hi, dw = waves.sea_state_grid(state, tp)
+    grid = waves.frequency_grid(lo, hi, dw)
+    wp = 2.0 * math.pi / tp
+    assert grid[0] == pytest.approx(0.6 * wp, rel=1e-12)
+    assert grid[-1] <= 4.0 * wp * (1 + 1e-12) and grid[-1] > 4.0 * wp - dw
+    assert dw <= dw_table * (1 + 1e-12)  # never coarser than the Table 1 row
+    assert grid.size >= n_table  # never fewer components than the Table 1 row
+    # The grid covers [0.7 ω_p, 3 ω_p] with margin on both sides.
+    assert grid[0] < 0.7 * wp and grid[-1] > 3.0 * wp
+
+
+@pytest.mark.parametrize("state", [1, 2, 3])
+@pytest.mark.parametrize("hs", [1.0, 4.0])
+@pytest.mark.parametrize("tp", [5.0, 7.0, 9.0, 11.0, 13.0])
+def test_discretised_two_parameter_m0(state: int, hs: float, tp: float) -> None:
+    """Σ ξ_i²/2 on the peak-period grid is Hs²/16 less the 0.5 % tail beyond 4 ω_p."""
+    lo, hi, dw = waves.sea_state_grid(state, tp)
+    grid = waves.frequency_grid(lo, hi, dw)
+    xi = waves.wave_amplitudes(grid, hs, dw, peak_period_s=tp)
+    m0 = float(np.sum(xi**2) / 2.0)
+    assert m0 == pytest.approx(hs**2 / 16.0, rel=0.01)
+    assert m0 == pytest.approx(hs**2 / 16.0 * math.exp(-1.25 / 4**4), rel=2e-3)
+
+
+def test_peak_grid_bounds_rejects_bad_input() -> None:
+    with pytest.raises(ValueError):
+        waves.peak_grid_bounds(0.0, 0.08, 27)
+    with pytest.raises(ValueError):
+        waves.peak_grid_bounds(9.0, 0.0, 27)
+    with pytest.raises(ValueError):
+        waves.peak_grid_bounds(9.0, 0.08, 1)
