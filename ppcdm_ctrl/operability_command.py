@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-DEFAULT_HS_M = "0.5,1,2,3,4"
+DEFAULT_HS_M = "1,2,3,4,5"
 DEFAULT_TP_S = "5,7,9,11,13"
 SETTLE_KEY = "scenario.metrics_from_s"
 

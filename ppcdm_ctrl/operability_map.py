@@ -15,6 +15,10 @@ from pathlib import Path
 import numpy as np
 
 HS_KEY = "scenario.ship.significant_height_m"
+G = 9.81
+# Hs over the deep-water peak wavelength above which a sea is steeper than real seas get (about
+# 1/16-1/20 in severe storms): such cells are marked, their verdicts are of a sea that is not.
+STEEP = 1.0 / 14.0
 TP_KEY = "scenario.ship.peak_period_s"
 
 
@@ -29,6 +33,13 @@ class OperabilityGrid:
     value: np.ndarray  # worst metric over the cell's runs (NaN: no figure)
     acceptable: np.ndarray  # bool: every run of the cell finished safely
     why: list[list[str]]  # first problem of a cell that is not acceptable
+
+    @property
+    def steepness(self) -> np.ndarray:
+        """Hs / λp, λp = g Tp² / 2π (deep water), per cell."""
+        hs = np.asarray(self.hs_m)[:, None]
+        tp = np.asarray(self.tp_s)[None, :]
+        return hs / (G * tp**2 / (2 * math.pi))
 
     @property
     def operable(self) -> np.ndarray:
@@ -56,14 +67,17 @@ def write_table(grid: OperabilityGrid, path: Path) -> None:
     op = grid.operable
     with path.open("w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
-        w.writerow(["hs_m", "tp_s", f"worst_{grid.metric}", "acceptable", "operable", "why_not"])
+        metric = f"worst_{grid.metric}"
+        w.writerow(["hs_m", "tp_s", "steepness", metric, "acceptable", "operable", "why_not"])
+        steep = grid.steepness
         for i, hs in enumerate(grid.hs_m):
             for j, tp in enumerate(grid.tp_s):
                 v = grid.value[i, j]
                 reason = grid.why[i][j] or (
                     "" if op[i, j] else f"{grid.metric} {v:.3g} > {grid.limit:g}"
                 )
-                w.writerow([hs, tp, v, bool(grid.acceptable[i, j]), bool(op[i, j]), reason])
+                ok = bool(grid.acceptable[i, j])
+                w.writerow([hs, tp, round(steep[i, j], 5), v, ok, bool(op[i, j]), reason])
 
 
 def format_table(grid: OperabilityGrid) -> str:
@@ -84,15 +98,21 @@ def format_table(grid: OperabilityGrid) -> str:
 
 
 def plot(grid: OperabilityGrid, title: str, path: Path) -> None:
-    """The heat map: colour = worst residual swing, text in each cell, X where not operable."""
+    """The heat map: colour = worst residual swing, its value in each cell, failures boxed red."""
+    from matplotlib.colors import LogNorm, Normalize
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(1.2 * len(grid.tp_s) + 3.0, 0.8 * len(grid.hs_m) + 2.2))
     fig.set_layout_engine("constrained")
     ax = fig.add_subplot()
-    masked = np.ma.masked_invalid(grid.value)
-    im = ax.imshow(masked, origin="lower", cmap="viridis", aspect="auto")
+    finite = grid.value[np.isfinite(grid.value) & (grid.value > 0)]
+    wide = finite.size and finite.max() / finite.min() > 20  # else small swings look alike
+    norm = LogNorm(finite.min(), finite.max()) if wide else Normalize()
+    im = ax.imshow(
+        np.ma.masked_invalid(grid.value), origin="lower", cmap="viridis", aspect="auto", norm=norm
+    )
     op = grid.operable
+    steep = grid.steepness
     for i in range(len(grid.hs_m)):
         for j in range(len(grid.tp_s)):
             v = grid.value[i, j]
@@ -101,6 +121,9 @@ def plot(grid: OperabilityGrid, title: str, path: Path) -> None:
                 text += "\nunsafe"
             elif not op[i, j]:
                 text += "\n> limit"
+            if steep[i, j] > STEEP:
+                text += f"\nsteep 1/{1 / steep[i, j]:.0f}"
+            dark = bool(math.isfinite(v) and v > 0 and norm(v) < 0.6)
             ax.text(
                 j,
                 i,
@@ -108,13 +131,16 @@ def plot(grid: OperabilityGrid, title: str, path: Path) -> None:
                 ha="center",
                 va="center",
                 fontsize=8,
-                color="w" if not op[i, j] else "k",
+                color="w" if dark or not op[i, j] else "k",
                 bbox=None if op[i, j] else {"facecolor": "crimson", "alpha": 0.55, "pad": 1.5},
             )
     ax.set_xticks(range(len(grid.tp_s)), [f"{t:g}" for t in grid.tp_s])
     ax.set_yticks(range(len(grid.hs_m)), [f"{h:g}" for h in grid.hs_m])
     ax.set_xlabel("peak wave period Tp [s]")
     ax.set_ylabel("significant wave height Hs [m]")
-    ax.set_title(f"{title}\noperable (plain cells): worst {grid.metric} <= {grid.limit:g}")
+    ax.set_title(
+        f"{title}\noperable (plain cells): worst {grid.metric} <= {grid.limit:g}; "
+        f"steep: Hs/λp > 1/{1 / STEEP:.0f}, beyond real seas"
+    )
     fig.colorbar(im, ax=ax, label=f"worst {grid.metric}")
     fig.savefig(path, dpi=110)

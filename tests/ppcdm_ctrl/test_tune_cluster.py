@@ -1,0 +1,62 @@
+"""The shipped 200-run sweep on a local Dask cluster of two workers, reached by its address
+(the ``--scheduler`` path a real cluster takes). Slow tier: a few minutes on 2 cores."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from ppcdm_ctrl.cli import EXIT_OK, main
+from ppcdm_ctrl.params import load_rig
+
+REPO = Path(__file__).resolve().parents[2]
+SWEEP = REPO / "config" / "sweeps" / "hold-gains.yaml"
+
+
+@pytest.mark.slow
+def test_the_200_run_sweep_on_a_two_worker_cluster(tmp_path, capsys):
+    from distributed import LocalCluster
+
+    with LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        host="127.0.0.1",
+        dashboard_address="127.0.0.1:0",
+        silence_logs=logging.ERROR,
+    ) as cluster:
+        rc = main(
+            ["tune", str(SWEEP), "--out", str(tmp_path), "--scheduler", cluster.scheduler_address]
+        )
+    out = capsys.readouterr().out
+    assert rc == EXIT_OK
+    assert "throughput: 200 runs" in out and "on 2 workers" in out
+    rows = pq.read_table(tmp_path / "results.parquet").to_pylist()
+    assert len(rows) == 200 and len({r["run_id"] for r in rows}) == 200
+    assert all(r["error"] == "" for r in rows)
+    assert {r["scenario"] for r in rows} == {
+        "table4-5deg",
+        "table4-10deg",
+        "sea-state-1",
+        "sea-state-2",
+    }
+    # the overlay is the setting with the least mean swing space among those within limits
+    best = load_rig(tmp_path / "best.yaml").controller.hold
+    means: dict[tuple, list[float]] = {}
+    for r in rows:
+        key = (r["param:controller.hold.stiffness_n_m"], r["param:controller.hold.damping_n_s_m"])
+        means.setdefault(key, []).append(r["swing_space_cm2"])
+    ok = {
+        k
+        for k in means
+        if all(
+            r["safe_end"] and r["slack_events"] == 0 and r["cable_tension_max_n"] <= 300
+            for r in rows
+            if (r["param:controller.hold.stiffness_n_m"], r["param:controller.hold.damping_n_s_m"])
+            == k
+        )
+    }
+    want = min(ok, key=lambda k: sum(means[k]) / len(means[k]))
+    assert (best.stiffness_n_m, best.damping_n_s_m) == want
