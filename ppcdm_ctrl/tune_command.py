@@ -98,7 +98,11 @@ def summarise(sweep, rig_path, tasks, journal, out: Path, ex, top: int) -> int:
         written.append(out / "pareto.png")
     print(format_ranking(settings, sweep, top))
     best = settings[0] if settings and settings[0].acceptable else None
-    if best is not None:
+    missing = len(tasks) - len(rows)
+    (out / "best.yaml").unlink(missing_ok=True)  # never leave an earlier sweep's answer behind
+    if missing and best is not None:  # a partial sweep's best is no answer
+        print(f"{missing} of {len(tasks)} runs missing: no best.yaml until the sweep is complete")
+    elif best is not None:
         from ppcdm_ctrl.overlay import write_overlay
 
         path = out / "best.yaml"

@@ -60,3 +60,37 @@ def test_the_200_run_sweep_on_a_two_worker_cluster(tmp_path, capsys):
     }
     want = min(ok, key=lambda k: sum(means[k]) / len(means[k]))
     assert (best.stiffness_n_m, best.damping_n_s_m) == want
+
+
+@pytest.mark.slow
+def test_ctrl_c_keeps_finished_runs_and_the_next_start_resumes(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    sweep = tmp_path / "sweep.yaml"
+    text = SWEEP.read_text().replace("rig: ../rig.yaml", f"rig: {REPO / 'config' / 'rig.yaml'}")
+    sweep.write_text(text.replace("duration_s: 20.0", "duration_s: 4.0"))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "ppcdm_ctrl.cli", "tune", str(sweep), "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    journal = out / "runs.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and (
+        not journal.exists() or journal.read_text().count("\n") < 4
+    ):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    done = journal.read_text().count("\n")
+    assert 4 <= done < 200
+    assert f"interrupted: {done} of 200 runs are in" in stderr
+    assert "no best.yaml until the sweep is complete" in stdout
+    assert not (out / "best.yaml").exists()
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert again.returncode == 0, again.stderr
+    assert f"throughput: {200 - done} runs" in again.stdout
+    assert f"{done} runs resumed from the journal" in again.stdout
+    assert (out / "best.yaml").exists()
