@@ -100,7 +100,7 @@ def summarise(sweep, rig_path, tasks, journal, out: Path, ex, top: int) -> int:
     best = settings[0] if settings and settings[0].acceptable else None
     missing = len(tasks) - len(rows)
     (out / "best.yaml").unlink(missing_ok=True)  # never leave an earlier sweep's answer behind
-    if missing and best is not None:  # a partial sweep's best is no answer
+    if missing:  # a partial sweep's best is no answer
         print(f"{missing} of {len(tasks)} runs missing: no best.yaml until the sweep is complete")
     elif best is not None:
         from ppcdm_ctrl.overlay import write_overlay
