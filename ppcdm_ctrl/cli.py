@@ -29,6 +29,7 @@ ANALYSIS_COMMANDS = (
         "ppcdm_ctrl.operability_command",
         "residual swing over a grid of wave height and period",
     ),
+    ("replay", "ppcdm_ctrl.replay_command", "rerun the controller over a recording and diff"),
 )
 
 

@@ -130,6 +130,7 @@ class Controller:
         self.estimator.set_noise(
             math.radians(cfg.estimator.sigma_meas_deg),
             cfg.estimator.q_accel_deg2_s3 * (math.pi / 180) ** 2,
+            cfg.estimator.gate_sigma,
         )
         self.alloc_limits = AllocationLimits(
             t_min_n=lim.t_min_n,

@@ -32,19 +32,36 @@ from ppcdm_ctrl.controller import Controller
 from ppcdm_ctrl.loop import FixedRateLoop
 from ppcdm_ctrl.params import Rig, load_rig
 from ppcdm_ctrl.realtime import freeze_gc, setup_realtime, thaw_gc
+from ppcdm_ctrl.replay import (
+    EVENT_START,
+    EVENT_STOP,
+    EVENT_TUNING,
+    recording_metadata,
+    rig_metadata,
+)
 from ppcdm_ctrl.sdnotify import SystemdNotifier
 from ppcdm_ctrl.status import StatusServer
 from ppcdm_ctrl.supervisor import State
 
 log = logging.getLogger("ppcdm")
 
+# One row per tick: the snapshot the tick saw (read before it), its inputs (now, dt, the
+# operator events of that tick), the command it produced and what the controller decided.
+# Everything float64 but drive_fault (text). ``ppcdm replay`` rebuilds the ticks from these and
+# the config in the files' schema metadata (ppcdm_ctrl/replay.py); the first 31 names are the
+# original columns, kept for the tools that read them.
 RECORD_COLUMNS = (
     "t_s state theta_x_meas_rad theta_y_meas_rad theta_x_est_rad theta_y_est_rad "
     "rate_x_est_rad_s rate_y_est_rad_s T1_meas_n T2_meas_n T3_meas_n T_lift_meas_n "
     "T1_target_n T2_target_n T3_target_n torque1_n_m torque2_n_m torque3_n_m "
     "v1_cmd_m_s v2_cmd_m_s v3_cmd_m_s Fx_demand_n Fy_demand_n gamma roll_rad pitch_rad "
-    "hoist_m slew_rad luff_rad latency_s compute_s"
+    "hoist_m slew_rad luff_rad latency_s compute_s "
+    "tick dt_s event_flags swing_t_s load_t_s ship_t_s crane_t_s winch_t_s "
+    "roll_rate_rad_s pitch_rate_rad_s drum1_rad drum2_rad drum3_rad drives_ok "
+    "enable mode assist_n drive_fault"
 ).split()
+RECORD_STRING_COLUMNS = ("drive_fault",)
+_FLAG_VALUES = tuple(float(i) for i in range(8))  # event_flags without a float per tick
 HEALTHY = (State.PRETENSION, State.ACTIVE, State.HOLD, State.STOPPING)
 SYSLOG_LEVEL = {
     logging.DEBUG: 7,
@@ -84,6 +101,7 @@ class Daemon:
         self.stop_cause = ""
         self._reload_event = threading.Event()
         self._pending_tuning = None
+        self._pending_meta: dict[str, str] | None = None  # the new config, for the recording
         self._reload_lock = threading.Lock()
         self.reloads_applied = 0
         self.reloads_refused = 0
@@ -97,6 +115,7 @@ class Daemon:
         self.controller: Controller | None = None
         self.loop: FixedRateLoop | None = None
         self.snap = SensorSnapshot()
+        self.base_z_m = 0.0
         self._t0 = math.nan  # monotonic time of the first tick
         self._reported = 0  # supervisor transitions already logged
         self._last_wd = -math.inf
@@ -127,8 +146,9 @@ class Daemon:
                 log.error("reload refused, running config kept: %s", exc)
                 self.notifier.ready("reload refused")
                 continue
+            meta = rig_metadata(new)  # built here, not in the tick
             with self._reload_lock:
-                self._pending_tuning = new
+                self._pending_tuning, self._pending_meta = new, meta
             log.info("reload validated; applying between two ticks")
 
     def _report_transitions(self) -> None:
@@ -170,6 +190,7 @@ class Daemon:
         if rig.plant is not None:
             scenario, bus = self._start_plant()
         base_z = scenario.base_height_m if scenario is not None else 0.0
+        self.base_z_m = base_z
         backend_cls = backend_class(rig.hal.backend)  # import it before memory is locked
         rt = rig.daemon.realtime
         if rt.enabled:
@@ -231,13 +252,16 @@ class Daemon:
         if d.record:
             from ppcdm_ctrl.telemetry import Recorder
 
+            meta = recording_metadata(self.rig, self.base_z_m, config_path=self.config_path)
             self.recorder = Recorder(
                 d.record_dir,
                 RECORD_COLUMNS,
                 rotate_bytes=int(d.rotate_mb * 2**20),
                 rotate_s=d.rotate_s,
+                metadata=meta,
+                string_columns=RECORD_STRING_COLUMNS,
             ).start()
-            log.info("recording ticks to %s", d.record_dir)
+            log.info("recording ticks to %s (run %s)", d.record_dir, meta["ppcdm.run_id"])
         net = getattr(self.backend, "network", None)
         if d.can_log and net is not None:
             Path(d.record_dir).mkdir(parents=True, exist_ok=True)
@@ -254,16 +278,25 @@ class Daemon:
     def _tick(self, now: float, dt: float) -> bool:
         ctl = self.controller
         sup = ctl.supervisor
-        if self._pending_tuning is not None:
+        events = 0  # what happened before this tick (recorded: replay repeats it)
+        meta = None
+        # not on the first tick: the run's first file carries the config the controller was
+        # built with (a reload validated before the loop started applies one tick later)
+        if self._pending_tuning is not None and not math.isnan(self._t0):
             with self._reload_lock:
                 new, self._pending_tuning = self._pending_tuning, None
+                meta, self._pending_meta = self._pending_meta, None
+            if meta is None:  # set without the reload worker (not on the rig's path)
+                meta = rig_metadata(new)
             ctl.apply_tuning(new.controller)
             self.rig = new
             self.reloads_applied += 1
             self.notifier.ready("tuning reloaded")
+            events |= EVENT_TUNING
         if math.isnan(self._t0):
             self._t0 = now
             ctl.start(now)
+            events |= EVENT_START
         limit = self.rig.daemon.duration_s
         if limit is not None and now - self._t0 >= limit and not self.stop_signals:
             self.stop_signals = 1
@@ -271,6 +304,7 @@ class Daemon:
         if self.stop_signals and sup.state not in (State.STOPPING, State.IDLE, State.SAFE):
             ctl.request_stop(now, self.stop_cause)
             self.notifier.stopping(f"safe stop: {self.stop_cause}")
+            events |= EVENT_STOP
         snap = self.snap
         self.backend.read(now, snap)
         cmd = ctl.tick(now, dt, snap)
@@ -281,7 +315,7 @@ class Daemon:
             self.notifier.ready("ACTIVE")
         self._feed_watchdog(now, state)
         if self.recorder is not None:
-            self._record(now, snap, cmd)
+            self._record(now, dt, snap, cmd, events, meta)
         if self.stop_signals:
             if state == State.IDLE:
                 return False
@@ -306,39 +340,75 @@ class Daemon:
                 f"{s.tension_n[1]:.0f}/{s.tension_n[2]:.0f} N"
             )
 
-    def _record(self, now, snap, cmd) -> None:
+    def _record(self, now, dt, snap, cmd, events, meta) -> None:
+        """Hand this tick's row to the recorder: one tuple of the values already in memory (the
+        snapshot is the one the tick read, the command the one it produced); the first tick
+        under a reloaded config starts a new file carrying that config (*meta*)."""
         ctl = self.controller
         rec = ctl.last
         loop = self.loop
         i = (loop.ticks - 1) % len(loop._latency_s) if loop.ticks else 0
-        self.recorder.put(
-            (
-                now,
-                float(ctl.supervisor.state),
-                snap.theta_x_rad,
-                snap.theta_y_rad,
-                rec.theta_x_rad,
-                rec.theta_y_rad,
-                rec.rate_x_rad_s,
-                rec.rate_y_rad_s,
-                snap.tension_n[0],
-                snap.tension_n[1],
-                snap.tension_n[2],
-                snap.lift_tension_n,
-                *rec.target_tension_n,
-                *cmd.torque_n_m,
-                *cmd.cable_speed_m_s,
-                *rec.force_demand_n,
-                rec.gamma,
-                snap.roll_rad,
-                snap.pitch_rad,
-                snap.hoist_m,
-                snap.slew_rad,
-                snap.luff_rad,
-                float(loop._latency_s[i]) if loop.ticks else math.nan,
-                float(loop._compute_s[i]) if loop.ticks else math.nan,
-            )
+        tension = snap.tension_n
+        drum = snap.drum_angle_rad
+        target = rec.target_tension_n
+        torque = cmd.torque_n_m
+        speed = cmd.cable_speed_m_s
+        force = rec.force_demand_n
+        row = (
+            now,
+            float(ctl.supervisor.state),
+            snap.theta_x_rad,
+            snap.theta_y_rad,
+            rec.theta_x_rad,
+            rec.theta_y_rad,
+            rec.rate_x_rad_s,
+            rec.rate_y_rad_s,
+            tension[0],
+            tension[1],
+            tension[2],
+            snap.lift_tension_n,
+            target[0],
+            target[1],
+            target[2],
+            torque[0],
+            torque[1],
+            torque[2],
+            speed[0],
+            speed[1],
+            speed[2],
+            force[0],
+            force[1],
+            rec.gamma,
+            snap.roll_rad,
+            snap.pitch_rad,
+            snap.hoist_m,
+            snap.slew_rad,
+            snap.luff_rad,
+            float(loop._latency_s[i]) if loop.ticks else math.nan,
+            float(loop._compute_s[i]) if loop.ticks else math.nan,
+            float(loop.ticks),  # this tick's index (the loop counts it when it returns)
+            dt,
+            _FLAG_VALUES[events],
+            snap.swing_t_s,
+            snap.load_t_s,
+            snap.ship_t_s,
+            snap.crane_t_s,
+            snap.winch_t_s,
+            snap.roll_rate_rad_s,
+            snap.pitch_rate_rad_s,
+            drum[0],
+            drum[1],
+            drum[2],
+            1.0 if snap.drives_ok else 0.0,
+            1.0 if cmd.enable else 0.0,
+            float(cmd.mode),
+            rec.assist_n,
+            snap.drive_fault,
         )
+        if meta is None:
+            self.recorder.put(row)
+        else:
+            self.recorder.put_new_file(row, meta, "tuning")
 
     def _shutdown(self, status: StatusServer) -> None:
         """Disable the drives (whatever happened), close everything, say why we stopped."""
@@ -376,6 +446,8 @@ class Daemon:
                 self._plant_bus.shutdown()
             if self.recorder is not None:
                 self.recorder.close()
+                if self.recorder.error is not None:
+                    log.error("recording failed: %r", self.recorder.error)
                 log.info(
                     "recorded %d ticks (%d dropped) in %s",
                     self.recorder.written,

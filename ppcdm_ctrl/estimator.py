@@ -259,15 +259,21 @@ class SwingEstimator:
         self._consecutive_rejects[0] = self._consecutive_rejects[1] = 0
         self._refresh()
 
-    def set_noise(self, sigma_meas: float, q: float) -> None:
-        """Retune r = sigma_meas² (rad²) and q (rad²/s³) between ticks; all or nothing.
+    def set_noise(self, sigma_meas: float, q: float, gate_sigma: float | None = None) -> None:
+        """Retune r = sigma_meas² (rad²), q (rad²/s³) and the gate between ticks; all or nothing.
 
-        :raises ValueError: if either value is non-finite or not > 0 (nothing changes).
+        :raises ValueError: if a value is non-finite or not > 0 (nothing changes).
         """
         _check_noise(sigma_meas, q)
-        self._cfg = replace(self._cfg, sigma_meas_rad=sigma_meas, q_accel_rad2_s3=q)
+        gate = self._cfg.gate_sigma if gate_sigma is None else gate_sigma
+        if not gate > 0.0:
+            raise ValueError(f"gate_sigma must be > 0, got {gate!r}")
+        self._cfg = replace(
+            self._cfg, sigma_meas_rad=sigma_meas, q_accel_rad2_s3=q, gate_sigma=gate
+        )
         self._r = sigma_meas * sigma_meas
         self._q = q
+        self._gate2 = gate * gate
 
     def step(self, dt: float, z_x: float | None, z_y: float | None) -> EstimateView:
         """Advance by dt (s) and fold in the angle samples z_x, z_y (rad; None if missing)."""

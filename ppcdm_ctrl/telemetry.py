@@ -10,7 +10,12 @@ Apache Arrow IPC *stream* file (``.arrows``), flushing after every batch. Why Ar
   leaves every batch written before the last flush readable (:func:`read_recording` stops at a
   torn last batch), unlike Parquet or HDF5, whose files need a footer or consistent metadata.
 
-Files rotate by size or age (``ticks-YYYYmmdd-HHMMSS-N.arrows``).
+Files rotate by size or age (``ticks-YYYYmmdd-HHMMSS-N.arrows``), or at a row the caller
+marks (:meth:`Recorder.put_new_file`, e.g. the first tick under a reloaded config): that row is
+the first of a new file whose schema metadata the marker updates. Every file's schema carries
+the caller's metadata plus ``ppcdm.file_seq`` (0, 1, ... in the run), ``ppcdm.first_row``
+(rows written before this file) and ``ppcdm.file_reason`` (``start``, ``size``, ``age`` or the
+marker's reason), so a reader can put a run's files in order and see what is missing.
 """
 
 from __future__ import annotations
@@ -19,16 +24,34 @@ import contextlib
 import queue
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import pyarrow as pa
 
 FLUSH_EVERY_S = 0.5
+META_FILE_SEQ = "ppcdm.file_seq"
+META_FIRST_ROW = "ppcdm.first_row"
+META_FILE_REASON = "ppcdm.file_reason"
+
+
+class _NewFile:
+    """A queue item: *row* starts a new file, whose metadata *metadata* updates."""
+
+    __slots__ = ("metadata", "reason", "row")
+
+    def __init__(self, row: tuple, metadata: Mapping[str, str] | None, reason: str) -> None:
+        self.row = row
+        self.metadata = metadata
+        self.reason = reason
 
 
 class Recorder:
-    """Writes rows of *columns* (floats) to rotating Arrow IPC stream files in *directory*."""
+    """Writes rows of *columns* to rotating Arrow IPC stream files in *directory*.
+
+    Every column is float64 except those named in *string_columns* (UTF-8 strings). *metadata*
+    (str -> str) goes into the schema of every file, with the file's sequence keys.
+    """
 
     def __init__(
         self,
@@ -38,11 +61,18 @@ class Recorder:
         rotate_bytes: int = 64 * 1024 * 1024,
         rotate_s: float = 3600.0,
         prefix: str = "ticks",
+        metadata: Mapping[str, str] | None = None,
+        string_columns: Sequence[str] = (),
     ) -> None:
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
         self.columns = list(columns)
-        self.schema = pa.schema([(c, pa.float64()) for c in self.columns])
+        unknown = set(string_columns) - set(self.columns)
+        if unknown:
+            raise ValueError(f"string_columns not in columns: {sorted(unknown)}")
+        self._types = [pa.string() if c in string_columns else pa.float64() for c in self.columns]
+        self.schema = pa.schema(list(zip(self.columns, self._types, strict=True)))
+        self.metadata: dict[str, str] = dict(metadata or {})
         self.rotate_bytes = rotate_bytes
         self.rotate_s = rotate_s
         self.prefix = prefix
@@ -57,18 +87,37 @@ class Recorder:
         self._sink = None
         self._writer = None
         self._opened_s = 0.0
+        self._next_reason = "start"
+        self._carry: _NewFile | None = None  # a marker whose row was dropped
 
     def start(self) -> Recorder:
         self._thread.start()
         return self
 
-    def put(self, row: tuple[float, ...]) -> None:
+    def put(self, row: tuple) -> None:
         """Hand one row to the writer; never blocks (a full queue drops and counts)."""
+        if self._carry is not None:
+            carry, self._carry = self._carry, None
+            self.put_new_file(row, carry.metadata, carry.reason)
+            return
         try:
             self._queue.put_nowait(row)
             self.accepted += 1
         except queue.Full:
             self.dropped += 1
+
+    def put_new_file(
+        self, row: tuple, metadata: Mapping[str, str] | None = None, reason: str = "marker"
+    ) -> None:
+        """Hand a row that must be the first of a new file, with *metadata* updating the
+        metadata of that file and the ones after it. Never blocks: when the queue is full the
+        row is dropped and counted, and the next row that gets in starts the new file."""
+        try:
+            self._queue.put_nowait(_NewFile(row, metadata, reason))
+            self.accepted += 1
+        except queue.Full:
+            self.dropped += 1
+            self._carry = _NewFile((), metadata, reason)  # only its metadata and reason
 
     def alive(self) -> bool:
         return self._thread.is_alive()
@@ -81,9 +130,14 @@ class Recorder:
     # --- writer thread ----------------------------------------------------------------------
     def _open(self) -> None:
         stamp = time.strftime("%Y%m%d-%H%M%S")
-        path = self.directory / f"{self.prefix}-{stamp}-{len(self.files)}.arrows"
+        seq = len(self.files)
+        path = self.directory / f"{self.prefix}-{stamp}-{seq}.arrows"
+        meta = dict(self.metadata)
+        meta[META_FILE_SEQ] = str(seq)
+        meta[META_FIRST_ROW] = str(self.written)
+        meta[META_FILE_REASON] = self._next_reason
         self._sink = pa.OSFile(str(path), "wb")
-        self._writer = pa.ipc.new_stream(self._sink, self.schema)
+        self._writer = pa.ipc.new_stream(self._sink, self.schema.with_metadata(meta))
         self._opened_s = time.monotonic()
         self.files.append(path)
 
@@ -93,18 +147,33 @@ class Recorder:
             self._sink.close()
             self._writer = self._sink = None
 
-    def _write(self, rows: list[tuple[float, ...]]) -> None:
+    def _write(self, rows: list[tuple]) -> None:
         if self._writer is None:
             self._open()
         cols = list(zip(*rows, strict=True))
-        batch = pa.record_batch([pa.array(c, pa.float64()) for c in cols], schema=self.schema)
-        self._writer.write_batch(batch)
+        arrays = [pa.array(c, t) for c, t in zip(cols, self._types, strict=True)]
+        self._writer.write_batch(pa.record_batch(arrays, schema=self.schema))
         self._sink.flush()
         self.written += len(rows)
         too_big = self._sink.tell() >= self.rotate_bytes
         too_old = time.monotonic() - self._opened_s >= self.rotate_s
         if too_big or too_old:
             self._close_file()
+            self._next_reason = "size" if too_big else "age"
+
+    def _take(self, item, rows: list[tuple]) -> None:
+        """Add a queue item to the rows to write; a marker first closes the file."""
+        if type(item) is not _NewFile:
+            rows.append(item)
+            return
+        if rows:
+            self._write(rows)
+            rows.clear()
+        self._close_file()
+        self._next_reason = item.reason
+        if item.metadata:
+            self.metadata.update(item.metadata)
+        rows.append(item.row)
 
     def _run(self) -> None:
         """Drain the queue into batches; write a batch every FLUSH_EVERY_S (or at stop).
@@ -112,15 +181,15 @@ class Recorder:
         The interval is measured from the end of the previous write, and each turn takes every
         row waiting, so a slow disk gives bigger batches, not a backlog of one-row writes.
         """
-        rows: list[tuple[float, ...]] = []
+        rows: list[tuple] = []
         last = time.monotonic()
         q = self._queue
         try:
             while not (self._stop.is_set() and q.empty()):
                 with contextlib.suppress(queue.Empty):
-                    rows.append(q.get(timeout=0.05))
+                    self._take(q.get(timeout=0.05), rows)
                     while True:
-                        rows.append(q.get_nowait())
+                        self._take(q.get_nowait(), rows)
                 if rows and (time.monotonic() - last >= FLUSH_EVERY_S or self._stop.is_set()):
                     self._write(rows)
                     rows = []
@@ -150,6 +219,23 @@ def read_recording(path: str | Path) -> pa.Table:
             except (pa.ArrowInvalid, OSError):
                 break  # a torn last batch: everything before it is intact
     return pa.Table.from_batches(batches, schema=schema)
+
+
+def read_schema(path: str | Path) -> pa.Schema | None:
+    """The schema (with its metadata) a recording starts with; None when it has none (a file
+    cut off before its first write)."""
+    with pa.OSFile(str(path), "rb") as f:
+        try:
+            return pa.ipc.open_stream(f).schema
+        except (pa.ArrowInvalid, OSError):
+            return None
+
+
+def schema_metadata(schema: pa.Schema | None) -> dict[str, str]:
+    """A schema's metadata as text (Arrow keeps bytes)."""
+    if schema is None or not schema.metadata:
+        return {}
+    return {k.decode(): v.decode() for k, v in schema.metadata.items()}
 
 
 def to_parquet(path: str | Path, out: str | Path) -> None:

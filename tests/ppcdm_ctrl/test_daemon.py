@@ -12,6 +12,7 @@ config/demo.yaml>``, the emulated rig on python-can's virtual bus in the same pr
 from __future__ import annotations
 
 import copy
+import json
 import os
 import re
 import shutil
@@ -23,6 +24,8 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
+import pyarrow as pa
 import pytest
 import yaml
 
@@ -318,6 +321,26 @@ def test_sighup_applies_valid_tuning_and_refuses_the_rest(tmp_path, start_daemon
     rel = [m[0] for m in d.listener.messages if m[0] in ("RELOADING=1", "READY=1")]
     assert rel == ["READY=1"] + ["RELOADING=1", "READY=1"] * 6, rel
 
+    # the recording: a new file at each applied reload, carrying the config applied there
+    # (the refused ones leave no trace), and the whole run replays exactly
+    from ppcdm_ctrl import replay as rp
+
+    run = rp.load_run([tmp_path / "rec"])
+    reasons = [m["ppcdm.file_reason"] for m in run.metadata]
+    assert reasons == ["start", "tuning", "tuning"], reasons
+    ctl = [json.loads(m["ppcdm.rig"])["controller"] for m in run.metadata]
+    assert [c["hold"]["stiffness_n_m"] for c in ctl] == [600.0, 700.0, 700.0]
+    assert [c["limits"]["t_max_n"] for c in ctl] == [300.0, 300.0, 280.0]
+    assert [c["estimator"]["sigma_meas_deg"] for c in ctl] == [0.06, 0.06, 0.08]
+    from ppcdm_ctrl.telemetry import read_recording
+
+    ev = np.concatenate(
+        [read_recording(f).column("event_flags").to_numpy().astype(int) for f in run.files]
+    )
+    assert np.flatnonzero(ev & rp.EVENT_TUNING).tolist() == run.first_rows[1:]
+    result = rp.replay(run)
+    assert result.identical and result.tunings_applied == 2, rp.format_result(result)
+
 
 @pytest.mark.parametrize(
     "limits",
@@ -453,3 +476,124 @@ def test_unit_file_settings():
     families = " ".join(svc["RestrictAddressFamilies"]).split()
     assert set(families) == {"AF_CAN", "AF_UNIX"}, families
     assert one("IPAddressDeny") == "any"
+
+
+# --- the recording of each tick (in process, simulated clock) ----------------------------------
+class _FakeRig:
+    """A HAL backend whose sensors are functions of time; keeps a copy of each tick's snapshot
+    as read and of each command as written."""
+
+    def __init__(self, weight_n: float) -> None:
+        self.weight_n = weight_n
+        self.reads: list[dict] = []
+        self.writes: list[tuple] = []
+
+    def healthy(self) -> bool:
+        return True
+
+    def read(self, now, snap) -> None:
+        import math
+
+        k = len(self.reads)
+        snap.swing_t_s = now - 0.002
+        snap.theta_x_rad = 0.01 * math.sin(3.0 * now) + 1e-5 * (k % 7)
+        snap.theta_y_rad = 0.005 * math.cos(2.0 * now)
+        snap.load_t_s = now - 0.001
+        snap.tension_n[:] = [15.0 + 0.1 * (k % 5), 15.2, 14.9]
+        snap.lift_tension_n = 0.95 * self.weight_n
+        snap.ship_t_s = now - 0.005
+        snap.roll_rad, snap.pitch_rad = 0.02 * math.sin(now), 0.01 * math.cos(now)
+        snap.roll_rate_rad_s, snap.pitch_rate_rad_s = 0.02 * math.cos(now), -0.01 * math.sin(now)
+        snap.crane_t_s = now
+        snap.hoist_m, snap.slew_rad, snap.luff_rad = 1.0, 0.0, math.radians(60.0)
+        snap.winch_t_s = now
+        snap.drum_angle_rad[:] = [0.1 * k, -0.1 * k, 0.05 * k]
+        snap.drives_ok = True
+        snap.drive_fault = ""
+        self.reads.append(
+            {
+                "t_s": now,
+                "swing_t_s": snap.swing_t_s,
+                "theta_x_meas_rad": snap.theta_x_rad,
+                "T1_meas_n": snap.tension_n[0],
+                "ship_t_s": snap.ship_t_s,
+                "roll_rate_rad_s": snap.roll_rate_rad_s,
+                "drum2_rad": snap.drum_angle_rad[1],
+                "drives_ok": 1.0,
+            }
+        )
+
+    def write(self, now, cmd) -> None:
+        self.writes.append(
+            (1.0 if cmd.enable else 0.0, float(cmd.mode), *cmd.torque_n_m, *cmd.cable_speed_m_s)
+        )
+
+
+def test_each_tick_records_the_snapshot_it_read_the_command_it_wrote_and_the_events(tmp_path):
+    """The daemon's own tick on a simulated clock: every row holds what the backend read before
+    the tick and the command written after it; the start, a tuning reload (with its config at
+    the head of a new file) and the stop request are flagged; and the replay is identical."""
+    from ppcdm_ctrl import replay as rp
+    from ppcdm_ctrl.clock import SimulatedClock
+    from ppcdm_ctrl.controller import Controller
+    from ppcdm_ctrl.daemon import RECORD_COLUMNS, Daemon
+    from ppcdm_ctrl.loop import FixedRateLoop
+    from ppcdm_ctrl.params import Rig, load_rig
+    from ppcdm_ctrl.supervisor import State
+    from ppcdm_ctrl.telemetry import read_recording, read_schema, schema_metadata
+
+    cfg = demo_config(tmp_path, duration_s=2.0)
+    rig = Rig.model_validate(cfg)
+    tuned = copy.deepcopy(cfg)
+    tuned["controller"]["hold"]["stiffness_n_m"] = 750.0
+    path = write_config(tmp_path / "rig.yaml", tuned)
+    d = Daemon(path, rig)
+    d.backend = _FakeRig(rig.weight_n)
+    d.controller = Controller(rig, base_z_m=0.0)
+    d.loop = FixedRateLoop(1.0 / rig.controller.rate_hz, SimulatedClock(100.0), d._tick)
+    d._start_recording()
+    # a reload validated before the first tick is applied on the second one
+    new = load_rig(path)
+    d._pending_tuning, d._pending_meta = new, rp.rig_metadata(new)
+    d.loop.run(max_ticks=2000)
+    d.recorder.close()
+    assert d.recorder.error is None and d.recorder.dropped == 0
+    n = len(d.backend.reads)
+    assert d.recorder.written == n == d.loop.ticks
+
+    files = d.recorder.files
+    assert len(files) == 2
+    metas = [schema_metadata(read_schema(f)) for f in files]
+    assert [m["ppcdm.file_reason"] for m in metas] == ["start", "tuning"]
+    assert [m["ppcdm.first_row"] for m in metas] == ["0", "1"]
+    stiffness = [json.loads(m["ppcdm.rig"])["controller"]["hold"]["stiffness_n_m"] for m in metas]
+    assert stiffness == [600.0, 750.0]
+    table = pa.concat_tables([read_recording(f).replace_schema_metadata(None) for f in files])
+    assert table.column_names == RECORD_COLUMNS and table.num_rows == n
+    ev = table.column("event_flags").to_numpy().astype(int).tolist()
+    stop = int(np.flatnonzero(np.array(ev) & rp.EVENT_STOP)[0])
+    assert ev[:2] == [rp.EVENT_START, rp.EVENT_TUNING]
+    assert [k for k, e in enumerate(ev) if e] == [0, 1, stop]
+    state = table.column("state").to_numpy()
+    assert state[stop - 1] == State.ACTIVE and state[stop] == State.STOPPING
+    assert state[-1] == State.IDLE
+    # the snapshot the tick read (the backend's copy), exactly
+    for column in d.backend.reads[0]:
+        want = np.array([r[column] for r in d.backend.reads])
+        np.testing.assert_array_equal(table.column(column).to_numpy(), want, err_msg=column)
+    dt = table.column("dt_s").to_numpy()
+    np.testing.assert_array_equal(dt[1:], np.diff(table.column("t_s").to_numpy()))
+    # ... and the command it wrote
+    cmd_cols = "enable mode torque1_n_m torque2_n_m torque3_n_m v1_cmd_m_s v2_cmd_m_s v3_cmd_m_s"
+    got = np.column_stack([table.column(c).to_numpy() for c in cmd_cols.split()])
+    np.testing.assert_array_equal(got, np.array(d.backend.writes))
+    # the whole run replays exactly, and not without the reload's config
+    result = rp.replay(rp.load_run([tmp_path / "rec"]))
+    assert result.identical and result.tunings_applied == 1, rp.format_result(result)
+    first_meta = {**metas[1], "ppcdm.rig": metas[0]["ppcdm.rig"]}
+    with (
+        pa.OSFile(str(files[1]), "wb") as sink,
+        pa.ipc.new_stream(sink, read_schema(files[0]).with_metadata(first_meta)) as w,
+    ):
+        w.write_table(table.slice(1).replace_schema_metadata(first_meta))
+    assert not rp.replay(rp.load_run([tmp_path / "rec"])).identical

@@ -273,6 +273,21 @@ def test_set_noise_is_all_or_nothing() -> None:
     assert est.config == EstimatorConfig(SIGMA_RAD, Q_RAD2_S3)
     est.set_noise(0.002, 2e-3)
     assert (est.config.sigma_meas_rad, est.config.q_accel_rad2_s3) == (0.002, 2e-3)
+    with pytest.raises(ValueError, match="gate_sigma"):
+        est.set_noise(0.003, 3e-3, gate_sigma=0.0)
+    assert est.config.sigma_meas_rad == 0.002
+
+
+def test_a_retuned_gate_rejects_what_the_old_one_let_through() -> None:
+    """The gate is part of the tuning a reload applies (it was once silently kept)."""
+    wide, narrow = make(), make()
+    narrow.set_noise(SIGMA_RAD, Q_RAD2_S3, gate_sigma=0.5)
+    assert narrow.config.gate_sigma == 0.5
+    for est in (wide, narrow):
+        for _ in range(50):
+            est.step(0.005, 0.0, 0.0)
+        est.step(0.005, 3 * SIGMA_RAD, 0.0)  # a 3-sigma sample: inside 5, outside 0.5
+    assert wide.rejected == 0 and narrow.rejected >= 1
 
 
 @pytest.mark.parametrize(

@@ -24,7 +24,13 @@ import yaml
 from ppcdm_ctrl import telemetry
 from ppcdm_ctrl.daemon import RECORD_COLUMNS
 from ppcdm_ctrl.supervisor import State
-from ppcdm_ctrl.telemetry import Recorder, read_recording, to_parquet
+from ppcdm_ctrl.telemetry import (
+    Recorder,
+    read_recording,
+    read_schema,
+    schema_metadata,
+    to_parquet,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 DEMO = REPO / "config" / "demo.yaml"
@@ -207,6 +213,97 @@ def test_a_torn_last_batch_leaves_the_earlier_ones_readable(tmp_path, monkeypatc
     assert read_recording(half_schema).num_rows == 0
 
 
+def _meta(path: Path) -> dict[str, str]:
+    return schema_metadata(read_schema(path))
+
+
+def test_metadata_and_a_text_column_round_trip_in_every_file(tmp_path, monkeypatch):
+    monkeypatch.setattr(telemetry, "FLUSH_EVERY_S", 0.01)
+    cols = ["t_s", "a", "why"]
+    rec = Recorder(
+        tmp_path,
+        cols,
+        rotate_bytes=4 * 1024,
+        metadata={"k": "v", "x": "1"},
+        string_columns=["why"],
+    ).start()
+    for k in range(10):
+        for i in range(50 * k, 50 * k + 50):
+            rec.put((float(i), -float(i), "" if i % 3 else f"fault {i}"))
+        time.sleep(0.03)
+    rec.close()
+    assert rec.error is None and rec.written == 500
+    assert len(rec.files) >= 3, rec.files
+    n = 0
+    for seq, f in enumerate(rec.files):
+        table = read_recording(f)
+        assert table.schema.field("why").type == pa.string()
+        assert table.schema.field("a").type == pa.float64()
+        meta = _meta(f)
+        assert meta == {
+            "k": "v",
+            "x": "1",
+            "ppcdm.file_seq": str(seq),
+            "ppcdm.first_row": str(n),
+            "ppcdm.file_reason": "start" if seq == 0 else "size",
+        }
+        assert table.column("t_s")[0].as_py() == n
+        n += table.num_rows
+    table = _read_all(rec.files)
+    assert table.column("why").to_pylist() == ["" if i % 3 else f"fault {i}" for i in range(500)]
+    with pytest.raises(ValueError, match="string_columns"):
+        Recorder(tmp_path, cols, string_columns=["nope"])
+
+
+def test_a_marked_row_starts_a_new_file_with_the_new_metadata(tmp_path):
+    """The marker goes through the queue with its row: however the rows are batched, the file
+    changes at exactly that row, and the new metadata holds for the files after it too."""
+    rec = Recorder(tmp_path, COLS, metadata={"config": "old", "run": "r1"}).start()
+    for row in _rows(37):
+        rec.put(row)
+    rec.put_new_file((37.0, 74.0, -37.0), {"config": "new"}, "tuning")
+    for row in _rows(63, 38):
+        rec.put(row)
+    rec.close()
+    assert rec.error is None and (rec.written, rec.dropped) == (101, 0)
+    assert len(rec.files) == 2
+    a, b = (read_recording(f) for f in rec.files)
+    assert a.column("t_s").to_pylist() == [float(i) for i in range(37)]
+    assert b.column("t_s").to_pylist() == [float(i) for i in range(37, 101)]
+    assert _meta(rec.files[0])["config"] == "old"
+    mb = _meta(rec.files[1])
+    assert (mb["config"], mb["run"], mb["ppcdm.file_reason"]) == ("new", "r1", "tuning")
+    assert (mb["ppcdm.file_seq"], mb["ppcdm.first_row"]) == ("1", "37")
+
+
+def test_a_dropped_marker_makes_the_next_row_start_the_new_file(tmp_path, monkeypatch):
+    monkeypatch.setattr(telemetry, "FLUSH_EVERY_S", 0.01)
+    rec = Recorder(tmp_path, COLS, queue_size=2, metadata={"config": "old"})
+    rec.put((0.0, 0.0, 0.0))
+    rec.put((1.0, 0.0, 0.0))
+    rec.put_new_file((2.0, 0.0, 0.0), {"config": "new"}, "tuning")  # the queue is full
+    assert rec.dropped == 1
+    rec.start()
+    deadline = time.monotonic() + 5.0
+    while rec.written < 2 and time.monotonic() < deadline:
+        time.sleep(0.005)
+    rec.put((3.0, 0.0, 0.0))
+    rec.put((4.0, 0.0, 0.0))
+    rec.close()
+    assert [read_recording(f).column("t_s").to_pylist() for f in rec.files] == [
+        [0.0, 1.0],
+        [3.0, 4.0],
+    ]
+    assert _meta(rec.files[1])["config"] == "new"
+    assert _meta(rec.files[1])["ppcdm.file_reason"] == "tuning"
+
+
+def test_read_schema_of_a_file_without_one(tmp_path):
+    empty = tmp_path / "empty.arrows"
+    empty.write_bytes(b"")
+    assert read_schema(empty) is None and schema_metadata(None) == {}
+
+
 # --- the daemon's recordings -------------------------------------------------------------------
 class DaemonProcess:
     """``python -m ppcdm_ctrl.cli run --config FILE`` with its log collected line by line."""
@@ -311,9 +408,15 @@ def test_one_row_per_tick_across_time_rotated_files(time_rotated):
     assert len(run.arrows) >= 3, run.arrows  # ~4 s of recording, a new file every second
     tables = [read_recording(f) for f in run.arrows]
     assert all(t.num_rows > 0 for t in tables)
-    table = pa.concat_tables(tables)
+    metas = [schema_metadata(t.schema) for t in tables]
+    assert len({m["ppcdm.run_id"] for m in metas}) == 1
+    assert [m["ppcdm.file_seq"] for m in metas] == [str(k) for k in range(len(tables))]
+    assert [m["ppcdm.file_reason"] for m in metas] == ["start"] + ["age"] * (len(tables) - 1)
+    assert len({m["ppcdm.rig"] for m in metas}) == 1
+    table = pa.concat_tables([t.replace_schema_metadata(None) for t in tables])
     assert table.column_names == RECORD_COLUMNS
     assert table.num_rows == run.written
+    np.testing.assert_array_equal(table.column("tick").to_numpy(), np.arange(table.num_rows))
     expected = (DURATION_S + STOP_RAMP_S) * RATE_HZ
     assert abs(table.num_rows - expected) <= 0.02 * expected, table.num_rows
     t = table.column("t_s").to_numpy()
