@@ -24,6 +24,7 @@ DEFAULT_RIG = Path(__file__).resolve().parent.parent / "config" / "rig.yaml"
 # (Dask, matplotlib, the simulator) inside ``run`` only, so ``ppcdm run`` stays lean.
 ANALYSIS_COMMANDS = (
     ("tune", "ppcdm_ctrl.tune_command", "sweep controller settings over scenarios and seeds"),
+    ("report", "ppcdm_ctrl.report_command", "figures and an HTML page of recorded or sim runs"),
     (
         "operability",
         "ppcdm_ctrl.operability_command",

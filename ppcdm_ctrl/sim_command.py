@@ -2,7 +2,10 @@
 
 Imports the simulator lazily (only this command needs it). Prints a short table, or one JSON
 object with ``--json``; ``--compare`` runs the crane without PP-PCDM first and adds the
-reductions (eqs. 53-55).
+reductions (eqs. 53-55). ``--out X.csv`` writes one row per physics step and a sidecar
+``X.meta.json`` (scenario, controller, seed, weight, metrics); with ``--compare`` the run without
+PP-PCDM goes to ``X-none.csv`` (and its sidecar), named by ``"baseline"`` in ``X.meta.json``.
+``ppcdm report X.csv`` reads them.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ import argparse
 import json
 import math
 import sys
+from pathlib import Path
 
 from tqdm import tqdm
 
@@ -116,6 +120,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     scenario = _with_overrides(load_scenario(args.scenario), args.duration, args.seed)
     if args.out:
         try:  # fail before a long run, not after it
+            Path(args.out).parent.mkdir(parents=True, exist_ok=True)
             with open(args.out, "w", encoding="utf-8"):
                 pass
         except OSError as exc:
@@ -134,8 +139,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
     metrics = {name: dict(r.metrics) for name, r in runs.items()}
     if args.compare and args.controller != "none":
         add_reductions(metrics["none"], metrics[args.controller])
+    written = []
     if args.out:
-        runs[args.controller].write_csv(args.out)
+        written = _write_outputs(args.out, rig, scenario, runs, metrics, args.controller)
     if args.json:
         doc = {
             "scenario": scenario.name,
@@ -153,11 +159,63 @@ def cmd_sim(args: argparse.Namespace) -> int:
                 print(f"[{name}] {line}")
         if any(m.get("lifting_cable_slack") for m in metrics.values()):
             print("SLACK(invalid): the lifting cable went slack; the run is outside the model")
-        if args.out:
-            print(f"wrote {args.out}")
+        for path in written:
+            print(f"wrote {args.out if path == Path(args.out) else path}")
     return 0
 
 
-def _finite(d: dict[str, object]) -> dict[str, object]:
-    """JSON has no NaN: undefined figures become null."""
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+def meta_path(csv_path: str | Path) -> Path:
+    """The sidecar of a run's CSV: ``X.csv`` -> ``X.meta.json``."""
+    return Path(csv_path).with_suffix(".meta.json")
+
+
+def baseline_path(csv_path: str | Path) -> Path:
+    """Where ``--compare`` writes the run without PP-PCDM: ``X.csv`` -> ``X-none.csv``."""
+    p = Path(csv_path)
+    return p.with_name(f"{p.stem}-none{p.suffix}")
+
+
+def _write_outputs(out, rig, scenario, runs, metrics, controller: str) -> list[Path]:
+    """Write the run's CSV and its ``.meta.json`` sidecar (and the baseline's, if compared).
+
+    The sidecar names the scenario, controller, seed, duration, payload weight and the run's
+    metrics, so ``ppcdm report`` can label and tabulate the run without the simulator. Returns
+    the paths written, in order.
+    """
+    written: list[Path] = []
+
+    def one(path: Path, name: str, extra: dict[str, object]) -> None:
+        runs[name].write_csv(path)
+        doc = {
+            "source": "ppcdm sim",
+            "scenario": scenario.name,
+            "controller": name,
+            "seed": scenario.seed,
+            "duration_s": scenario.duration_s,
+            "weight_n": rig.weight_n,
+            "metrics": _finite(metrics[name]),
+            **extra,
+        }
+        meta = meta_path(path)
+        meta.write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+        written.extend((path, meta))
+
+    out = Path(out)
+    extra: dict[str, object] = {}
+    if controller != "none" and "none" in runs:
+        base = baseline_path(out)
+        one(base, "none", {})
+        extra["baseline"] = base.name
+    one(out, controller, extra)
+    return written
+
+
+def _finite(d):
+    """JSON has no NaN: undefined figures become null (in nested lists and mappings too)."""
+    if isinstance(d, dict):
+        return {k: _finite(v) for k, v in d.items()}
+    if isinstance(d, list | tuple):
+        return [_finite(v) for v in d]
+    if isinstance(d, float) and not math.isfinite(d):
+        return None
+    return d
