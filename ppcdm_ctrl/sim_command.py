@@ -120,7 +120,6 @@ def cmd_sim(args: argparse.Namespace) -> int:
     scenario = _with_overrides(load_scenario(args.scenario), args.duration, args.seed)
     if args.out:
         try:  # fail before a long run, not after it
-            Path(args.out).parent.mkdir(parents=True, exist_ok=True)
             with open(args.out, "w", encoding="utf-8"):
                 pass
         except OSError as exc:
