@@ -10,6 +10,7 @@ table into ``--out``.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 DEFAULT_HS_M = "1,2,3,4,5"
@@ -115,6 +116,11 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"throughput: {ex.ran} runs in {ex.elapsed_s:.1f} s = {ex.runs_per_minute:.1f} runs/min"
         )
+    missing = len(tasks) - len(rows)
+    if missing:
+        print(f"{missing} of {len(tasks)} runs missing: run the same command again to finish")
+    for line in ex.lost:
+        print(f"lost: {line}", file=sys.stderr)
     if ex.interrupted:
         return 130
     return 1 if ex.lost else 0

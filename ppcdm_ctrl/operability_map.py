@@ -32,6 +32,7 @@ class OperabilityGrid:
     limit: float
     value: np.ndarray  # worst metric over the cell's runs (NaN: no figure)
     acceptable: np.ndarray  # bool: every run of the cell finished safely
+    ran: np.ndarray  # bool: every run of the cell is there (False: interrupted, lost)
     why: list[list[str]]  # first problem of a cell that is not acceptable
 
     @property
@@ -51,6 +52,7 @@ def build_grid(settings, hs_m: list[float], tp_s: list[float], metric: str, limi
     """Fill the grid from ranked sweep settings (``ppcdm_ctrl.sweep_results.Setting``)."""
     value = np.full((len(hs_m), len(tp_s)), math.nan)
     ok = np.zeros((len(hs_m), len(tp_s)), dtype=bool)
+    ran = np.zeros((len(hs_m), len(tp_s)), dtype=bool)
     why = [["" for _ in tp_s] for _ in hs_m]
     for s in settings:
         i, j = hs_m.index(s.params[HS_KEY]), tp_s.index(s.params[TP_KEY])
@@ -58,8 +60,9 @@ def build_grid(settings, hs_m: list[float], tp_s: list[float], metric: str, limi
         if figures and all(isinstance(v, int | float) and math.isfinite(v) for v in figures):
             value[i, j] = max(figures)
         ok[i, j] = s.acceptable
+        ran[i, j] = s.complete
         why[i][j] = s.problems[0] if s.problems else ""
-    return OperabilityGrid(hs_m, tp_s, metric, limit, value, ok, why)
+    return OperabilityGrid(hs_m, tp_s, metric, limit, value, ok, ran, why)
 
 
 def write_table(grid: OperabilityGrid, path: Path) -> None:
@@ -89,11 +92,16 @@ def format_table(grid: OperabilityGrid) -> str:
         cells = []
         for j in range(len(grid.tp_s)):
             v = grid.value[i, j]
-            mark = "ok" if op[i, j] else ("NO" if grid.acceptable[i, j] else "FAIL")
+            if not grid.ran[i, j]:
+                mark = "--"
+            else:
+                mark = "ok" if op[i, j] else ("NO" if grid.acceptable[i, j] else "FAIL")
             cells.append(f"{v:9.3g} {mark:>4}")
         lines.append(f"{hs:>8g} m  " + "".join(cells))
     n = int(op.sum())
     lines.append(f"{n} of {op.size} sea states operable (FAIL: a run ended unsafe, see table)")
+    if not grid.ran.all():
+        lines.append(f"--: {int((~grid.ran).sum())} sea states not (fully) run: no verdict yet")
     return "\n".join(lines)
 
 
@@ -117,7 +125,9 @@ def plot(grid: OperabilityGrid, title: str, path: Path) -> None:
         for j in range(len(grid.tp_s)):
             v = grid.value[i, j]
             text = "n/a" if not math.isfinite(v) else f"{v:.2g}"
-            if not grid.acceptable[i, j]:
+            if not grid.ran[i, j]:
+                text += "\nnot run"
+            elif not grid.acceptable[i, j]:
                 text += "\nunsafe"
             elif not op[i, j]:
                 text += "\n> limit"

@@ -20,7 +20,7 @@ from ppcdm_ctrl.config_loader import ConfigError, load_model, read_yaml
 from ppcdm_ctrl.law_names import LAW_NAMES
 from ppcdm_ctrl.overlay import resolve_overlay, set_paths
 from ppcdm_ctrl.params import Rig
-from ppcdm_ctrl.sweep_spec import Sweep
+from ppcdm_ctrl.sweep_spec import Sweep, scenario_source
 
 SCENARIO_PREFIX = "scenario."
 PACKAGES = ("ppcdm_ctrl", "hal", "sim_plant")
@@ -93,7 +93,11 @@ def plan(sweep: Sweep, sweep_path: str | Path, rig_path: Path) -> list[RunTask]:
     from sim_plant.scenario import Scenario, load_scenario
 
     base = load_base_rig(rig_path)
-    scenarios = {name: load_scenario(name).model_dump(mode="json") for name in sweep.scenarios}
+    scenarios = {
+        name: load_scenario(scenario_source(name, sweep_path)).model_dump(mode="json")
+        for name in sweep.scenarios
+    }
+    seen: dict[str, str] = {}
     grid = sweep.grid()
     keys = list(grid)
     fingerprint = code_fingerprint()
@@ -123,6 +127,15 @@ def plan(sweep: Sweep, sweep_path: str | Path, rig_path: Path) -> list[RunTask]:
             )
             scn_doc = scenario.model_dump(mode="json")
             run_id = _digest({"rig": rig_doc, "scenario": scn_doc, "law": law, "code": fingerprint})
+            if run_id in seen:
+                raise ConfigError(
+                    sweep_path,
+                    [
+                        f"{scn_where} is the same run as {seen[run_id]}: "
+                        "a value that changes nothing?"
+                    ],
+                )
+            seen[run_id] = scn_where
             tasks.append(RunTask(run_id, setting_id, params, name, seed, law, rig_doc, scn_doc))
     return tasks
 

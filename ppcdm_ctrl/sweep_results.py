@@ -34,6 +34,11 @@ class Setting:
     pareto_y: float = math.nan  # max over the runs
     problems: list[str] = field(default_factory=list)
     on_front: bool = False
+    expected: int = 0  # runs the sweep has for this setting (scenarios x seeds)
+
+    @property
+    def complete(self) -> bool:
+        return len(self.runs) >= self.expected
 
     @property
     def acceptable(self) -> bool:
@@ -62,7 +67,8 @@ def settings_of(tasks: Sequence[RunTask], rows: dict[str, dict[str, Any]], sweep
             ordered.append(row)
     agg = AGGREGATES[sweep.objective.aggregate]
     for s in groups.values():
-        _judge(s, expected[s.setting_id], sweep)
+        s.expected = expected[s.setting_id]
+        _judge(s, s.expected, sweep)
         values = [_value(r, sweep.objective.metric) for r in s.runs]
         if values and all(math.isfinite(v) for v in values):
             s.objective = float(agg(values))
@@ -128,12 +134,34 @@ def write_table(rows: Sequence[dict[str, Any]], out: Path) -> list[Path]:
     known = [*first, *params, *METRIC_COLUMNS, *INFO_COLUMNS]
     rest = sorted({k for r in rows for k in r} - set(known))
     columns = [k for k in known if any(k in r for r in rows)] + rest
-    clean = [{k: (math.nan if r.get(k) is None else r[k]) for k in columns} for r in rows]
-    table = pa.Table.from_pylist(clean)
+    arrays = [_column([r.get(k) for r in rows], pa) for k in columns]
+    table = pa.Table.from_arrays(arrays, names=columns)
     paths = [out / "results.parquet", out / "results.csv"]
     pq.write_table(table, paths[0])
     pacsv.write_csv(table, paths[1])
     return paths
+
+
+def _column(values: list[Any], pa):
+    """One typed column, whatever order its values come in; a missing or NaN figure is null.
+
+    (Typed from the first row, a column whose first run erred would take the wrong type.)
+    """
+
+    def missing(v: Any) -> bool:
+        return v is None or (isinstance(v, float) and math.isnan(v))
+
+    present = [v for v in values if not missing(v)]
+    if present and all(isinstance(v, bool) for v in present):
+        kind = pa.bool_()
+    elif present and all(isinstance(v, int) and not isinstance(v, bool) for v in present):
+        kind = pa.int64()
+    elif present and all(isinstance(v, int | float) and not isinstance(v, bool) for v in present):
+        kind = pa.float64()
+    else:
+        kind = pa.string()
+        values = [v if missing(v) or isinstance(v, str) else str(v) for v in values]
+    return pa.array([None if missing(v) else v for v in values], type=kind)
 
 
 def write_settings(settings: Sequence[Setting], sweep: Sweep, path: Path) -> None:
@@ -148,7 +176,7 @@ def write_settings(settings: Sequence[Setting], sweep: Sweep, path: Path) -> Non
                 "rank",
                 "setting_id",
                 *keys,
-                f"{sweep.objective.aggregate}_{sweep.objective.metric}",
+                f"objective_{sweep.objective.aggregate}_{sweep.objective.metric}",
                 f"mean_{sweep.pareto.x}",
                 f"max_{sweep.pareto.y}",
                 "acceptable",

@@ -117,6 +117,11 @@ class Sweep(Section):
                 isinstance(v, float) and not math.isfinite(v) for v in values
             ):
                 raise ValueError(f"parameters.{key}: values must be finite")
+        for key, values in self.grid().items():
+            if len(set(values)) != len(values):
+                raise ValueError(
+                    f"parameters.{key}: {values} repeats a value (the same runs twice)"
+                )
         if len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"seeds: {self.seeds} repeats a seed")
         if len(set(self.scenarios)) != len(self.scenarios):
@@ -129,6 +134,32 @@ class Sweep(Section):
             key: (list(v) if isinstance(v, list) else v.values())
             for key, v in self.parameters.items()
         }
+
+
+def scenario_source(name: str, sweep_path: str | Path) -> str:
+    """A scenario entry as ``load_scenario`` takes it: a path relative to the sweep file when
+    such a file exists there, else the entry as written (a standard name or a path)."""
+    candidate = Path(sweep_path).parent / name
+    if (
+        Path(name).suffix in (".yaml", ".yml")
+        and not Path(name).is_absolute()
+        and candidate.exists()
+    ):
+        return str(candidate.resolve())
+    return name
+
+
+def resolved_copy(sweep: Sweep, sweep_path: str | Path, rig_path: Path) -> str:
+    """The sweep as YAML with its rig and scenario files as absolute paths: it reproduces the
+    sweep from anywhere (the results directory keeps it)."""
+    import yaml
+
+    doc = sweep.model_dump(mode="json", by_alias=True)
+    doc["rig"] = str(rig_path)
+    doc["scenarios"] = [scenario_source(n, sweep_path) for n in sweep.scenarios]
+    return f"# ppcdm tune: the sweep of these results, paths resolved ({sweep_path})\n" + (
+        yaml.safe_dump(doc, sort_keys=False)
+    )
 
 
 def load_sweep(path: str | Path) -> tuple[Sweep, Path]:

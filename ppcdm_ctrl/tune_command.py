@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -42,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     from ppcdm_ctrl.sweep_executor import execute
     from ppcdm_ctrl.sweep_journal import Journal
     from ppcdm_ctrl.sweep_plan import plan
-    from ppcdm_ctrl.sweep_spec import load_sweep
+    from ppcdm_ctrl.sweep_spec import load_sweep, resolved_copy
 
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers", [f"value {args.workers} is not allowed: at least 1"])
@@ -56,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     journal = Journal(out / "runs.jsonl")
     if args.fresh and journal.path.exists():
         journal.path.unlink()
-    shutil.copyfile(args.sweep, out / "sweep.yaml")
+    (out / "sweep.yaml").write_text(resolved_copy(sweep, args.sweep, rig_path), encoding="utf-8")
     n_settings = len({t.setting_id for t in tasks})
     where = args.scheduler or f"a local Dask cluster of {args.workers or 'one worker per core'}"
     print(

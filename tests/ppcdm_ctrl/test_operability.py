@@ -34,6 +34,18 @@ def test_cells_take_the_worst_run_and_an_unsafe_run_fails_the_cell():
     assert text.splitlines()[3].split()[2:4] == ["1.5", "NO"]
 
 
+def test_a_cell_whose_runs_are_missing_says_so_rather_than_unsafe():
+    lost = Setting(
+        "x", {HS_KEY: 1.0, TP_KEY: 5.0}, [], problems=["1 of 1 runs missing"], expected=1
+    )
+    grid = build_grid([lost, setting(1.0, 9.0, 0.2)], [1.0], [5.0, 9.0], "theta_max_abs_deg", 1.0)
+    assert grid.ran.tolist() == [[False, True]]
+    text = format_table(grid)
+    assert text.splitlines()[2].split()[-2:] == ["0.2", "ok"]
+    assert text.splitlines()[2].split()[2:4] == ["nan", "--"]
+    assert "1 sea states not (fully) run: no verdict yet" in text
+
+
 def test_a_cell_without_figures_is_not_operable():
     grid = build_grid([setting(1.0, 5.0, math.nan)], [1.0], [5.0], "theta_max_abs_deg", 1.0)
     assert np.isnan(grid.value[0, 0]) and not grid.operable[0, 0]

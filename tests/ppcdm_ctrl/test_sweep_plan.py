@@ -84,6 +84,8 @@ def test_a_range_and_a_log_range(tmp_path):
         ),
         ("scenarios: [push]\nobjective: {goal: up}\n", "objective.goal: value 'up'"),
         ("scenarios: [push]\nwhatever: 1\n", "whatever: unknown key"),
+        ("scenarios: [push]\nparameters: {x: [600, 600.0]}\n", "repeats a value"),
+        ("scenarios: [push]\nparameters: {x: {from: 1, to: 1, num: 3}}\n", "repeats a value"),
     ],
 )
 def test_bad_sweep_files_name_the_key(tmp_path, body, message):
@@ -123,3 +125,23 @@ def test_metric_names_are_checked(tmp_path):
         check_metric_names(sweep, path)
     assert "objective.metric: 'swing' is not a run figure" in str(err.value)
     assert "constraints.peak: 'peak' is not a run figure" in str(err.value)
+
+
+def test_a_scenario_file_next_to_the_sweep_is_found_from_anywhere(tmp_path, monkeypatch):
+    (tmp_path / "mine.yaml").write_text(
+        "kind: scenario\nname: mine\nduration_s: 2\nship: {model: still}\n"
+    )
+    path = write(tmp_path, "scenarios: [mine.yaml]\n")
+    monkeypatch.chdir("/")
+    tasks = plan(*_load(path))
+    assert [t.scenario["name"] for t in tasks] == ["mine"]
+
+
+def test_values_distinct_as_numbers_stay_distinct_runs(tmp_path):
+    body = (
+        "parameters: {controller.hold.stiffness_n_m: [600, 600.0000000000001]}\nscenarios: [push]\n"
+    )
+    sweep, _ = load_sweep(write(tmp_path, body))
+    assert len(sweep.grid()["controller.hold.stiffness_n_m"]) == 2  # distinct as numbers
+    tasks = plan(*_load(write(tmp_path, body)))
+    assert len({t.run_id for t in tasks}) == 2  # and as runs: nothing merged

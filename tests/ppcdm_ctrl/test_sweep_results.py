@@ -109,7 +109,7 @@ def test_tables_keep_every_run_and_column(tmp_path):
     settings, _ = settings_of(tasks, {r["run_id"]: r}, sweep(scenarios=["a"]))
     write_settings(settings, sweep(), tmp_path / "settings.csv")
     text = (tmp_path / "settings.csv").read_text()
-    assert text.splitlines()[0].startswith("rank,setting_id,k,mean_swing_space_cm2")
+    assert text.splitlines()[0].startswith("rank,setting_id,k,objective_mean_swing_space_cm2")
 
 
 def test_journal_survives_a_torn_line(tmp_path, capsys):
@@ -123,3 +123,33 @@ def test_journal_survives_a_torn_line(tmp_path, capsys):
     j.append({"run_id": "c"})
     assert set(Journal(j.path).load()) == {"a", "c"}  # the new row stands on its own line
     assert json.loads(j.path.read_text().splitlines()[-1]) == {"run_id": "c"}
+
+
+def test_a_run_that_erred_after_good_ones_keeps_every_column_typed(tmp_path):
+    """The worker's error row has no figures: nulls, not a change of type."""
+    good = [row(task("A", sc, 1.0), 1.0, 100.0) for sc in ("a", "b")]
+    bad = {
+        **row(task("B", "a", 2.0), None, None),
+        "safe_end": None,
+        "slack_events": None,
+        "error": "plant: diverged",
+    }
+    rows = [*good, bad, {**good[0], "run_id": "x", "cable_tension_max_n": float("nan")}]
+    write_table(rows, tmp_path)
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(tmp_path / "results.parquet")
+    assert str(table.schema.field("safe_end").type) == "bool"
+    assert str(table.schema.field("slack_events").type) == "int64"
+    assert str(table.schema.field("swing_space_cm2").type) == "double"
+    assert table.column("safe_end").to_pylist() == [True, True, None, True]
+    assert table.column("cable_tension_max_n").to_pylist() == [100.0, 100.0, None, None]
+    assert table.column("error").to_pylist() == ["", "", "plant: diverged", ""]
+
+
+@pytest.mark.parametrize(("aggregate", "want"), [("mean", 2.0), ("max", 3.0), ("min", 1.0)])
+def test_the_objective_aggregates_over_scenarios(aggregate, want):
+    tasks = [task("A", sc, 1.0) for sc in ("a", "b")]
+    rows = {"A-a": row(tasks[0], 1.0, 10.0), "A-b": row(tasks[1], 3.0, 20.0)}
+    settings, _ = settings_of(tasks, rows, sweep(objective={"aggregate": aggregate}))
+    assert settings[0].objective == want

@@ -55,7 +55,9 @@ def test_a_sweep_writes_every_result(swept, capsys):
         assert set(METRIC_COLUMNS) <= set(r)
     assert (out / "results.csv").read_text().count("\n") == 5
     assert (out / "pareto.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert (out / "sweep.yaml").read_text() == path.read_text()
+    copy = out / "sweep.yaml"  # the resolved copy plans the very same runs, from anywhere
+    ids = [t.run_id for t in plan(*load_sweep(path)[:1], path, load_sweep(path)[1])]
+    assert [t.run_id for t in plan(load_sweep(copy)[0], copy, load_sweep(copy)[1])] == ids
     settings = (out / "settings.csv").read_text().splitlines()
     assert len(settings) == 5 and settings[1].startswith("1,")
 
@@ -103,7 +105,7 @@ def test_an_interrupted_sweep_resumes_without_redoing_runs(swept, capsys):
     assert set(after) == set(before)
     for run_id, row in before.items():
         assert after[run_id]["swing_space_cm2"] == row["swing_space_cm2"]
-    assert main(["tune", str(path), "--out", str(out), "--workers", "2"]) == EXIT_OK
+    assert main(["tune", str(out / "sweep.yaml"), "--out", str(out), "--workers", "2"]) == EXIT_OK
     assert "all 4 runs were already in" in capsys.readouterr().out
 
 
