@@ -383,6 +383,7 @@ class ReplayResult:
     duration_s: float  # first tick to last
     tunings_applied: int
     transitions: list[tuple[float, str, str, str]]  # replayed: (t from start, from, to, cause)
+    torn: list[str] = field(default_factory=list)  # files ending in a torn batch (ticks lost)
 
     @property
     def identical(self) -> bool:
@@ -432,7 +433,9 @@ def replay(
     from hal.types import SensorSnapshot
     from ppcdm_ctrl.controller import Controller
     from ppcdm_ctrl.supervisor import State
-    from ppcdm_ctrl.telemetry import read_recording
+    from ppcdm_ctrl.telemetry import read_recording_checked
+
+    torn: list[str] = []
 
     overrides = dict(overrides or {})
     rigs = [rig_from_metadata(m, overrides) for m in run.metadata]
@@ -462,7 +465,9 @@ def replay(
             and meta[META_RIG] != (run.metadata[k - 1][META_RIG])
         ):
             raise RecordingError(f"{f}: carries a config different from the file before it")
-        table = read_recording(f)
+        table, cut = read_recording_checked(f)
+        if cut:
+            torn.append(f"{f} ends in a torn batch (a crash mid-write): its last ticks are lost")
         if meta.get(META_FILE_REASON) == "tuning" and not (
             table.num_rows and int(table.column("event_flags")[0].as_py()) & EVENT_TUNING
         ):
@@ -599,6 +604,7 @@ def replay(
         duration_s=t_last - t0,
         tunings_applied=tunings,
         transitions=transitions,
+        torn=torn,
     )
 
 
@@ -644,11 +650,12 @@ def format_result(r: ReplayResult) -> str:
     files = f"{len(run.files)} file" + ("s" if len(run.files) != 1 else "")
     sets = "; " + ", ".join(f"--set {k}={v}" for k, v in r.overrides.items()) if r.overrides else ""
     tunings = f", {r.tunings_applied} tuning reload(s) applied" if r.tunings_applied else ""
+    warnings = "".join(f"\nwarning: {w}" for w in r.torn)
     if r.identical:
         return (
             f"replay: identical: {r.n_ticks} ticks ({r.duration_s:.3f} s) of run {run.run_id} "
             f"({files}{tunings}), {len(r.columns)} columns {_comparison(r)}{sets}; "
-            f"{_version_line(r)}"
+            f"{_version_line(r)}{warnings}"
         )
     fd = r.first
     state = fd.recorded[r.columns.index("state")]
@@ -677,7 +684,7 @@ def format_result(r: ReplayResult) -> str:
                 f"{cd.first_row:>9}"
             )
     lines.append(_version_line(r))
-    return "\n".join(lines)
+    return "\n".join(lines) + warnings
 
 
 def _num(x: float) -> float | None:
@@ -714,6 +721,7 @@ def result_json(r: ReplayResult) -> dict[str, Any]:
         "files": [str(f) for f in run.files],
         "overrides": r.overrides,
         "tunings_applied": r.tunings_applied,
+        "torn": r.torn,
         "first_difference": first,
         "columns": {
             c: {

@@ -204,12 +204,19 @@ class Recorder:
 
 def read_recording(path: str | Path) -> pa.Table:
     """Every complete batch of a recording, even one cut short by a crash."""
+    return read_recording_checked(path)[0]
+
+
+def read_recording_checked(path: str | Path) -> tuple[pa.Table, bool]:
+    """Every complete batch, and whether the file ends in a torn batch (a crash mid-write:
+    the ticks of that batch are lost, and whoever shows the recording must say so)."""
     batches = []
+    torn = False
     with pa.OSFile(str(path), "rb") as f:
         try:
             reader = pa.ipc.open_stream(f)
         except pa.ArrowInvalid:
-            return pa.table({})
+            return pa.table({}), False
         schema = reader.schema
         while True:
             try:
@@ -217,8 +224,9 @@ def read_recording(path: str | Path) -> pa.Table:
             except StopIteration:
                 break
             except (pa.ArrowInvalid, OSError):
-                break  # a torn last batch: everything before it is intact
-    return pa.Table.from_batches(batches, schema=schema)
+                torn = True  # everything before the torn batch is intact
+                break
+    return pa.Table.from_batches(batches, schema=schema), torn
 
 
 def read_schema(path: str | Path) -> pa.Schema | None:

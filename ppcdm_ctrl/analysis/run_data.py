@@ -181,10 +181,14 @@ def load_runs(paths: Sequence[str | Path], rig: RigSource) -> list[RunData]:
         order.append((p, None))
     runs = []
     for p, why in order:
-        run = load_sim_csv(p, rig) if _kind(p) == "sim" else load_recording(p, rig)
+        if _kind(p) == "sim":
+            loaded = [load_sim_csv(p, rig)]
+        else:
+            groups = recording_groups(p)
+            loaded = [load_recording(p, rig, files, len(groups) > 1) for files in groups]
         if why:
-            run.notes.insert(0, why)
-        runs.append(run)
+            loaded[0].notes.insert(0, why)
+        runs.extend(loaded)
     _unique_labels(runs)
     return runs
 
@@ -335,14 +339,40 @@ def _sim_label(path: Path, controller: str | None) -> str:
 # --- recordings ----------------------------------------------------------------------------
 
 
-def load_recording(path: Path, rig: RigSource) -> RunData:
-    """A ``.arrows`` recording, or every ``*.arrows`` file of a directory in name order.
+def recording_groups(path: Path) -> list[list[Path]]:
+    """The daemon runs a recording path holds, each its files in order: a file is one; a
+    directory's files are grouped by ``ppcdm.run_id`` (ordered by ``ppcdm.file_seq``); files
+    without a run id (recorded before run ids) are one more group, in name order, joined as
+    before (gaps between them shortened, and said).
+
+    :raises ConfigError: a directory without ``.arrows`` files.
+    """
+    if not path.is_dir():
+        return [[path]]
+    from ppcdm_ctrl.telemetry import read_schema, schema_metadata
+
+    files = sorted(path.glob("*.arrows"))
+    if not files:
+        raise ConfigError(path, ["the directory holds no .arrows recording files"])
+    groups: dict[str, list[tuple[int, Path]]] = {}
+    for f in files:
+        meta = schema_metadata(read_schema(f))
+        run_id = meta.get("ppcdm.run_id") or "(no run id)"
+        seq = int(meta.get("ppcdm.file_seq", "0") or 0)
+        groups.setdefault(run_id, []).append((seq, f))
+    return [[f for _, f in sorted(g)] for g in groups.values()]
+
+
+def load_recording(
+    path: Path, rig: RigSource, files: list[Path] | None = None, one_of_many: bool = False
+) -> RunData:
+    """One daemon run of a recording: *files* (default: all of *path*'s, see
+    :func:`recording_groups`), joined in order.
 
     :raises ConfigError: naming the file, when it is unreadable, holds no ticks or no ``t_s``.
     """
-    files = sorted(path.glob("*.arrows")) if path.is_dir() else [path]
-    if not files:
-        raise ConfigError(path, ["the directory holds no .arrows recording files"])
+    if files is None:
+        files = [f for group in recording_groups(path) for f in group]
     parts, notes, metadata = _read_parts(path, files)
     names: list[str] = []
     for _, cols in parts:
@@ -389,6 +419,8 @@ def load_recording(path: Path, rig: RigSource) -> RunData:
         run.notes.append("swing angles are the estimator's: the recording has no measured angles")
     _derive(run, data, facts)
     run.label = path.name if path.is_dir() else path.stem
+    if one_of_many:  # a directory of several runs: each is named by its first file
+        run.label = files[0].stem
     if facts.source == FROM_RECORDING and facts.law:  # --rig's law need not be the recorded one
         run.controller = facts.law
         run.label += f" ({facts.law})"
@@ -401,7 +433,7 @@ def load_recording(path: Path, rig: RigSource) -> RunData:
 def _read_parts(path: Path, files: list[Path]):
     import pyarrow as pa
 
-    from ppcdm_ctrl.telemetry import read_recording
+    from ppcdm_ctrl.telemetry import read_recording_checked
 
     parts, notes = [], []
     metadata: dict[str, str] = {}
@@ -409,9 +441,13 @@ def _read_parts(path: Path, files: list[Path]):
     run_ids: set[bytes] = set()
     for f in files:
         try:
-            table = read_recording(f)
+            table, torn = read_recording_checked(f)
         except (OSError, pa.ArrowInvalid) as exc:
             raise ConfigError(f, [f"cannot read the recording: {exc}"]) from None
+        if torn:
+            notes.append(
+                f"{f.name} ends in a torn batch (a crash mid-write): its last ticks are lost"
+            )
         if table.num_rows == 0:
             if len(files) == 1:
                 raise ConfigError(

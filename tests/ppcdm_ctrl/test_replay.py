@@ -25,7 +25,12 @@ from ppcdm_ctrl.cli import main as cli_main
 from ppcdm_ctrl.daemon import RECORD_COLUMNS
 from ppcdm_ctrl.params import Rig
 from ppcdm_ctrl.supervisor import State
-from ppcdm_ctrl.telemetry import read_recording, read_schema, schema_metadata
+from ppcdm_ctrl.telemetry import (
+    read_recording,
+    read_recording_checked,
+    read_schema,
+    schema_metadata,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 DEMO = REPO / "config" / "demo.yaml"
@@ -396,3 +401,19 @@ def test_a_recording_from_another_controller_version_says_so(rec_copy, capsys):
     )
     doc = json.loads(out)
     assert rc == 1 and doc["version"]["same_source"] is False
+
+
+def test_a_torn_last_batch_is_replayed_up_to_the_tear_and_said(rec_copy, capsys):
+    last = _files(rec_copy)[-1]
+    whole = read_recording(last).num_rows
+    data = last.read_bytes()
+    last.write_bytes(data[: len(data) - 300])  # a crash in the middle of the last write
+    table, torn = read_recording_checked(last)
+    assert torn and table.num_rows < whole
+    rc, out, _ = _replay(capsys, rec_copy)
+    assert rc == 0, out  # what is there is identical...
+    assert f"warning: {last} ends in a torn batch" in out  # ...and the loss is said
+    rc, out, _ = _replay(capsys, rec_copy, "--json")
+    assert json.loads(out)["torn"] == [
+        f"{last} ends in a torn batch (a crash mid-write): its last ticks are lost"
+    ]

@@ -318,3 +318,41 @@ def test_bad_meta_json_is_an_error(tmp_path: Path) -> None:
     p.with_suffix(".meta.json").write_text("{not json", encoding="utf-8")
     with pytest.raises(ConfigError, match=r"x\.meta\.json"):
         load_runs([p], _rig())
+
+
+def test_a_directory_of_several_daemon_runs_gives_one_run_each(tmp_path: Path) -> None:
+    """Runs are told apart by their ppcdm.run_id, files of one run joined by file_seq."""
+
+    def write(name: str, run_id: str, seq: int, t0: float) -> None:
+        cols = _swing(100)
+        cols["t_s"] = cols["t_s"] + t0
+        table = pa.table({k: pa.array(v) for k, v in cols.items()})
+        meta = {"ppcdm.run_id": run_id, "ppcdm.file_seq": str(seq)}
+        table = table.replace_schema_metadata(meta)
+        with (
+            pa.OSFile(str(tmp_path / name), "wb") as sink,
+            pa.ipc.new_stream(sink, table.schema) as w,
+        ):
+            w.write_table(table)
+
+    write("ticks-a-1.arrows", "aaaa", 1, 0.5)  # name order is not file order
+    write("ticks-a-0.arrows", "aaaa", 0, 0.0)
+    write("ticks-b-0.arrows", "bbbb", 0, 900.0)
+    runs = load_runs([tmp_path], _rig())
+    assert [r.label for r in runs] == ["ticks-a-0", "ticks-b-0"]
+    assert runs[0].details["files"] == "ticks-a-0.arrows, ticks-a-1.arrows"
+    assert len(runs[0].t_s) == 200 and len(runs[1].t_s) == 100
+    assert not any("shortened" in n for r in runs for n in r.notes)
+
+
+def test_a_torn_last_batch_is_said_on_the_page(tmp_path: Path) -> None:
+    cols = _swing(400)
+    schema = pa.schema([(c, pa.float64()) for c in cols])
+    p = tmp_path / "r.arrows"
+    with pa.OSFile(str(p), "wb") as sink, pa.ipc.new_stream(sink, schema) as writer:
+        for rows in (slice(0, 200), slice(200, 400)):  # two flushes, the second torn below
+            writer.write_batch(pa.record_batch([pa.array(v[rows]) for v in cols.values()], schema))
+    p.write_bytes(p.read_bytes()[:-200])
+    (run,) = load_runs([p], _rig())
+    assert len(run.t_s) == 200
+    assert any("r.arrows ends in a torn batch" in n for n in run.notes)
