@@ -56,6 +56,28 @@ def open_client(scheduler: str | None, workers: int | None):
     return Client(cluster)
 
 
+class ClusterMismatchError(Exception):
+    """The cluster's workers run other ppcdm code than this client: their rows would be
+    journalled under this code's run ids, so the sweep refuses to start."""
+
+
+def check_workers_code(client, expected: str) -> None:
+    """Every worker's :func:`~ppcdm_ctrl.sweep_plan.code_fingerprint` must be *expected*.
+
+    :raises ClusterMismatchError: naming the workers that differ and what they run.
+    """
+    from ppcdm_ctrl.sweep_plan import code_fingerprint
+
+    found = client.run(code_fingerprint)
+    other = {w: f for w, f in found.items() if f != expected}
+    if other:
+        lines = ", ".join(f"{w}: {f}" for w, f in sorted(other.items()))
+        raise ClusterMismatchError(
+            f"{len(other)} of {len(found)} workers run other ppcdm code than this client "
+            f"({expected}): {lines}; install the same version on the workers"
+        )
+
+
 def execute(
     tasks: Sequence[RunTask],
     journal: Journal,
@@ -63,10 +85,12 @@ def execute(
     workers: int | None = None,
     show_progress: bool = True,
     run: Callable[[RunTask], dict[str, Any]] | None = None,
+    expected_code: str | None = None,
 ) -> Execution:
     """Run every task not yet in *journal*; append each row as it finishes.
 
-    *run* is the worker function (default :func:`ppcdm_ctrl.sweep_worker.run_task`).
+    *run* is the worker function (default :func:`ppcdm_ctrl.sweep_worker.run_task`). With
+    *expected_code*, a cluster whose workers run other code is refused (ClusterMismatchError).
     """
     from distributed import as_completed
     from tqdm import tqdm
@@ -84,6 +108,8 @@ def execute(
     futures = []
     try:
         ex.workers = len(client.scheduler_info(n_workers=-1)["workers"])
+        if expected_code is not None:
+            check_workers_code(client, expected_code)
         ex.startup_s = time.perf_counter() - t0
         t1 = time.perf_counter()
         futures = [

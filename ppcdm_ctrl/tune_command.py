@@ -38,9 +38,9 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the sweep; 0 when every run finished, 1 when some were lost, 130 on Ctrl-C."""
     from ppcdm_ctrl.config_loader import ConfigError
-    from ppcdm_ctrl.sweep_executor import execute
+    from ppcdm_ctrl.sweep_executor import ClusterMismatchError, execute
     from ppcdm_ctrl.sweep_journal import Journal
-    from ppcdm_ctrl.sweep_plan import plan
+    from ppcdm_ctrl.sweep_plan import code_fingerprint, plan
     from ppcdm_ctrl.sweep_spec import load_sweep, resolved_copy
 
     if args.workers is not None and args.workers < 1:
@@ -62,7 +62,12 @@ def run(args: argparse.Namespace) -> int:
         f"sweep {sweep.name}: {len(tasks)} runs = {n_settings} settings x "
         f"{len(sweep.scenarios)} scenarios x {len(sweep.seeds)} seeds, on {where}"
     )
-    ex = execute(tasks, journal, args.scheduler, args.workers)
+    code = code_fingerprint() if args.scheduler else None  # a cluster may run other code
+    try:
+        ex = execute(tasks, journal, args.scheduler, args.workers, expected_code=code)
+    except ClusterMismatchError as exc:
+        print(f"--scheduler {args.scheduler}: {exc}", file=sys.stderr)
+        return 1
     return summarise(sweep, rig_path, tasks, journal, out, ex, args.top)
 
 

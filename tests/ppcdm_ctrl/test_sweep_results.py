@@ -153,3 +153,21 @@ def test_the_objective_aggregates_over_scenarios(aggregate, want):
     rows = {"A-a": row(tasks[0], 1.0, 10.0), "A-b": row(tasks[1], 3.0, 20.0)}
     settings, _ = settings_of(tasks, rows, sweep(objective={"aggregate": aggregate}))
     assert settings[0].objective == want
+
+
+def test_a_cluster_running_other_code_is_refused():
+    from ppcdm_ctrl.sweep_executor import ClusterMismatchError, check_workers_code
+
+    class FakeClient:
+        def __init__(self, answers):
+            self.answers = answers
+
+        def run(self, fn):
+            assert fn.__name__ == "code_fingerprint"
+            return self.answers
+
+    check_workers_code(FakeClient({"tcp://a": "abc", "tcp://b": "abc"}), "abc")
+    with pytest.raises(
+        ClusterMismatchError, match=r"1 of 2 workers run other ppcdm code.*tcp://b: old"
+    ):
+        check_workers_code(FakeClient({"tcp://a": "abc", "tcp://b": "old"}), "abc")
