@@ -38,22 +38,27 @@ class Execution:
         return 60.0 * self.ran / self.elapsed_s if self.elapsed_s > 0 else float("nan")
 
 
-def open_client(scheduler: str | None, workers: int | None):
-    """A Dask client: to *scheduler*, or to a new local cluster of *workers* processes."""
-    from distributed import Client, LocalCluster
+def local_cluster(n_workers: int):
+    """A Dask cluster of *n_workers* processes on this machine (127.0.0.1 only)."""
+    from distributed import LocalCluster
 
-    if scheduler is not None:
-        return Client(scheduler, timeout="20s")
-    n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(
-        n_workers=n,
+    return LocalCluster(
+        n_workers=n_workers,
         threads_per_worker=1,  # the physics and the controller hold the GIL: one run a process
         processes=True,
         host="127.0.0.1",  # this machine only
         dashboard_address="127.0.0.1:0",  # None does not disable it (dask/distributed#8136)
         silence_logs=logging.ERROR,
     )
-    return Client(cluster)
+
+
+def open_client(scheduler: str | None, workers: int | None):
+    """A Dask client: to *scheduler*, or to a new local cluster of *workers* processes."""
+    from distributed import Client
+
+    if scheduler is not None:
+        return Client(scheduler, timeout="20s")
+    return Client(local_cluster(workers or os.cpu_count() or 1))
 
 
 class ClusterMismatchError(Exception):

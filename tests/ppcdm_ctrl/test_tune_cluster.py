@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import logging
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -11,6 +10,7 @@ import pytest
 
 from ppcdm_ctrl.cli import EXIT_OK, main
 from ppcdm_ctrl.params import load_rig
+from ppcdm_ctrl.sweep_executor import local_cluster
 
 REPO = Path(__file__).resolve().parents[2]
 SWEEP = REPO / "config" / "sweeps" / "hold-gains.yaml"
@@ -18,15 +18,7 @@ SWEEP = REPO / "config" / "sweeps" / "hold-gains.yaml"
 
 @pytest.mark.slow
 def test_the_200_run_sweep_on_a_two_worker_cluster(tmp_path, capsys):
-    from distributed import LocalCluster
-
-    with LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        host="127.0.0.1",
-        dashboard_address="127.0.0.1:0",
-        silence_logs=logging.ERROR,
-    ) as cluster:
+    with local_cluster(2) as cluster:
         rc = main(
             ["tune", str(SWEEP), "--out", str(tmp_path), "--scheduler", cluster.scheduler_address]
         )

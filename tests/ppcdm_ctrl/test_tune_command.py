@@ -4,7 +4,6 @@ figure, the overlay, resuming an interrupted sweep, and a cluster reached by its
 from __future__ import annotations
 
 import json
-import logging
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -12,6 +11,7 @@ import pytest
 
 from ppcdm_ctrl.cli import EXIT_BAD_INPUT, EXIT_OK, main
 from ppcdm_ctrl.params import load_rig
+from ppcdm_ctrl.sweep_executor import local_cluster
 from ppcdm_ctrl.sweep_plan import plan
 from ppcdm_ctrl.sweep_spec import load_sweep
 from ppcdm_ctrl.sweep_worker import METRIC_COLUMNS, run_task
@@ -110,16 +110,8 @@ def test_an_interrupted_sweep_resumes_without_redoing_runs(swept, capsys):
 
 
 def test_a_cluster_by_its_scheduler_address(swept, tmp_path, capsys):
-    from distributed import LocalCluster
-
     path, out, _ = swept
-    with LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        host="127.0.0.1",
-        dashboard_address="127.0.0.1:0",
-        silence_logs=logging.ERROR,
-    ) as cluster:
+    with local_cluster(2) as cluster:
         rc = main(
             ["tune", str(path), "--out", str(tmp_path), "--scheduler", cluster.scheduler_address]
         )
