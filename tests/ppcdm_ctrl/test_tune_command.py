@@ -137,3 +137,31 @@ def test_bad_options_and_files(tmp_path, capsys):
     assert "constraints.peak: 'peak' is not a run figure" in capsys.readouterr().err
     assert main(["tune", str(bad), "--workers", "0"]) == EXIT_BAD_INPUT
     assert "--workers: value 0" in capsys.readouterr().err
+
+
+def test_a_run_the_plant_cannot_simulate_is_a_row_not_a_crash(tmp_path, capsys):
+    """Hoisting 0.6 m in on a 0.6 m hoist cable fails in the plant, after a good run."""
+    (tmp_path / "hoist-in.yaml").write_text(
+        "kind: scenario\nname: hoist-in\nduration_s: 3.0\n"
+        "ship: {model: regular, amplitude_deg: 5.0, period_s: 5.0}\n"
+        "crane_motion: {hoist: [{start_s: 0.5, duration_s: 1.0, delta: -0.6}]}\n"
+    )
+    path = tmp_path / "err.yaml"
+    path.write_text(
+        f"kind: sweep\nname: err\nrig: {RIG}\nlaw: hold\n"
+        "parameters: {payload.hoist_length_m: [1.2, 0.6]}\n"
+        "scenarios: [hoist-in.yaml]\nduration_s: 3.0\n"
+    )
+    out = tmp_path / "out"
+    assert main(["tune", str(path), "--out", str(out), "--workers", "1"]) == EXIT_OK
+    rows = {
+        r["param:payload.hoist_length_m"]: r
+        for r in pq.read_table(out / "results.parquet").to_pylist()
+    }
+    assert rows[1.2]["error"] == "" and rows[1.2]["safe_end"] is True
+    assert rows[0.6]["error"].startswith("plant: ") and rows[0.6]["safe_end"] is None
+    assert rows[0.6]["swing_space_cm2"] is None
+    text = capsys.readouterr().out
+    assert "1 of 2 settings acceptable" in text
+    best = load_rig(out / "best.yaml")
+    assert best.payload.hoist_length_m == 1.2
