@@ -32,10 +32,11 @@ from ppcdm_ctrl.controller import Controller
 from ppcdm_ctrl.loop import FixedRateLoop
 from ppcdm_ctrl.params import Rig, load_rig
 from ppcdm_ctrl.realtime import freeze_gc, setup_realtime, thaw_gc
-from ppcdm_ctrl.replay import (
+from ppcdm_ctrl.recording_format import (
     EVENT_START,
     EVENT_STOP,
     EVENT_TUNING,
+    META_RUN_ID,
     recording_metadata,
     rig_metadata,
 )
@@ -48,8 +49,8 @@ log = logging.getLogger("ppcdm")
 # One row per tick: the snapshot the tick saw (read before it), its inputs (now, dt, the
 # operator events of that tick), the command it produced and what the controller decided.
 # Everything float64 but drive_fault (text). ``ppcdm replay`` rebuilds the ticks from these and
-# the config in the files' schema metadata (ppcdm_ctrl/replay.py); the first 31 names are the
-# original columns, kept for the tools that read them.
+# the config in the files' schema metadata (ppcdm_ctrl/recording_format.py); the first 31 names
+# are the original columns, kept for the tools that read them.
 RECORD_COLUMNS = (
     "t_s state theta_x_meas_rad theta_y_meas_rad theta_x_est_rad theta_y_est_rad "
     "rate_x_est_rad_s rate_y_est_rad_s T1_meas_n T2_meas_n T3_meas_n T_lift_meas_n "
@@ -261,7 +262,7 @@ class Daemon:
                 metadata=meta,
                 string_columns=RECORD_STRING_COLUMNS,
             ).start()
-            log.info("recording ticks to %s (run %s)", d.record_dir, meta["ppcdm.run_id"])
+            log.info("recording ticks to %s (run %s)", d.record_dir, meta[META_RUN_ID])
         net = getattr(self.backend, "network", None)
         if d.can_log and net is not None:
             Path(d.record_dir).mkdir(parents=True, exist_ok=True)

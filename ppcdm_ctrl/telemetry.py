@@ -29,10 +29,9 @@ from pathlib import Path
 
 import pyarrow as pa
 
+from ppcdm_ctrl.recording_format import META_FILE_REASON, META_FILE_SEQ, META_FIRST_ROW
+
 FLUSH_EVERY_S = 0.5
-META_FILE_SEQ = "ppcdm.file_seq"
-META_FIRST_ROW = "ppcdm.first_row"
-META_FILE_REASON = "ppcdm.file_reason"
 
 
 class _NewFile:

@@ -27,12 +27,19 @@ from pathlib import Path
 import numpy as np
 
 from ppcdm_ctrl.config_loader import ConfigError
+from ppcdm_ctrl.recording_format import (
+    META_FILE_REASON,
+    META_FILE_SEQ,
+    META_FIRST_ROW,
+    META_RIG,
+    META_RUN_ID,
+)
 
 DEG = math.pi / 180.0
 # schema metadata holding the rig config as JSON (the daemon writes ppcdm.rig)
-CONFIG_KEYS = ("ppcdm.rig", "ppcdm.config")
+CONFIG_KEYS = (META_RIG, "ppcdm.config")
 # per-file keys of ppcdm_ctrl.telemetry, not shown for the run as a whole
-PER_FILE_KEYS = ("ppcdm.file_seq", "ppcdm.first_row", "ppcdm.file_reason")
+PER_FILE_KEYS = (META_FILE_SEQ, META_FIRST_ROW, META_FILE_REASON)
 CABLES = (1, 2, 3)
 FROM_RECORDING = "the recording's config"
 MAX_FILE_GAP_S = 1.0  # longer gaps between the files of a directory are shortened
@@ -357,8 +364,8 @@ def recording_groups(path: Path) -> list[list[Path]]:
     groups: dict[str, list[tuple[int, Path]]] = {}
     for f in files:
         meta = schema_metadata(read_schema(f))
-        run_id = meta.get("ppcdm.run_id") or "(no run id)"
-        seq = int(meta.get("ppcdm.file_seq", "0") or 0)
+        run_id = meta.get(META_RUN_ID) or "(no run id)"
+        seq = int(meta.get(META_FILE_SEQ, "0") or 0)
         groups.setdefault(run_id, []).append((seq, f))
     return [[f for _, f in sorted(g)] for g in groups.values()]
 
@@ -470,7 +477,7 @@ def _read_parts(path: Path, files: list[Path]):
         raw = next((md[k.encode()] for k in CONFIG_KEYS if k.encode() in md), None)
         if raw is not None:
             configs.add(raw.decode("utf-8", "replace"))
-        run_id = md.get(b"ppcdm.run_id")
+        run_id = md.get(META_RUN_ID.encode())
         if run_id is not None:
             run_ids.add(run_id)
     if not parts:

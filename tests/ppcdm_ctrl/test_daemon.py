@@ -323,6 +323,7 @@ def test_sighup_applies_valid_tuning_and_refuses_the_rest(tmp_path, start_daemon
 
     # the recording: a new file at each applied reload, carrying the config applied there
     # (the refused ones leave no trace), and the whole run replays exactly
+    from ppcdm_ctrl import recording_format as rf
     from ppcdm_ctrl import replay as rp
 
     run = rp.load_run([tmp_path / "rec"])
@@ -337,7 +338,7 @@ def test_sighup_applies_valid_tuning_and_refuses_the_rest(tmp_path, start_daemon
     ev = np.concatenate(
         [read_recording(f).column("event_flags").to_numpy().astype(int) for f in run.files]
     )
-    assert np.flatnonzero(ev & rp.EVENT_TUNING).tolist() == run.first_rows[1:]
+    assert np.flatnonzero(ev & rf.EVENT_TUNING).tolist() == run.first_rows[1:]
     result = rp.replay(run)
     assert result.identical and result.tunings_applied == 2, rp.format_result(result)
 
@@ -533,6 +534,7 @@ def test_each_tick_records_the_snapshot_it_read_the_command_it_wrote_and_the_eve
     """The daemon's own tick on a simulated clock: every row holds what the backend read before
     the tick and the command written after it; the start, a tuning reload (with its config at
     the head of a new file) and the stop request are flagged; and the replay is identical."""
+    from ppcdm_ctrl import recording_format as rf
     from ppcdm_ctrl import replay as rp
     from ppcdm_ctrl.clock import SimulatedClock
     from ppcdm_ctrl.controller import Controller
@@ -554,7 +556,7 @@ def test_each_tick_records_the_snapshot_it_read_the_command_it_wrote_and_the_eve
     d._start_recording()
     # a reload validated before the first tick is applied on the second one
     new = load_rig(path)
-    d._pending_tuning, d._pending_meta = new, rp.rig_metadata(new)
+    d._pending_tuning, d._pending_meta = new, rf.rig_metadata(new)
     d.loop.run(max_ticks=2000)
     d.recorder.close()
     assert d.recorder.error is None and d.recorder.dropped == 0
@@ -571,8 +573,8 @@ def test_each_tick_records_the_snapshot_it_read_the_command_it_wrote_and_the_eve
     table = pa.concat_tables([read_recording(f).replace_schema_metadata(None) for f in files])
     assert table.column_names == RECORD_COLUMNS and table.num_rows == n
     ev = table.column("event_flags").to_numpy().astype(int).tolist()
-    stop = int(np.flatnonzero(np.array(ev) & rp.EVENT_STOP)[0])
-    assert ev[:2] == [rp.EVENT_START, rp.EVENT_TUNING]
+    stop = int(np.flatnonzero(np.array(ev) & rf.EVENT_STOP)[0])
+    assert ev[:2] == [rf.EVENT_START, rf.EVENT_TUNING]
     assert [k for k, e in enumerate(ev) if e] == [0, 1, stop]
     state = table.column("state").to_numpy()
     assert state[stop - 1] == State.ACTIVE and state[stop] == State.STOPPING

@@ -20,6 +20,7 @@ import pyarrow as pa
 import pytest
 import yaml
 
+from ppcdm_ctrl import recording_format as rf
 from ppcdm_ctrl import replay as rp
 from ppcdm_ctrl.cli import main as cli_main
 from ppcdm_ctrl.daemon import RECORD_COLUMNS
@@ -42,7 +43,7 @@ TUNED_STIFFNESS = 700.0
 
 # --- the recording contract ------------------------------------------------------------------
 def test_the_daemon_records_every_column_replay_needs():
-    missing = [c for c in rp.REQUIRED_COLUMNS if c not in RECORD_COLUMNS]
+    missing = [c for c in rf.REQUIRED_COLUMNS if c not in RECORD_COLUMNS]
     assert not missing
     assert len(set(RECORD_COLUMNS)) == len(RECORD_COLUMNS)
 
@@ -57,14 +58,14 @@ def test_the_hashed_modules_are_the_ones_the_controller_runs_on():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO
     ).stdout.split()
     loaded = set(out) - {"ppcdm_ctrl", "hal"}  # the packages' docstrings
-    assert loaded <= set(rp.CONTROLLER_MODULES), loaded - set(rp.CONTROLLER_MODULES)
-    assert set(rp.CONTROLLER_MODULES) <= loaded | {"ppcdm_ctrl.config_loader"}
-    h = rp.controller_source_hash()
+    assert loaded <= set(rf.CONTROLLER_MODULES), loaded - set(rf.CONTROLLER_MODULES)
+    assert set(rf.CONTROLLER_MODULES) <= loaded | {"ppcdm_ctrl.config_loader"}
+    h = rf.controller_source_hash()
     assert len(h) == 64 and int(h, 16) >= 0
 
 
 def test_a_bad_set_is_a_clear_error():
-    meta = rp.rig_metadata(Rig())
+    meta = rf.rig_metadata(Rig())
     for item, text in [
         ("controller.hold.stifness_n_m=700", "unknown key; allowed keys here: damping_n_s_m"),
         ("controller.hold.stiffness_n_m=-1", "controller.hold.stiffness_n_m: value -1"),
@@ -178,36 +179,36 @@ def test_the_recording_carries_the_run_and_its_config(demo_run):
     files = _files(demo_run)
     assert len(files) >= 4, files  # rotated by size, and once more at the reload
     metas = [schema_metadata(read_schema(f)) for f in files]
-    assert {m[rp.META_RUN_ID] for m in metas} == {metas[0][rp.META_RUN_ID]}
-    assert [int(m[rp.META_FILE_SEQ]) for m in metas] == list(range(len(files)))
+    assert {m[rf.META_RUN_ID] for m in metas} == {metas[0][rf.META_RUN_ID]}
+    assert [int(m[rf.META_FILE_SEQ]) for m in metas] == list(range(len(files)))
     tables = [read_recording(f) for f in files]
     starts = np.cumsum([0] + [t.num_rows for t in tables[:-1]])
-    assert [int(m[rp.META_FIRST_ROW]) for m in metas] == starts.tolist()
-    assert metas[0][rp.META_FILE_REASON] == "start"
-    assert metas[0][rp.META_SOURCE] == rp.controller_source_hash()
-    assert metas[0][rp.META_VERSION] == rp.package_version()
+    assert [int(m[rf.META_FIRST_ROW]) for m in metas] == starts.tolist()
+    assert metas[0][rf.META_FILE_REASON] == "start"
+    assert metas[0][rf.META_SOURCE] == rf.controller_source_hash()
+    assert metas[0][rf.META_VERSION] == rf.package_version()
     from sim_plant.scenario import load_scenario
 
     base_z = load_scenario(yaml.safe_load(DEMO.read_text())["plant"]["scenario"]).base_height_m
-    assert float(metas[0][rp.META_BASE_Z]) == base_z  # the demo scenario's crane base
-    rigs = [Rig.model_validate(json.loads(m[rp.META_RIG])) for m in metas]
+    assert float(metas[0][rf.META_BASE_Z]) == base_z  # the demo scenario's crane base
+    rigs = [Rig.model_validate(json.loads(m[rf.META_RIG])) for m in metas]
     assert rigs[0].controller.hold.stiffness_n_m == 600.0
     assert rigs[0].controller.limits.stale_after_s == STALE_AFTER_S
     # the reload: exactly one file starts at the tick it was applied, carrying the new config
-    tuned = [k for k, m in enumerate(metas) if m[rp.META_FILE_REASON] == "tuning"]
-    assert len(tuned) == 1, [m[rp.META_FILE_REASON] for m in metas]
+    tuned = [k for k, m in enumerate(metas) if m[rf.META_FILE_REASON] == "tuning"]
+    assert len(tuned) == 1, [m[rf.META_FILE_REASON] for m in metas]
     k = tuned[0]
-    assert int(tables[k].column("event_flags")[0].as_py()) == rp.EVENT_TUNING
+    assert int(tables[k].column("event_flags")[0].as_py()) == rf.EVENT_TUNING
     assert all(r.controller.hold.stiffness_n_m == 600.0 for r in rigs[:k])
     assert all(r.controller.hold.stiffness_n_m == TUNED_STIFFNESS for r in rigs[k:])
-    assert all(m[rp.META_FILE_REASON] == "size" for m in metas[1:k] + metas[k + 1 :])
+    assert all(m[rf.META_FILE_REASON] == "size" for m in metas[1:k] + metas[k + 1 :])
     # events: start on the first tick, one stop request, one reload
     table = pa.concat_tables([t.replace_schema_metadata(None) for t in tables])
     ev = table.column("event_flags").to_numpy().astype(int)
-    assert ev[0] == rp.EVENT_START
-    assert np.count_nonzero(ev & rp.EVENT_START) == 1
-    assert np.count_nonzero(ev & rp.EVENT_TUNING) == 1
-    (stop,) = np.flatnonzero(ev & rp.EVENT_STOP)
+    assert ev[0] == rf.EVENT_START
+    assert np.count_nonzero(ev & rf.EVENT_START) == 1
+    assert np.count_nonzero(ev & rf.EVENT_TUNING) == 1
+    (stop,) = np.flatnonzero(ev & rf.EVENT_STOP)
     state = table.column("state").to_numpy()
     assert state[stop - 1] == State.ACTIVE and state[stop] == State.STOPPING
     t = table.column("t_s").to_numpy()
@@ -281,7 +282,7 @@ def test_replay_with_a_changed_gain_differs_and_says_where(demo_run, capsys):
 def test_a_tampered_command_is_found_at_its_tick_and_column(rec_copy, capsys):
     files = _files(rec_copy)
     target = files[1]
-    first_row = int(schema_metadata(read_schema(target))[rp.META_FIRST_ROW])
+    first_row = int(schema_metadata(read_schema(target))[rf.META_FIRST_ROW])
     original = read_recording(target).column("torque2_n_m")[10].as_py()
     _set_value(target, "torque2_n_m", 10, original + 1e-9)
     row = first_row + 10
@@ -305,13 +306,13 @@ def test_the_tuning_is_applied_from_the_file_that_starts_at_it(rec_copy, capsys)
     """Put the old config in the reload's file: the replay must then differ from that tick."""
     files = _files(rec_copy)
     metas = [schema_metadata(read_schema(f)) for f in files]
-    (k,) = [i for i, m in enumerate(metas) if m[rp.META_FILE_REASON] == "tuning"]
+    (k,) = [i for i, m in enumerate(metas) if m[rf.META_FILE_REASON] == "tuning"]
     for f, m in zip(files[k:], metas[k:], strict=True):
         table = read_recording(f)
-        _rewrite(f, table.replace_schema_metadata({**m, rp.META_RIG: metas[0][rp.META_RIG]}))
+        _rewrite(f, table.replace_schema_metadata({**m, rf.META_RIG: metas[0][rf.META_RIG]}))
     rc, out, _ = _replay(capsys, rec_copy, "--json")
     doc = json.loads(out)
-    assert rc == 1 and doc["first_difference"]["row"] == int(metas[k][rp.META_FIRST_ROW]), doc
+    assert rc == 1 and doc["first_difference"]["row"] == int(metas[k][rf.META_FIRST_ROW]), doc
 
 
 def test_a_missing_first_file_is_refused(rec_copy, capsys):
@@ -334,7 +335,7 @@ def test_dropped_rows_are_refused(rec_copy, capsys):
     """Rows the recorder dropped (a full queue): a gap in the tick numbers."""
     f = _files(rec_copy)[-1]
     table = read_recording(f)
-    first = int(schema_metadata(table.schema)[rp.META_FIRST_ROW])
+    first = int(schema_metadata(table.schema)[rf.META_FIRST_ROW])
     _rewrite(f, pa.concat_tables([table.slice(0, 5), table.slice(8)]))
     rc, _, err = _replay(capsys, rec_copy)
     assert rc == 2 and f"ticks {first + 5}..{first + 7} are missing" in err, err
@@ -353,7 +354,7 @@ def test_a_mix_of_runs_is_refused_and_one_can_be_picked(rec_copy, capsys):
     for f in _files(rec_copy):
         table = read_recording(f)
         meta = schema_metadata(table.schema)
-        meta[rp.META_RUN_ID] = "feedc0de00000000"
+        meta[rf.META_RUN_ID] = "feedc0de00000000"
         _rewrite(other / f.name.replace("ticks-", "ticks-x"), table.replace_schema_metadata(meta))
     rc, _, err = _replay(capsys, rec_copy, other)
     assert rc == 2 and "hold 2 runs" in err and "--run" in err and "feedc0de" in err, err
@@ -390,7 +391,7 @@ def test_replay_in_small_chunks_finds_the_same(rec_copy, capsys, monkeypatch):
 def test_a_recording_from_another_controller_version_says_so(rec_copy, capsys):
     for f in _files(rec_copy):
         table = read_recording(f)
-        meta = {**schema_metadata(table.schema), rp.META_SOURCE: "0" * 64}
+        meta = {**schema_metadata(table.schema), rf.META_SOURCE: "0" * 64}
         _rewrite(f, table.replace_schema_metadata(meta))
     rc, out, _ = _replay(capsys, rec_copy)
     assert rc == 0, out  # the same numbers: still identical ...
