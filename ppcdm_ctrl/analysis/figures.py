@@ -25,7 +25,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse, Rectangle
 
-from ppcdm_ctrl.analysis.run_data import CABLES, DEG, RunData
+from ppcdm_ctrl.analysis.run_model import CABLES, DEG, RunData
 
 DPI = 110
 RUN_COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:brown", "tab:olive")

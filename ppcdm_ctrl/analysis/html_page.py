@@ -15,7 +15,7 @@ from pathlib import Path
 import jinja2
 
 from ppcdm_ctrl.analysis.figures import FigureResult
-from ppcdm_ctrl.analysis.run_data import RunData
+from ppcdm_ctrl.analysis.run_model import RunData
 
 # metric key -> row label, in the table's order; other keys follow under their own names
 METRIC_ROWS: tuple[tuple[str, str], ...] = (

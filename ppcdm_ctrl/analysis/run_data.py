@@ -1,8 +1,8 @@
 """Load one run into one in-memory form: a ``ppcdm sim`` CSV or a daemon recording.
 
-A run is :class:`RunData`: time from the run's first sample and named series in SI units and
-radians (``theta_x_rad``, ``x_deck_m``, ``L1_m``, ``T_lift_N`` ...; see :data:`SERIES`), each
-with a line saying where it came from. Every series is optional except time: figures and
+A run is a ``run_model.RunData``: time from the run's first sample and named series in SI units
+and radians (``theta_x_rad``, ``x_deck_m``, ``L1_m``, ``T_lift_N`` ...; see ``run_model.SERIES``),
+each with a line saying where it came from. Every series is optional except time: figures and
 metrics use what a run holds and say what it lacks.
 
 * A sim CSV (``ppcdm sim --out X.csv``, degrees at that edge) holds the plant's truth; its
@@ -19,13 +19,14 @@ metrics use what a run holds and say what it lacks.
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ppcdm_ctrl.analysis.run_metrics import compute_metrics
+from ppcdm_ctrl.analysis.run_model import CABLES, DEG, RunData
 from ppcdm_ctrl.config_loader import ConfigError
 from ppcdm_ctrl.recording_format import (
     META_FILE_REASON,
@@ -35,21 +36,12 @@ from ppcdm_ctrl.recording_format import (
     META_RUN_ID,
 )
 
-DEG = math.pi / 180.0
 # schema metadata holding the rig config as JSON (the daemon writes ppcdm.rig)
 CONFIG_KEYS = (META_RIG, "ppcdm.config")
 # per-file keys of ppcdm_ctrl.telemetry, not shown for the run as a whole
 PER_FILE_KEYS = (META_FILE_SEQ, META_FIRST_ROW, META_FILE_REASON)
-CABLES = (1, 2, 3)
 FROM_RECORDING = "the recording's config"
 MAX_FILE_GAP_S = 1.0  # longer gaps between the files of a directory are shortened
-
-# The canonical series every loader fills in as far as it can (SI units, radians).
-SERIES = (
-    "theta_x_rad theta_y_rad x_deck_m y_deck_m L1_m L2_m L3_m L1_rate_m_s L2_rate_m_s "
-    "L3_rate_m_s T1_N T2_N T3_N T_lift_N roll_rad pitch_rad H_m slew_rad luff_rad state "
-    "latency_s compute_s"
-).split()
 
 # sim CSV column -> (series, scale to SI)
 SIM_COLUMNS: dict[str, tuple[str, float]] = {
@@ -83,42 +75,6 @@ RECORDING_COLUMNS: dict[str, tuple[tuple[str, str], ...]] = {
     "latency_s": (("latency_s", "recorded"),),
     "compute_s": (("compute_s", "recorded"),),
 }
-
-# supervisor states by number (ppcdm_ctrl.supervisor.State), for the page
-STATE_NAMES = {0: "IDLE", 1: "PRETENSION", 2: "ACTIVE", 3: "HOLD", 4: "STOPPING"}
-STATE_NAMES.update({5: "FAULT", 6: "SAFE"})
-ACTIVE = 2
-
-
-@dataclass(eq=False)  # runs are compared by identity (they hold arrays)
-class RunData:
-    """One run, whatever its source: time, series (SI, radians) and what is known about it."""
-
-    label: str  # the legend's name for it
-    path: Path  # the file or directory given
-    kind: str  # "sim" or "recording"
-    t_s: np.ndarray  # from the run's first sample
-    series: dict[str, np.ndarray] = field(default_factory=dict)
-    sources: dict[str, str] = field(default_factory=dict)  # series -> where it came from
-    weight_n: float | None = None  # payload weight m g
-    weight_source: str = ""
-    controller: str | None = None  # law name, "none" = without PP-PCDM
-    meta: dict = field(default_factory=dict)  # the sim sidecar, if any
-    metrics: dict = field(default_factory=dict)
-    metrics_source: str = ""
-    notes: list[str] = field(default_factory=list)
-    details: dict[str, str] = field(default_factory=dict)  # shown in the page's run list
-
-    def has(self, *names: str) -> bool:
-        """Whether every named series is there with at least one finite value."""
-        for n in names:
-            a = self.series.get(n)
-            if a is None or not np.isfinite(a).any():
-                return False
-        return True
-
-    def missing(self, *names: str) -> list[str]:
-        return [n for n in names if not self.has(n)]
 
 
 @dataclass(frozen=True)
@@ -638,92 +594,3 @@ def _sample_rate(y: np.ndarray, t: np.ndarray, sample_t: np.ndarray | None) -> n
     out = np.interp(t, t[idx], rate)
     out[~ok] = np.nan
     return out
-
-
-# --- metrics -------------------------------------------------------------------------------
-
-
-def _finite(a: np.ndarray) -> np.ndarray:
-    return a[np.isfinite(a)]
-
-
-def _range(a: np.ndarray, scale: float = 1.0) -> list[float]:
-    return [float(np.min(a)) * scale, float(np.max(a)) * scale]
-
-
-def compute_metrics(run: RunData) -> dict[str, object]:
-    """The paper's metrics (MODEL.md §7) and the safety figures of a run, from its series.
-
-    Angle ranges, peak-to-peak and RMS (deg), swing space pi/4 dx dy (cm^2) of the deck-plane
-    path, cable tension min/max, lifting-cable tension range and its maximum over the weight,
-    ship motion ranges and, for recordings, the supervisor states seen. Keys as ``ppcdm sim``'s.
-    A recording's are over the whole recording; those keys prefixed ``active_`` again over its
-    ACTIVE ticks only (the anti-swing law in control, as the daemon's own summary).
-    """
-    m: dict[str, object] = {"duration_s": float(run.t_s[-1] - run.t_s[0])}
-    m["samples"] = len(run.t_s)
-    everything = np.ones(len(run.t_s), dtype=bool)
-    m.update(_window_metrics(run, everything))
-    for key, name in (("roll", "roll_rad"), ("pitch", "pitch_rad")):
-        a = _finite(run.series.get(name, np.empty(0)))
-        if a.size:
-            m[f"{key}_range_deg"] = _range(a, 1 / DEG)
-    for i in CABLES:
-        for name, key in ((f"L{i}_m", f"L{i}_range_m"), (f"L{i}_rate_m_s", f"L{i}_rate_range_m_s")):
-            a = _finite(run.series.get(name, np.empty(0)))
-            if a.size:
-                m[key] = _range(a)
-    if run.has("state"):
-        st = run.series["state"]
-        ok = np.isfinite(st)
-        codes = [int(v) for v in dict.fromkeys(st[ok].astype(int).tolist())]
-        m["supervisor_states"] = [STATE_NAMES.get(c, str(c)) for c in codes]
-        active = ok & (st == ACTIVE)
-        if len(run.t_s) > 1:
-            dt = np.diff(run.t_s, append=run.t_s[-1])
-            dt = np.minimum(dt, 10.0 * float(np.median(dt[:-1])))  # not the gaps between files
-            m["time_active_s"] = float(np.sum(dt[active]))
-        if active.sum() >= 2:
-            m.update({f"active_{k}": v for k, v in _window_metrics(run, active).items()})
-    for name, key in (("latency_s", "latency_max_ms"), ("compute_s", "compute_max_ms")):
-        a = _finite(run.series.get(name, np.empty(0)))
-        if a.size:
-            m[key] = float(np.max(a)) * 1000.0
-    return m
-
-
-def _window_metrics(run: RunData, rows: np.ndarray) -> dict[str, object]:
-    """Swing, swing space and tension metrics over the ticks where *rows* is true."""
-    m: dict[str, object] = {}
-
-    def series(name: str) -> np.ndarray:
-        return run.series.get(name, np.full(len(rows), np.nan))[rows]
-
-    for ax in ("x", "y"):
-        a = _finite(series(f"theta_{ax}_rad")) / DEG
-        if a.size:
-            m[f"theta_{ax}_range_deg"] = _range(a)
-            m[f"theta_{ax}_pp_deg"] = float(np.ptp(a))
-            m[f"theta_{ax}_rms_deg"] = float(np.sqrt(np.mean(a**2)))
-    x, y = series("x_deck_m"), series("y_deck_m")
-    ok = np.isfinite(x) & np.isfinite(y)
-    if ok.any():
-        m["x_deck_range_cm"] = _range(x[ok], 100.0)
-        m["y_deck_range_cm"] = _range(y[ok], 100.0)
-        try:
-            from sim_plant.metrics import swing_space_cm2
-        except ImportError:  # pragma: no cover - the simulator is not installed everywhere
-            pass
-        else:
-            m["swing_space_cm2"] = swing_space_cm2(x[ok], y[ok])
-    if all(run.has(f"T{i}_N") for i in CABLES) and run.controller != "none":
-        t = _finite(np.concatenate([series(f"T{i}_N") for i in CABLES]))
-        if t.size:
-            m["cable_tension_min_n"] = float(np.min(t))
-            m["cable_tension_max_n"] = float(np.max(t))
-    lift = _finite(series("T_lift_N"))
-    if lift.size:
-        m["lift_tension_range_n"] = _range(lift)
-        if run.weight_n:
-            m["lift_tension_over_weight_max"] = float(np.max(lift) / run.weight_n)
-    return m

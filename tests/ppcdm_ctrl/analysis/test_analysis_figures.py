@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from ppcdm_ctrl.analysis.figures import FIGURES, draw_figures
-from ppcdm_ctrl.analysis.run_data import RunData
+from ppcdm_ctrl.analysis.run_model import RunData
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 ALL = ["swing_angles", "payload_path", "cables", "lift_tension", "ship_motion"]
