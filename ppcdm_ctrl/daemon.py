@@ -101,8 +101,8 @@ class Daemon:
         self.stop_signals = 0
         self.stop_cause = ""
         self._reload_event = threading.Event()
-        self._pending_tuning = None
-        self._pending_meta: dict[str, str] | None = None  # the new config, for the recording
+        # a validated reload and its recording metadata, handed from the reload worker to the tick
+        self._pending_tuning: tuple[Rig, dict[str, str]] | None = None
         self._reload_lock = threading.Lock()
         self.reloads_applied = 0
         self.reloads_refused = 0
@@ -147,9 +147,9 @@ class Daemon:
                 log.error("reload refused, running config kept: %s", exc)
                 self.notifier.ready("reload refused")
                 continue
-            meta = rig_metadata(new)  # built here, not in the tick
+            pending = (new, rig_metadata(new))  # the metadata built here, not in the tick
             with self._reload_lock:
-                self._pending_tuning, self._pending_meta = new, meta
+                self._pending_tuning = pending
             log.info("reload validated; applying between two ticks")
 
     def _report_transitions(self) -> None:
@@ -285,10 +285,7 @@ class Daemon:
         # built with (a reload validated before the loop started applies one tick later)
         if self._pending_tuning is not None and not math.isnan(self._t0):
             with self._reload_lock:
-                new, self._pending_tuning = self._pending_tuning, None
-                meta, self._pending_meta = self._pending_meta, None
-            if meta is None:  # set without the reload worker (not on the rig's path)
-                meta = rig_metadata(new)
+                (new, meta), self._pending_tuning = self._pending_tuning, None
             ctl.apply_tuning(new.controller)
             self.rig = new
             self.reloads_applied += 1

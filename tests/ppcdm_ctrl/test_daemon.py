@@ -556,7 +556,7 @@ def test_each_tick_records_the_snapshot_it_read_the_command_it_wrote_and_the_eve
     d._start_recording()
     # a reload validated before the first tick is applied on the second one
     new = load_rig(path)
-    d._pending_tuning, d._pending_meta = new, rf.rig_metadata(new)
+    d._pending_tuning = (new, rf.rig_metadata(new))
     d.loop.run(max_ticks=2000)
     d.recorder.close()
     assert d.recorder.error is None and d.recorder.dropped == 0
