@@ -17,12 +17,12 @@ One Arrow IPC stream file per rotation (written by ``ppcdm_ctrl.telemetry.Record
 from __future__ import annotations
 
 import functools
-import hashlib
-import importlib.util
 import json
 from pathlib import Path
 
 import numpy as np
+
+from ppcdm_ctrl.source_digest import source_digest
 
 EVENT_START = 1  # controller.start(now) before this tick
 EVENT_STOP = 2  # controller.request_stop(now, cause) before this tick
@@ -85,13 +85,7 @@ REQUIRED_COLUMNS = INPUT_COLUMNS + COMPARED_COLUMNS
 @functools.cache
 def controller_source_hash() -> str:
     """sha256 over the source of :data:`CONTROLLER_MODULES` (names and bytes)."""
-    h = hashlib.sha256()
-    for name in CONTROLLER_MODULES:
-        spec = importlib.util.find_spec(name)
-        data = Path(spec.origin).read_bytes() if spec and spec.origin else b""
-        h.update(f"{name}\0{len(data)}\0".encode())
-        h.update(data)
-    return h.hexdigest()
+    return source_digest(CONTROLLER_MODULES)
 
 
 def package_version() -> str:

@@ -20,6 +20,7 @@ from ppcdm_ctrl.config_loader import ConfigError, load_model, read_yaml
 from ppcdm_ctrl.law_names import LAW_NAMES
 from ppcdm_ctrl.overlay import resolve_overlay, set_paths
 from ppcdm_ctrl.params import Rig
+from ppcdm_ctrl.source_digest import source_digest
 from ppcdm_ctrl.sweep_spec import Sweep, scenario_source
 
 SCENARIO_PREFIX = "scenario."
@@ -48,7 +49,7 @@ class RunTask:
 
 
 def code_fingerprint() -> str:
-    """A hash of the source of every module a run executes (controller, HAL, simulator).
+    """A digest of the source of every module a run executes (controller, HAL, simulator).
 
     The modules are found by importing the run's entry points in a fresh interpreter, so an
     edit to a module no run loads (the daemon, a report) does not make a sweep start over.
@@ -58,17 +59,12 @@ def code_fingerprint() -> str:
         "for name in sys.argv[1:]: importlib.import_module(name)\n"
         "for name, m in sorted(sys.modules.items()):\n"
         f"    if name.split('.')[0] in {PACKAGES!r} and getattr(m, '__file__', None):\n"
-        "        print(m.__file__)\n"
+        "        print(name)\n"
     )
-    files = subprocess.run(
+    names = subprocess.run(
         [sys.executable, "-c", probe, *RUN_MODULES], capture_output=True, text=True, check=True
     ).stdout.split()
-    h = hashlib.sha256()
-    for name in files:
-        path = Path(name)
-        h.update(path.name.encode())
-        h.update(path.read_bytes())
-    return h.hexdigest()[:16]
+    return source_digest(names)[:16]
 
 
 def _digest(doc: Any) -> str:
