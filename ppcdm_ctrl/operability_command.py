@@ -66,14 +66,13 @@ def run(args: argparse.Namespace) -> int:
     from ppcdm_ctrl import operability_map as omap
     from ppcdm_ctrl.config_loader import ConfigError, load_model
     from ppcdm_ctrl.params import load_rig
-    from ppcdm_ctrl.sweep_executor import ClusterMismatchError, execute
-    from ppcdm_ctrl.sweep_journal import Journal
-    from ppcdm_ctrl.sweep_plan import code_fingerprint, plan
+    from ppcdm_ctrl.sweep_plan import plan
     from ppcdm_ctrl.sweep_results import settings_of, write_table
     from ppcdm_ctrl.sweep_spec import Sweep
-    from ppcdm_ctrl.tune_command import check_metric_names
+    from ppcdm_ctrl.tune_command import check_cluster_options, check_metric_names, execute_sweep
     from sim_plant.scenario import load_scenario
 
+    check_cluster_options(args)
     rig_path = Path(args.rig).resolve()
     law = args.law or load_rig(rig_path).controller.law
     if load_scenario(args.scenario).ship.model != "waves":
@@ -96,18 +95,12 @@ def run(args: argparse.Namespace) -> int:
     tasks = plan(sweep, "ppcdm operability", rig_path)
     out = Path(args.out or Path("operability") / law)
     out.mkdir(parents=True, exist_ok=True)
-    journal = Journal(out / "runs.jsonl")
-    if args.fresh and journal.path.exists():
-        journal.path.unlink()
     print(
         f"operability of {law} on {rig_path.name}: {len(hs)} Hs x {len(tp)} Tp x "
         f"{len(sweep.seeds)} seeds = {len(tasks)} runs of {args.duration:g} s ({args.scenario})"
     )
-    code = code_fingerprint() if args.scheduler else None  # a cluster may run other code
-    try:
-        ex = execute(tasks, journal, args.scheduler, args.workers, expected_code=code)
-    except ClusterMismatchError as exc:
-        print(f"--scheduler {args.scheduler}: {exc}", file=sys.stderr)
+    journal, ex = execute_sweep(tasks, out, args)
+    if ex is None:
         return 1
     settings, rows = settings_of(tasks, journal.load(), sweep)
     grid = omap.build_grid(settings, hs, tp, args.metric, args.limit)

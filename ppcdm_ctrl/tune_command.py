@@ -37,24 +37,15 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the sweep; 0 when every run finished, 1 when some were lost, 130 on Ctrl-C."""
-    from ppcdm_ctrl.config_loader import ConfigError
-    from ppcdm_ctrl.sweep_executor import ClusterMismatchError, execute
-    from ppcdm_ctrl.sweep_journal import Journal
-    from ppcdm_ctrl.sweep_plan import code_fingerprint, plan
+    from ppcdm_ctrl.sweep_plan import plan
     from ppcdm_ctrl.sweep_spec import load_sweep, resolved_copy
 
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError("--workers", [f"value {args.workers} is not allowed: at least 1"])
-    if args.workers is not None and args.scheduler:
-        raise ConfigError("--workers", ["a cluster (--scheduler) brings its own workers"])
+    check_cluster_options(args)
     sweep, rig_path = load_sweep(args.sweep)
     check_metric_names(sweep, args.sweep)
     tasks = plan(sweep, args.sweep, rig_path)
     out = Path(args.out or Path("sweeps") / sweep.name)
     out.mkdir(parents=True, exist_ok=True)
-    journal = Journal(out / "runs.jsonl")
-    if args.fresh and journal.path.exists():
-        journal.path.unlink()
     (out / "sweep.yaml").write_text(resolved_copy(sweep, args.sweep, rig_path), encoding="utf-8")
     n_settings = len({t.setting_id for t in tasks})
     where = args.scheduler or f"a local Dask cluster of {args.workers or 'one worker per core'}"
@@ -62,13 +53,42 @@ def run(args: argparse.Namespace) -> int:
         f"sweep {sweep.name}: {len(tasks)} runs = {n_settings} settings x "
         f"{len(sweep.scenarios)} scenarios x {len(sweep.seeds)} seeds, on {where}"
     )
-    code = code_fingerprint() if args.scheduler else None  # a cluster may run other code
-    try:
-        ex = execute(tasks, journal, args.scheduler, args.workers, expected_code=code)
-    except ClusterMismatchError as exc:
-        print(f"--scheduler {args.scheduler}: {exc}", file=sys.stderr)
+    journal, ex = execute_sweep(tasks, out, args)
+    if ex is None:
         return 1
     return summarise(sweep, rig_path, tasks, journal, out, ex, args.top)
+
+
+def check_cluster_options(args: argparse.Namespace) -> None:
+    """``--workers`` is a local cluster's size: at least 1, and not with ``--scheduler``.
+
+    :raises ConfigError: naming the option.
+    """
+    from ppcdm_ctrl.config_loader import ConfigError
+
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("--workers", [f"value {args.workers} is not allowed: at least 1"])
+    if args.workers is not None and args.scheduler:
+        raise ConfigError("--workers", ["a cluster (--scheduler) brings its own workers"])
+
+
+def execute_sweep(tasks, out: Path, args: argparse.Namespace):
+    """Run what *out*'s journal lacks (all, after emptying it, with ``--fresh``) on the cluster
+    the options name; ``(journal, execution)``, the execution None when the cluster was refused
+    (its workers run other code: said on stderr)."""
+    from ppcdm_ctrl.sweep_executor import ClusterMismatchError, execute
+    from ppcdm_ctrl.sweep_journal import Journal
+    from ppcdm_ctrl.sweep_plan import code_fingerprint
+
+    journal = Journal(out / "runs.jsonl")
+    if args.fresh and journal.path.exists():
+        journal.path.unlink()
+    code = code_fingerprint() if args.scheduler else None  # a cluster may run other code
+    try:
+        return journal, execute(tasks, journal, args.scheduler, args.workers, expected_code=code)
+    except ClusterMismatchError as exc:
+        print(f"--scheduler {args.scheduler}: {exc}", file=sys.stderr)
+        return journal, None
 
 
 def check_metric_names(sweep, where) -> None:

@@ -82,6 +82,7 @@ def test_the_command_runs_the_grid_and_writes_map_and_table(tmp_path, capsys):
         (["--scenario", "push"], "ship.model: the operability map needs a 'waves' ship"),
         (["--metric", "swing"], "'swing' is not a run figure"),
         (["--tp", "1"], "ship.peak_period_s: value 1.0 is not allowed"),
+        (["--workers", "0"], "--workers: value 0 is not allowed"),
     ],
 )
 def test_bad_options_are_named(tmp_path, capsys, args, message):
