@@ -106,29 +106,16 @@ def swing_angles(runs: Sequence[RunData]) -> tuple[Figure | None, FigureResult]:
         "overlaid: with a run without PP-PCDM (controller none) beside a controlled one, "
         "this is the paper's with/without comparison.",
     )
-    have = [r for r in runs if r.has("theta_x_rad") or r.has("theta_y_rad")]
-    if not have:
-        return _omit(res, runs, lambda r: "holds no swing angles")
-    colour = _colours(runs)
-    fig = Figure(figsize=(9.0, 5.6), layout="constrained")
-    axes = fig.subplots(2, 1, sharex=True)
-    for i, r in enumerate(runs):
-        if r not in have:
-            continue
-        for ax, name in zip(axes, ("theta_x_rad", "theta_y_rad"), strict=True):
-            if r.has(name):
-                t, y = _gaps(r.t_s, r.series[name] / DEG)
-                ax.plot(t, y, color=colour[i], lw=1.0, label=r.label)
-    axes[0].set_ylabel(r"$\theta_x$ [deg]")
-    axes[1].set_ylabel(r"$\theta_y$ [deg]")
-    axes[1].set_xlabel("time t [s]")
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="upper right", fontsize="small")
-    fig.suptitle("Swing angles (eq. 14, relative to the deck)")
-    _left_out(res, runs, have, "it holds no swing angles")
-    _sources(res, have, ("theta_x_rad", "theta_y_rad"))
-    return fig, res
+    return _angle_panels(
+        res,
+        runs,
+        ("theta_x_rad", "theta_y_rad"),
+        (r"$\theta_x$ [deg]", r"$\theta_y$ [deg]"),
+        "Swing angles (eq. 14, relative to the deck)",
+        "swing angles",
+        height=5.6,
+        dash_later=False,
+    )
 
 
 def payload_path(runs: Sequence[RunData]) -> tuple[Figure | None, FigureResult]:
@@ -295,27 +282,51 @@ def ship_motion(runs: Sequence[RunData]) -> tuple[Figure | None, FigureResult]:
         "The ship's (or motion platform's) roll and pitch against time. Runs of one "
         "scenario share the same motion and overlap; later runs are drawn dashed.",
     )
-    have = [r for r in runs if r.has("roll_rad") or r.has("pitch_rad")]
+    return _angle_panels(
+        res,
+        runs,
+        ("roll_rad", "pitch_rad"),
+        (r"roll $\varphi_r$ [deg]", r"pitch $\theta_p$ [deg]"),
+        "Ship motion: roll and pitch",
+        "roll or pitch",
+        height=5.0,
+        dash_later=True,
+    )
+
+
+def _angle_panels(
+    res: FigureResult,
+    runs: Sequence[RunData],
+    names: tuple[str, str],
+    ylabels: tuple[str, str],
+    title: str,
+    what: str,
+    height: float,
+    dash_later: bool,
+) -> tuple[Figure | None, FigureResult]:
+    """Two angles (series in rad, drawn in degrees) against time, one panel each, every run
+    overlaid in its colour; with *dash_later*, runs after the first that has them are dashed."""
+    have = [r for r in runs if r.has(names[0]) or r.has(names[1])]
     if not have:
-        return _omit(res, runs, lambda r: "holds no roll or pitch")
+        return _omit(res, runs, lambda r: f"holds no {what}")
     colour = _colours(runs)
-    fig = Figure(figsize=(9.0, 5.0), layout="constrained")
+    fig = Figure(figsize=(9.0, height), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True)
     for k, r in enumerate(have):
-        i = runs.index(r)
-        for ax, name in zip(axes, ("roll_rad", "pitch_rad"), strict=True):
+        ls = LINESTYLES[min(k, 1)] if dash_later else "-"
+        for ax, name in zip(axes, names, strict=True):
             if r.has(name):
                 t, y = _gaps(r.t_s, r.series[name] / DEG)
-                ax.plot(t, y, color=colour[i], ls=LINESTYLES[min(k, 1)], lw=1.0, label=r.label)
-    axes[0].set_ylabel(r"roll $\varphi_r$ [deg]")
-    axes[1].set_ylabel(r"pitch $\theta_p$ [deg]")
+                ax.plot(t, y, color=colour[runs.index(r)], ls=ls, lw=1.0, label=r.label)
+    axes[0].set_ylabel(ylabels[0])
+    axes[1].set_ylabel(ylabels[1])
     axes[1].set_xlabel("time t [s]")
     for ax in axes:
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="upper right", fontsize="small")
-    fig.suptitle("Ship motion: roll and pitch")
-    _left_out(res, runs, have, "it holds no roll or pitch")
-    _sources(res, have, ("roll_rad", "pitch_rad"))
+    fig.suptitle(title)
+    _left_out(res, runs, have, f"it holds no {what}")
+    _sources(res, have, names)
     return fig, res
 
 
