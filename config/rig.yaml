@@ -89,6 +89,7 @@ hal:
   backend: sim-direct          # or: can (CANopen drives and sensors on the bus below)
   bus: {interface: virtual, channel: ppcdm, bitrate: 1000000}
   node_timeout_s: 2.0
+  heartbeat_timeout_s: 0.35  # a drive silent this long is lost (it beats every 100 ms)
 daemon:
   record_dir: recordings
   record: true

@@ -263,6 +263,12 @@ class HalSettings(Section):
     backend: Literal["sim-direct", "can"] = Field("sim-direct", description="registry name")
     bus: BusSettings = Field(default_factory=BusSettings)
     node_timeout_s: float = Field(2.0, gt=0, le=60, description="configure: wait for nodes")
+    heartbeat_timeout_s: float = Field(
+        0.35,
+        ge=0.2,
+        le=10,
+        description="a drive silent this long is lost (nodes beat every 100 ms; >= 2 periods)",
+    )
 
 
 class RealtimeSettings(Section):

@@ -108,6 +108,7 @@ class CanBackend(RigInterface):
             bus=bus,
             bus_settings=rig.hal.bus,
             node_timeout_s=rig.hal.node_timeout_s,
+            heartbeat_timeout_s=rig.hal.heartbeat_timeout_s,
             hold_torque_n_m=rig.winch.drum_radius_m * rig.controller.limits.t_pre_n,
             **kwargs,
         )

@@ -87,3 +87,23 @@ def test_the_registry_imports_no_backend_until_asked() -> None:
         "print(before, after, loaded('can', 'canopen'), cls.__module__, cls.__name__)\n"
     )
     assert _fresh_python(code) == "[] True [] sim_plant.backend DirectPlantBackend"
+
+
+def test_can_backend_takes_its_timeouts_from_the_rig_config() -> None:
+    """``hal.heartbeat_timeout_s`` and ``hal.node_timeout_s`` reach the CANopen master; the
+    default is the profile's consumer time (three missed 100 ms heartbeats)."""
+    from hal.canopen import profile
+    from ppcdm_ctrl.params import Rig
+
+    assert Rig().hal.heartbeat_timeout_s == profile.HEARTBEAT_TIMEOUT_S
+    rig = Rig.model_validate({"hal": {"heartbeat_timeout_s": 1.25, "node_timeout_s": 7.0}})
+    backend = registry.create_backend("can", rig)
+    assert backend.heartbeat_timeout_s == 1.25 and backend.node_timeout_s == 7.0
+
+
+@pytest.mark.parametrize("value", [0.1, 0.0, -1.0, 11.0])
+def test_a_heartbeat_timeout_below_two_periods_or_absurd_is_refused(value: float) -> None:
+    from ppcdm_ctrl.params import Rig
+
+    with pytest.raises(ValueError, match="heartbeat_timeout_s"):
+        Rig.model_validate({"hal": {"heartbeat_timeout_s": value}})

@@ -54,9 +54,9 @@ TARGET_COLS = [TICK_COLUMNS.index(f"T{i}_target_n") for i in (1, 2, 3)]
 FAULT_AT_S = 2.0  # controller time from the first tick
 RUN_S = 3.0
 # the heartbeat consumer judges ages on the wall clock, so lockstep runs (about 3x faster than
-# real time) need about 3 x HEARTBEAT_TIMEOUT_S of simulated time to see a loss
+# real time) need about 3 x hal.heartbeat_timeout_s of simulated time to see a loss
 HEARTBEAT_RUN_S = 6.0
-HB_TIMEOUT_S = p.HEARTBEAT_TIMEOUT_S
+HB_TIMEOUT_S = RIG.hal.heartbeat_timeout_s
 HB_PERIOD_S = p.HEARTBEAT_PERIOD_MS / 1000.0
 
 # Staleness, in ticks after the injection tick k0: the last sample answered the SYNC written at

@@ -5,7 +5,9 @@ guest of ``../shared/tools/vcan-guest`` on machines without it (``.ci/run`` does
 
     ../shared/tools/vcan-guest uml .venv/bin/python -m pytest -m vcan -p no:cacheprovider tests/hil
 
-Without a vcan0 interface the test fails with a message (it is never silently skipped).
+Without a vcan0 interface the test fails with a message (it is never silently skipped). The
+guest's CPU is a share of a shared host's: a run whose own loop measured that it could not keep
+its rate, and faulted, is printed and run again (at most MAX_ATTEMPTS runs in all).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +36,10 @@ from sim_plant.scenario import load_scenario
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = "table4-5deg"
 RUN_S = 6.0
+RATE_HZ = 50.0
+MAX_ATTEMPTS = 3
+# an attempt whose loop skipped this share of its cycles had a starved CPU (see Attempt.starved)
+STARVED_SKIPPED_FRACTION = 0.05
 
 pytestmark = pytest.mark.vcan
 
@@ -47,6 +54,7 @@ def _config(tmp_path: Path) -> Path:
         "backend": "can",
         "bus": {"interface": "socketcan", "channel": "vcan0", "bitrate": 1_000_000},
         "node_timeout_s": 5.0,
+        "heartbeat_timeout_s": 1.0,
     }
     data["daemon"].update(
         record_dir=str(tmp_path / "rec"),
@@ -57,25 +65,60 @@ def _config(tmp_path: Path) -> Path:
         realtime={"enabled": False, "priority": 80, "cpu": None},
         can_log=False,  # text-formatting every frame costs the one guest CPU ~40 % (measured)
     )
-    # the guest's clock ticks coarsely (wake-ups 13 ms late at p99 at 200 Hz, measured), so
-    # this tier runs the loop at 100 Hz with a longer staleness limit; it tests the two
-    # processes on SocketCAN, the timing figures come from bench_hil_timing.py on real hosts
-    data["controller"]["rate_hz"] = 100.0
-    data["controller"]["limits"]["stale_after_s"] = 0.15
+    # The guest's one CPU is a share of a busy host's: wake-ups came 13 ms late at p99 at
+    # 200 Hz, and a CI run at 100 Hz stalled 0.4 s (stale angles, a drive heartbeat 409 ms old).
+    # So this tier runs the loop at 50 Hz with staleness and heartbeat limits of 0.5 s and 1 s;
+    # it tests the two processes on SocketCAN, the timing figures come from bench_hil_timing.py
+    data["controller"]["rate_hz"] = RATE_HZ
+    data["controller"]["limits"]["stale_after_s"] = 0.5
     path = tmp_path / "vcan.yaml"
     path.write_text(yaml.safe_dump(data))
     load_rig(path)  # the file the daemon gets is valid
     return path
 
 
-def test_plant_and_controller_as_two_processes_on_vcan0(tmp_path: Path) -> None:
-    assert _vcan_present(), "no vcan0: run this tier where the kernel has vcan, or via vcan-guest"
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
-    truth_file = tmp_path / "truth.npy"
+@dataclass
+class Attempt:
+    """One run of the plant and the controller daemon, with what each printed."""
+
+    directory: Path
+    ctl: subprocess.CompletedProcess
+    plant_returncode: int
+    plant_err: str
+
+    @property
+    def log(self) -> str:
+        return self.ctl.stderr
+
+    def first_fault(self) -> str:
+        """The cause of the first transition into HOLD or FAULT, or ''."""
+        hit = re.search(r"transition [0-9.]+ s \w+ -> (?:HOLD|FAULT): (.*)", self.log)
+        return hit.group(1) if hit else ""
+
+    def skipped_fraction(self) -> float:
+        """The share of control cycles the daemon's loop skipped (its own count)."""
+        hit = re.search(r"loop: (\d+) ticks, \d+ overruns \((\d+) cycles skipped\)", self.log)
+        return int(hit.group(2)) / max(int(hit.group(1)), 1) if hit else 0.0
+
+    def starved(self) -> bool:
+        """The guest could not keep the loop's rate: the run faulted while its own loop skipped
+        many cycles (stale data, a lost heartbeat, or a cable the late commands let go slack,
+        as it would on a rig whose computer stalled)."""
+        return bool(self.first_fault()) and self.skipped_fraction() >= STARVED_SKIPPED_FRACTION
+
+    def summary(self) -> str:
+        loop = re.search(r"loop: .*", self.log)
+        cause = self.first_fault() or "no fault"
+        return f"{self.directory.name}: {cause}; {loop.group(0) if loop else 'no loop line'}"
+
+
+def _attempt(directory: Path, env: dict[str, str]) -> Attempt:
+    """Start the plant on vcan0, run the daemon against it for RUN_S, stop the plant."""
+    directory.mkdir()
     plant = subprocess.Popen(
         [sys.executable, "-m", "ppcdm_ctrl.cli", "plant", "--scenario", SCENARIO,
-         "--bus", "socketcan:vcan0", "--clocking", "sync-wall", "--rate", "100",
-         "--record", str(truth_file)],
+         "--bus", "socketcan:vcan0", "--clocking", "sync-wall", "--rate", str(RATE_HZ),
+         "--record", str(directory / "truth.npy")],
         cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     lines: list[str] = []
@@ -88,16 +131,36 @@ def test_plant_and_controller_as_two_processes_on_vcan0(tmp_path: Path) -> None:
             assert time.monotonic() < deadline, "the plant did not start: " + "".join(lines)
             time.sleep(0.1)
         ctl = subprocess.run(
-            [sys.executable, "-m", "ppcdm_ctrl.cli", "run", "--config", str(_config(tmp_path))],
+            [sys.executable, "-m", "ppcdm_ctrl.cli", "run", "--config", str(_config(directory))],
             cwd=ROOT, env=env, capture_output=True, text=True, timeout=300,
         )  # fmt: skip
     finally:
         plant.send_signal(signal.SIGTERM)
         plant.wait(timeout=60)
         reader.join(10.0)
-    plant_err = "".join(lines)
-    assert ctl.returncode == 0, ctl.stderr[-3000:] + "\n--- plant:\n" + plant_err[-1500:]
-    assert plant.returncode == 0, plant_err[-3000:]
+    return Attempt(directory, ctl, plant.returncode, "".join(lines))
+
+
+def test_plant_and_controller_as_two_processes_on_vcan0(tmp_path: Path) -> None:
+    """The run must complete ACTIVE without a fault. The guest shares a busy host's CPU, so an
+    attempt that faulted on timing while its own loop skipped many cycles (measured starvation,
+    printed) is run again, at most MAX_ATTEMPTS times; any other failure fails at once."""
+    assert _vcan_present(), "no vcan0: run this tier where the kernel has vcan, or via vcan-guest"
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    attempts: list[Attempt] = []
+    while True:
+        attempts.append(_attempt(tmp_path / f"attempt-{len(attempts) + 1}", env))
+        a = attempts[-1]
+        print(a.summary())
+        if not a.starved() or len(attempts) == MAX_ATTEMPTS:
+            break
+    history = "\n".join(x.summary() for x in attempts)
+    ctl, plant_err, tmp_path = a.ctl, a.plant_err, a.directory
+    truth_file = tmp_path / "truth.npy"
+    assert ctl.returncode == 0, (
+        history + "\n" + ctl.stderr[-3000:] + "\n--- plant:\n" + plant_err[-1500:]
+    )
+    assert a.plant_returncode == 0, plant_err[-3000:]
     log = ctl.stderr
     assert "PRETENSION -> ACTIVE" in log and "STOPPING -> IDLE" in log, log[-3000:]
     assert "FAULT" not in log.split("drives enabled", 1)[1], log[-3000:]
@@ -115,9 +178,14 @@ def test_plant_and_controller_as_two_processes_on_vcan0(tmp_path: Path) -> None:
     scenario = load_scenario(SCENARIO).model_copy(update={"duration_s": float(t_end)})
     base = run_scenario(rig, scenario).record
     open_loop = compute_metrics(base[base[:, 0] >= t_active + 0.5], rig.weight_n, False)
-    # The guest's one CPU and coarse timer (wake-up p99 4-9 ms at 100 Hz, measured) make this
-    # loop far noisier than a rig's: hold left 0.34x the open-loop swing here (5.3 of 15.4 deg
-    # p-p, measured) against 0.006x in the lockstep HIL tier, which carries the quality figures.
+    # The guest's one CPU and coarse timer make this loop noisier than a rig's: at 50 Hz hold
+    # left 0.14 of 15.6 deg p-p on a quiet host and 0.57 with two busy processes beside the
+    # guest (measured; at 100 Hz it was 5.3 of 15.4). The lockstep HIL tier carries the
+    # quality figures; the bound here only says the loop closed through both processes.
+    print("swing p-p controlled / open loop:", {
+        axis: f"{controlled[axis]:.2f} / {open_loop[axis]:.2f} deg"
+        for axis in ("theta_x_pp_deg", "theta_y_pp_deg")
+    })  # fmt: skip
     for axis in ("theta_x_pp_deg", "theta_y_pp_deg"):
         assert controlled[axis] < 0.5 * open_loop[axis], (axis, controlled, open_loop)
     tensions = window[:, [TRUTH_INDEX[f"T{i}_N"] for i in (1, 2, 3)]]
@@ -128,4 +196,4 @@ def test_plant_and_controller_as_two_processes_on_vcan0(tmp_path: Path) -> None:
     recordings = sorted((tmp_path / "rec").glob("ticks-*.arrows"))
     assert recordings, list((tmp_path / "rec").iterdir())
     table = read_recording(recordings[0])
-    assert table.num_rows > 0.5 * RUN_S * 100.0
+    assert table.num_rows > 0.5 * RUN_S * RATE_HZ
