@@ -13,14 +13,11 @@ from __future__ import annotations
 
 import copy
 import json
-import os
 import re
 import shutil
 import signal
-import socket
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -28,151 +25,23 @@ import numpy as np
 import pyarrow as pa
 import pytest
 import yaml
+from daemon_harness import REPO, DaemonProcess, demo_config, write_config
 
 from ppcdm_ctrl.status import query
 
-REPO = Path(__file__).resolve().parents[2]
-DEMO = REPO / "config" / "demo.yaml"
 UNIT = REPO / "systemd" / "ppcdm.service"
-SCRUBBED_ENV = ("NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID", "JOURNAL_STREAM")
-# The demo's 50 ms sensor-staleness limit trips on a loaded shared machine (measured: 3 of 4
-# demo runs ended in SAFE at load average 2.5 on 2 CPUs); these tests are about signals and
-# reloads, not the supervisor, so the sensors get more slack.
-STALE_AFTER_S = 0.5
 TRANSITION = re.compile(r"transition (-?[\d.]+) s (\w+) -> (\w+): (.*)$")
 LONG_S = 120.0  # "forever": the test stops the daemon
 
 
 # --- helpers ---------------------------------------------------------------------------------
-class Listener:
-    """A NOTIFY_SOCKET: an AF_UNIX datagram socket collecting [KEY=value, ...] lists."""
-
-    def __init__(self, path: Path) -> None:
-        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-        self.sock.bind(str(path))
-        self.sock.settimeout(0.05)
-        self.messages: list[list[str]] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                self.messages.append(self.sock.recv(65536).decode().split("\n"))
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-
-    def wait_for(self, field: str, start: int = 0, timeout_s: float = 60.0, proc=None) -> int:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            for i, fields in enumerate(list(self.messages)[start:], start):
-                if any(f.startswith(field) for f in fields):
-                    return i
-            if proc is not None and proc.poll() is not None:
-                break
-            time.sleep(0.01)
-        raise AssertionError(f"no {field} datagram within {timeout_s} s: {self.messages}")
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(1.0)
-        self.sock.close()
-
-
-class DaemonProcess:
-    """``python -m ppcdm_ctrl.cli run --config FILE`` with a NOTIFY_SOCKET listener and its log
-    collected line by line."""
-
-    def __init__(self, config: Path) -> None:
-        self.listener = Listener(config.parent / "notify.sock")
-        env = {k: v for k, v in os.environ.items() if k not in SCRUBBED_ENV}
-        env["NOTIFY_SOCKET"] = str(config.parent / "notify.sock")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "ppcdm_ctrl.cli", "run", "--config", str(config)],
-            cwd=config.parent,
-            env=env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            bufsize=1,
-        )
-        self.lines: list[str] = []
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        for line in self.proc.stdout:
-            self.lines.append(line.rstrip("\n"))
-
-    def wait_ready(self, timeout_s: float = 60.0) -> None:
-        self.listener.wait_for("READY=1", timeout_s=timeout_s, proc=self.proc)
-
-    def count(self, text: str) -> int:
-        return sum(text in line for line in list(self.lines))
-
-    def wait_log(self, text: str, n: int = 1, timeout_s: float = 10.0) -> bool:
-        """Wait until *text* is in *n* log lines; False on timeout or when the daemon exits."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if self.count(text) >= n:
-                return True
-            if self.proc.poll() is not None:
-                self._reader.join(5.0)
-                return self.count(text) >= n
-            time.sleep(0.01)
-        return False
-
-    def wait(self, timeout_s: float = 30.0) -> int:
-        rc = self.proc.wait(timeout_s)
-        self._reader.join(5.0)
-        return rc
-
-    def log(self) -> str:
-        return "\n".join(self.lines)
-
-    def transitions(self) -> list[tuple[float, str, str, str]]:
-        out = []
-        for line in self.lines:
-            m = TRANSITION.search(line)
-            if m:
-                out.append((float(m.group(1)), m.group(2), m.group(3), m.group(4)))
-        return out
-
-    def close(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.kill()
-        self.wait(10.0)
-        self.listener.close()
-
-
-def demo_config(tmp_path: Path, **daemon) -> dict:
-    """config/demo.yaml with its recordings and status socket in *tmp_path*."""
-    cfg = yaml.safe_load(DEMO.read_text())
-    cfg["daemon"].update(
-        record_dir=str(tmp_path / "rec"), status_socket=str(tmp_path / "status.sock")
-    )
-    cfg["daemon"].update(daemon)
-    cfg["controller"]["limits"]["stale_after_s"] = STALE_AFTER_S
-    return cfg
-
-
-def write_config(path: Path, cfg: dict | str) -> Path:
-    """Write atomically, as an editor or a deployment tool would."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(cfg if isinstance(cfg, str) else yaml.safe_dump(cfg, sort_keys=False))
-    os.replace(tmp, path)
-    return path
-
-
 @pytest.fixture
 def start_daemon(tmp_path):
     started: list[DaemonProcess] = []
 
     def start(cfg: dict) -> DaemonProcess:
-        d = DaemonProcess(write_config(tmp_path / "rig.yaml", cfg))
+        path = write_config(tmp_path / "rig.yaml", cfg)
+        d = DaemonProcess(path, notify_socket=tmp_path / "notify.sock")
         started.append(d)
         return d
 
@@ -188,11 +57,21 @@ def line_index(lines: list[str], text: str) -> int:
     raise AssertionError(f"{text!r} not in the log")
 
 
+def transitions(lines: list[str]) -> list[tuple[float, str, str, str]]:
+    """The supervisor's transitions in the log: (t s, from, to, reason)."""
+    out = []
+    for line in lines:
+        m = TRANSITION.search(line)
+        if m:
+            out.append((float(m.group(1)), m.group(2), m.group(3), m.group(4)))
+    return out
+
+
 def check_safe_stop(d: DaemonProcess, cause: str, ramp_s: float) -> None:
     """The log of a safe stop: ACTIVE -> STOPPING (cause), the full ramp, STOPPING -> IDLE,
     then the drives disabled after the loop ended."""
     log = d.log()
-    tr = d.transitions()
+    tr = transitions(d.lines)
     pairs = [(a, b) for _, a, b, _ in tr]
     assert ("ACTIVE", "STOPPING") in pairs, tr
     assert pairs[-1] == ("STOPPING", "IDLE"), tr
@@ -220,7 +99,7 @@ def test_stop_signal_is_a_safe_stop_and_exit_0(tmp_path, start_daemon, sig):
     assert took < 15.0  # the unit's TimeoutStopSec
     check_safe_stop(d, f"{sig.name} received", ramp_s=1.0)
     assert "stop signals received" not in d.log()
-    stops = [m for m in d.listener.messages if m[0] == "STOPPING=1"]
+    stops = [m for m in d.listener.fields() if m[0] == "STOPPING=1"]
     assert stops[0] == ["STOPPING=1", f"STATUS=safe stop: {sig.name} received"]
 
 
@@ -318,7 +197,7 @@ def test_sighup_applies_valid_tuning_and_refuses_the_rest(tmp_path, start_daemon
     assert d.wait(30.0) == 0, d.log()
     check_safe_stop(d, "SIGTERM received", ramp_s=1.0)
     # every SIGHUP: RELOADING=1 then READY=1 (tuning reloaded, or reload refused)
-    rel = [m[0] for m in d.listener.messages if m[0] in ("RELOADING=1", "READY=1")]
+    rel = [m[0] for m in d.listener.fields() if m[0] in ("RELOADING=1", "READY=1")]
     assert rel == ["READY=1"] + ["RELOADING=1", "READY=1"] * 6, rel
 
     # the recording: a new file at each applied reload, carrying the config applied there

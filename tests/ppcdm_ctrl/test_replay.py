@@ -6,12 +6,10 @@ they should. Plus the recording contract the replay relies on (columns, modules 
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -19,6 +17,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 import yaml
+from daemon_harness import DEMO, REPO, STALE_AFTER_S, DaemonProcess, demo_config, write_config
 
 from ppcdm_ctrl import recording_format as rf
 from ppcdm_ctrl import replay as rp
@@ -33,10 +32,6 @@ from ppcdm_ctrl.telemetry import (
     schema_metadata,
 )
 
-REPO = Path(__file__).resolve().parents[2]
-DEMO = REPO / "config" / "demo.yaml"
-SCRUBBED_ENV = ("NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID", "JOURNAL_STREAM")
-STALE_AFTER_S = 0.5  # as in test_daemon.py: a loaded machine must not trip the supervisor
 DURATION_S = 3.0
 TUNED_STIFFNESS = 700.0
 
@@ -86,53 +81,25 @@ def test_a_bad_set_is_a_clear_error():
 def _run_demo(tmp: Path) -> tuple[Path, str]:
     """``ppcdm run`` on the demo config for DURATION_S, a stiffness reload (SIGHUP) once ACTIVE;
     returns the recording directory and the daemon's log."""
-    cfg = yaml.safe_load(DEMO.read_text())
-    cfg["daemon"].update(
-        record_dir=str(tmp / "rec"),
-        status_socket=str(tmp / "status.sock"),
+    cfg = demo_config(
+        tmp,
         duration_s=DURATION_S,
         rotate_mb=0.05,  # a new file every ~0.6 s
         can_log=False,
     )
-    cfg["controller"]["limits"]["stale_after_s"] = STALE_AFTER_S
-    path = tmp / "rig.yaml"
-    path.write_text(yaml.safe_dump(cfg, sort_keys=False))
-    env = {k: v for k, v in os.environ.items() if k not in SCRUBBED_ENV}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "ppcdm_ctrl.cli", "run", "--config", str(path)],
-        cwd=tmp,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        bufsize=1,
-    )
-    lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(x.rstrip() for x in proc.stdout))
-    reader.start()
-
-    def wait_for(text: str, timeout_s: float = 60.0) -> None:
-        deadline = time.monotonic() + timeout_s
-        while not any(text in line for line in list(lines)):
-            assert proc.poll() is None and time.monotonic() < deadline, "\n".join(lines)
-            time.sleep(0.01)
-
+    path = write_config(tmp / "rig.yaml", cfg)
+    d = DaemonProcess(path)
     try:
-        wait_for("PRETENSION -> ACTIVE")
+        d.expect_log("PRETENSION -> ACTIVE")
         time.sleep(0.5)
         cfg["controller"]["hold"]["stiffness_n_m"] = TUNED_STIFFNESS
-        tmp_cfg = path.with_suffix(".tmp")
-        tmp_cfg.write_text(yaml.safe_dump(cfg, sort_keys=False))
-        os.replace(tmp_cfg, path)
-        proc.send_signal(signal.SIGHUP)
-        wait_for("reload validated")
-        rc = proc.wait(60.0)
+        write_config(path, cfg)
+        d.proc.send_signal(signal.SIGHUP)
+        d.expect_log("reload validated")
+        rc = d.wait(60.0)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-        proc.wait(10.0)
-        reader.join(5.0)
-    log = "\n".join(lines)
+        d.kill()
+    log = d.log()
     assert rc == 0, log
     assert "recording failed" not in log and "(0 dropped)" in log, log
     return tmp / "rec", log

@@ -12,17 +12,14 @@ import re
 import signal
 import socket
 import statistics
-import subprocess
-import sys
-import threading
 import time
 import uuid
 from datetime import datetime
-from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
 import yaml
+from daemon_harness import DEMO, DaemonProcess, Listener, find_datagram, write_demo_config
 
 from hal.types import SensorSnapshot
 from ppcdm_ctrl.daemon import Daemon
@@ -30,8 +27,6 @@ from ppcdm_ctrl.params import load_rig
 from ppcdm_ctrl.sdnotify import SystemdNotifier
 from ppcdm_ctrl.supervisor import State
 
-REPO = Path(__file__).resolve().parents[2]
-DEMO = REPO / "config" / "demo.yaml"
 WATCHDOG_USEC = 1_000_000
 _NUM = r"(?:[+-]?\d+\.\d\d|[+-]?nan)"
 _INT = r"(-?\d+|nan)"
@@ -40,123 +35,15 @@ STATUS_LINE = re.compile(
     rf"^STATUS=(IDLE|PRETENSION|ACTIVE|HOLD|STOPPING|FAULT|SAFE): "
     rf"theta {_NUM}/{_NUM} deg, T {_INT}/{_INT}/{_INT} N$"
 )
-STALE_AFTER_S = 0.5
-SCRUBBED_ENV = ("NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID", "JOURNAL_STREAM")
 
 
-# --- helpers: a datagram listener and a daemon subprocess ------------------------------------
-class Listener:
-    """An AF_UNIX SOCK_DGRAM socket (a path, or an abstract name with a leading NUL) that
-    collects every datagram with its arrival time: (wall s, monotonic s, [KEY=value, ...])."""
-
-    def __init__(self, address: str) -> None:
-        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-        self.sock.bind(address)
-        self.sock.settimeout(0.05)
-        self.messages: list[tuple[float, float, list[str]]] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data = self.sock.recv(65536)
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            self.messages.append((time.time(), time.monotonic(), data.decode().split("\n")))
-
-    def find(self, field: str, start: int = 0) -> int | None:
-        """Index of the first datagram at or after *start* with a line starting with *field*."""
-        for i, (_, _, fields) in enumerate(list(self.messages)[start:], start):
-            if any(f.startswith(field) for f in fields):
-                return i
-        return None
-
-    def wait_for(self, field: str, start: int = 0, timeout_s: float = 30.0, proc=None) -> int:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            i = self.find(field, start)
-            if i is not None:
-                return i
-            if proc is not None and proc.poll() is not None:
-                break
-            time.sleep(0.01)
-        raise AssertionError(f"no {field} datagram (from #{start}) within {timeout_s} s")
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(1.0)
-        self.sock.close()
-
-
-class DaemonProcess:
-    """``python -m ppcdm_ctrl.cli run --config FILE`` with its log collected line by line."""
-
-    def __init__(self, config: Path, env: dict[str, str] | None = None) -> None:
-        full = {k: v for k, v in os.environ.items() if k not in SCRUBBED_ENV}
-        full.update(env or {})
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "ppcdm_ctrl.cli", "run", "--config", str(config)],
-            cwd=config.parent,
-            env=full,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            bufsize=1,
-        )
-        self.lines: list[str] = []
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        for line in self.proc.stdout:
-            self.lines.append(line.rstrip("\n"))
-
-    def wait(self, timeout_s: float = 30.0) -> int:
-        rc = self.proc.wait(timeout_s)
-        self._reader.join(5.0)
-        return rc
-
-    def log(self) -> str:
-        return "\n".join(self.lines)
-
-    def kill(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.kill()
-        self.wait(10.0)
-
-
-def write_config(tmp_path: Path, **daemon) -> Path:
-    """A copy of config/demo.yaml with its recordings and status socket in *tmp_path*."""
-    cfg = yaml.safe_load(DEMO.read_text())
-    cfg["daemon"].update(
-        record_dir=str(tmp_path / "rec"), status_socket=str(tmp_path / "status.sock")
-    )
-    cfg["daemon"].update(daemon)
-    # The demo's 50 ms sensor-staleness limit trips on a loaded shared machine (measured: 3 of 4
-    # demo runs ended in SAFE at load average 2.5 on 2 CPUs); these tests are about the
-    # daemon's plumbing, not the supervisor, so they give the sensors more slack.
-    cfg["controller"]["limits"]["stale_after_s"] = STALE_AFTER_S
-    path = tmp_path / "rig.yaml"
-    tmp = tmp_path / "rig.yaml.tmp"
-    tmp.write_text(yaml.safe_dump(cfg, sort_keys=False))
-    os.replace(tmp, path)
-    return path
-
-
+# --- helpers ---------------------------------------------------------------------------------
 def log_time(lines: list[str], text: str) -> float:
     """Wall time (s) of the first log line containing *text* (asctime, ms floored)."""
     for line in lines:
         if text in line:
             return datetime.strptime(line[:23], "%Y-%m-%d %H:%M:%S,%f").timestamp()
     raise AssertionError(f"{text!r} not in the log")
-
-
-def fields_of(msg) -> list[str]:
-    return msg[2]
 
 
 # --- SystemdNotifier unit tests ----------------------------------------------------------------
@@ -186,7 +73,7 @@ def test_each_message_is_one_datagram_to_a_path_socket(tmp_path):
         deadline = time.monotonic() + 2.0
         while len(lis.messages) < 6 and time.monotonic() < deadline:
             time.sleep(0.01)
-        got = [fields_of(m) for m in lis.messages]
+        got = [m.fields for m in lis.messages]
         assert got[0] == ["READY=1", "STATUS=ACTIVE"]
         assert got[1] == ["STATUS=ACTIVE: theta"]
         assert got[2] == ["WATCHDOG=1"]
@@ -211,7 +98,7 @@ def test_abstract_namespace_address():
         n = SystemdNotifier({"NOTIFY_SOCKET": "@" + name})
         assert n.ready("via @")
         lis.wait_for("READY=1", timeout_s=2.0)
-        assert fields_of(lis.messages[0]) == ["READY=1", "STATUS=via @"]
+        assert lis.messages[0].fields == ["READY=1", "STATUS=via @"]
         n.close()
     finally:
         lis.close()
@@ -309,9 +196,9 @@ def test_the_daemon_feeds_the_watchdog_only_while_healthy(tmp_path):
             while len(lis.messages) < n_before + (d.notifier.sent - sent):
                 assert time.monotonic() < deadline
                 time.sleep(0.005)
-            new = [fields_of(m) for m in lis.messages[n_before:]]
+            new = [m.fields for m in lis.messages[n_before:]]
             assert (["WATCHDOG=1"] in new) == want, (t, state, ok, new)
-        statuses = [f for m in lis.messages for f in fields_of(m) if f.startswith("STATUS=")]
+        statuses = [f for m in lis.messages for f in m.fields if f.startswith("STATUS=")]
         assert len(statuses) == 5  # t = 0, 1, 2, 3, 4
         assert statuses[2].startswith("STATUS=FAULT: ")
         assert all(STATUS_LINE.match(s) for s in statuses), statuses
@@ -329,13 +216,13 @@ def notify_run(tmp_path_factory):
     """One daemon run: READY, ~2.5 s of ACTIVE, SIGHUP with a changed gain, then its
     ``duration_s`` ends it with a safe stop. Returns everything observed."""
     tmp = tmp_path_factory.mktemp("notify")
-    cfg_path = write_config(tmp, duration_s=DURATION_S)
-    lis = Listener(str(tmp / "notify.sock"))
+    cfg_path = write_demo_config(tmp, duration_s=DURATION_S)
     d = DaemonProcess(
-        cfg_path, {"NOTIFY_SOCKET": str(tmp / "notify.sock"), "WATCHDOG_USEC": str(WATCHDOG_USEC)}
+        cfg_path, {"WATCHDOG_USEC": str(WATCHDOG_USEC)}, notify_socket=tmp / "notify.sock"
     )
+    lis = d.listener
     try:
-        i_ready = lis.wait_for("READY=1", timeout_s=60.0, proc=d.proc)
+        i_ready = d.wait_ready(timeout_s=60.0)
         time.sleep(2.5)
         cfg = yaml.safe_load(cfg_path.read_text())
         cfg["controller"]["hold"]["stiffness_n_m"] = 700.0
@@ -346,8 +233,7 @@ def notify_run(tmp_path_factory):
         rc = d.wait(DURATION_S + 30.0)
         time.sleep(0.2)  # the last datagrams
     finally:
-        d.kill()
-        lis.close()
+        d.close()
     return SimpleNamespace(
         rc=rc,
         lines=d.lines,
@@ -357,13 +243,6 @@ def notify_run(tmp_path_factory):
         i_hup=i_hup,
         t_hup=t_hup,
     )
-
-
-def _index(msgs, field, start=0):
-    for i, m in enumerate(msgs[start:], start):
-        if any(f.startswith(field) for f in fields_of(m)):
-            return i
-    return None
 
 
 def test_daemon_run_ends_cleanly(notify_run):
@@ -376,13 +255,13 @@ def test_ready_only_after_drives_enabled_and_the_loop_is_active(notify_run):
     msgs = r.msgs
     ready = msgs[r.i_ready]
     # READY=1 carries the state, and is the first READY of the run
-    assert fields_of(ready) == ["READY=1", "STATUS=ACTIVE"]
-    assert _index(msgs, "READY=1") == r.i_ready
+    assert ready.fields == ["READY=1", "STATUS=ACTIVE"]
+    assert find_datagram(msgs, "READY=1") == r.i_ready
     # ... it was sent after the drives were enabled (log time <= send time <= arrival time)
-    assert ready[0] >= log_time(r.lines, "drives enabled")
+    assert ready.wall_s >= log_time(r.lines, "drives enabled")
     # ... and after the loop had run: a periodic STATUS from the first tick (PRETENSION) and a
     # WATCHDOG=1 came before it
-    before = [f for m in msgs[: r.i_ready] for f in fields_of(m)]
+    before = [f for m in msgs[: r.i_ready] for f in m.fields]
     assert any(STATUS_LINE.match(f) and f.startswith("STATUS=PRETENSION") for f in before), before
     assert "WATCHDOG=1" in before
     assert not any(f.startswith("STATUS=ACTIVE") for f in before)
@@ -391,9 +270,9 @@ def test_ready_only_after_drives_enabled_and_the_loop_is_active(notify_run):
 def test_watchdog_from_the_loop_at_half_the_period_while_running(notify_run):
     r = notify_run
     msgs = r.msgs
-    i_end = _index(msgs, "STATUS=stopped")
+    i_end = find_datagram(msgs, "STATUS=stopped")
     assert i_end is not None
-    wd = [m[1] for m in msgs[:i_end] if fields_of(m) == ["WATCHDOG=1"]]
+    wd = [m.mono_s for m in msgs[:i_end] if m.fields == ["WATCHDOG=1"]]
     # the loop ran ~DURATION_S + the 1 s stop ramp: one WATCHDOG=1 per 0.5 s
     assert len(wd) >= (DURATION_S + 1.0) / 0.5 - 3, len(wd)
     gaps = [b - a for a, b in itertools.pairwise(wd)]
@@ -401,12 +280,12 @@ def test_watchdog_from_the_loop_at_half_the_period_while_running(notify_run):
     assert min(gaps) >= 0.4, gaps  # never more often than period / 2 (allow arrival jitter)
     assert max(gaps) < 0.9 * WATCHDOG_USEC / 1e6, gaps  # systemd would have killed it
     # none once the loop has ended (the last STOPPING=1 is sent after the loop)
-    assert all(fields_of(m) != ["WATCHDOG=1"] for m in msgs[i_end:])
+    assert all(m.fields != ["WATCHDOG=1"] for m in msgs[i_end:])
 
 
 def test_status_lines_carry_state_and_figures(notify_run):
     r = notify_run
-    periodic = [(m[1], f) for m in r.msgs for f in fields_of(m) if STATUS_LINE.match(f)]
+    periodic = [(m.mono_s, f) for m in r.msgs for f in m.fields if STATUS_LINE.match(f)]
     states = {STATUS_LINE.match(f).group(1) for _, f in periodic}
     assert {"PRETENSION", "ACTIVE"} <= states, states
     # about once a second over the ~8 s the loop ran
@@ -421,28 +300,28 @@ def test_status_lines_carry_state_and_figures(notify_run):
 
 def test_stopping_at_the_end(notify_run):
     r = notify_run
-    stops = [i for i, m in enumerate(r.msgs) if fields_of(m)[0] == "STOPPING=1"]
-    assert len(stops) == 2, [fields_of(r.msgs[i]) for i in stops]
-    first, last = (fields_of(r.msgs[i]) for i in stops)
+    stops = [i for i, m in enumerate(r.msgs) if m.fields[0] == "STOPPING=1"]
+    assert len(stops) == 2, [r.msgs[i].fields for i in stops]
+    first, last = (r.msgs[i].fields for i in stops)
     assert first == ["STOPPING=1", f"STATUS=safe stop: duration {DURATION_S:g} s reached"]
     assert last == ["STOPPING=1", "STATUS=stopped: stopped"]
     assert stops[-1] == len(r.msgs) - 1  # the very last datagram
-    assert _index(r.msgs, "READY=1", stops[0]) is None
+    assert find_datagram(r.msgs, "READY=1", stops[0]) is None
 
 
 def test_sighup_sends_reloading_then_ready(notify_run):
     r = notify_run
-    i_rel = _index(r.msgs, "RELOADING=1", r.i_hup)
-    assert i_rel is not None, [fields_of(m) for m in r.msgs[r.i_hup :]]
-    assert _index(r.msgs, "RELOADING=1") == i_rel  # only after the SIGHUP
-    rel = fields_of(r.msgs[i_rel])
+    i_rel = find_datagram(r.msgs, "RELOADING=1", r.i_hup)
+    assert i_rel is not None, [m.fields for m in r.msgs[r.i_hup :]]
+    assert find_datagram(r.msgs, "RELOADING=1") == i_rel  # only after the SIGHUP
+    rel = r.msgs[i_rel].fields
     assert rel[0] == "RELOADING=1"
     usec = int(re.fullmatch(r"MONOTONIC_USEC=(\d+)", rel[1]).group(1))
-    assert abs(usec / 1e6 - r.msgs[i_rel][1]) < 1.0  # the same CLOCK_MONOTONIC as ours
-    i_ready = _index(r.msgs, "READY=1", i_rel)
+    assert abs(usec / 1e6 - r.msgs[i_rel].mono_s) < 1.0  # the same CLOCK_MONOTONIC as ours
+    i_ready = find_datagram(r.msgs, "READY=1", i_rel)
     assert i_ready is not None
-    assert fields_of(r.msgs[i_ready]) == ["READY=1", "STATUS=tuning reloaded"]
-    assert r.msgs[i_ready][0] - r.t_hup < 2.0
+    assert r.msgs[i_ready].fields == ["READY=1", "STATUS=tuning reloaded"]
+    assert r.msgs[i_ready].wall_s - r.t_hup < 2.0
     assert "reload validated" in r.log
 
 
@@ -466,22 +345,21 @@ def test_watchdog_is_sent_from_the_loop_thread(tmp_path):
         "    return self.notify('WATCHDOG=1', 'X_TEST_SENDER=' + who)\n"
         "sdnotify.SystemdNotifier.watchdog = watchdog\n"
     )
-    cfg_path = write_config(tmp_path, duration_s=2.0)
-    lis = Listener(str(tmp_path / "notify.sock"))
+    cfg_path = write_demo_config(tmp_path, duration_s=2.0)
     env = {
-        "NOTIFY_SOCKET": str(tmp_path / "notify.sock"),
         "WATCHDOG_USEC": "200000",
         "PYTHONPATH": os.pathsep.join([str(hook), os.environ.get("PYTHONPATH", "")]),
     }
-    d = DaemonProcess(cfg_path, env)
+    d = DaemonProcess(cfg_path, env, notify_socket=tmp_path / "notify.sock")
+    lis = d.listener
     try:
         rc = d.wait(60.0)
     finally:
         d.kill()
         time.sleep(0.1)
-        lis.close()
+        d.close()
     assert rc == 0, d.log()
-    senders = [f for m in lis.messages for f in fields_of(m) if f.startswith("X_TEST_SENDER=")]
+    senders = [f for m in lis.messages for f in m.fields if f.startswith("X_TEST_SENDER=")]
     assert len(senders) >= 20, senders  # 3 s of loop at one per 0.1 s
     assert set(senders) == {"X_TEST_SENDER=MainThread:loop"}
 
@@ -489,8 +367,8 @@ def test_watchdog_is_sent_from_the_loop_thread(tmp_path):
 def test_no_notify_socket_no_datagram_no_error(tmp_path):
     """Outside systemd the daemon runs the same way, silently: a listener that it is not told
     about hears nothing, the log has no error, and the run is the usual safe one."""
-    cfg_path = write_config(tmp_path, duration_s=1.0)
-    lis = Listener(str(tmp_path / "notify.sock"))
+    cfg_path = write_demo_config(tmp_path, duration_s=1.0)
+    lis = Listener(tmp_path / "notify.sock")
     d = DaemonProcess(cfg_path, {"WATCHDOG_USEC": str(WATCHDOG_USEC)})
     try:
         rc = d.wait(60.0)

@@ -15,20 +15,14 @@ import stat
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
 import yaml
+from daemon_harness import DEMO, DaemonProcess, write_demo_config
 
-REPO = Path(__file__).resolve().parents[2]
-DEMO = REPO / "config" / "demo.yaml"
-SCRUBBED_ENV = ("NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID", "JOURNAL_STREAM")
-# The demo's 50 ms sensor-staleness limit trips on a loaded shared machine (measured: 3 of 4
-# demo runs ended in SAFE at load average 2.5 on 2 CPUs); these tests are about the status.
-STALE_AFTER_S = 0.5
 IS_ROOT = os.geteuid() == 0
 SYSTEM_PYTHON = shutil.which("python3", path="/usr/bin:/bin")
 
@@ -63,50 +57,31 @@ def daemon(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("status")
     sock_dir = Path(tempfile.mkdtemp(prefix="ppcdm-st-"))
     sock_dir.chmod(0o755)
-    cfg = yaml.safe_load(DEMO.read_text())
     group = _status_group()
-    cfg["daemon"].update(
-        record_dir=str(tmp / "rec"),
+    cfg_path = write_demo_config(
+        tmp,
         status_socket=str(sock_dir / "status.sock"),
         status_group=group,
         duration_s=120.0,
     )
-    cfg["controller"]["limits"]["stale_after_s"] = STALE_AFTER_S
-    cfg_path = tmp / "rig.yaml"
-    cfg_path.write_text(yaml.safe_dump(cfg, sort_keys=False))
-    env = {k: v for k, v in os.environ.items() if k not in SCRUBBED_ENV}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "ppcdm_ctrl.cli", "run", "--config", str(cfg_path)],
-        cwd=tmp,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        bufsize=1,
-    )
-    lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
-    reader.start()
+    d = DaemonProcess(cfg_path)
     sock = sock_dir / "status.sock"
-    info = SimpleNamespace(proc=proc, lines=lines, sock=sock, cfg=cfg_path, group=group)
+    info = SimpleNamespace(proc=d.proc, lines=d.lines, sock=sock, cfg=cfg_path, group=group)
     try:
         deadline = time.monotonic() + 60.0
         while True:  # up once the status says ACTIVE
-            assert proc.poll() is None, "".join(lines)
+            assert d.proc.poll() is None, d.log()
             r = ppcdm("status", "--socket", str(sock), "--json") if sock.exists() else None
             if r is not None and r.returncode == 0 and json.loads(r.stdout)["state"] == "ACTIVE":
                 break
-            assert time.monotonic() < deadline, "".join(lines)
+            assert time.monotonic() < deadline, d.log()
             time.sleep(0.2)
         yield info
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(30) == 0, "".join(lines)
-        reader.join(5.0)
+        d.proc.send_signal(signal.SIGTERM)
+        assert d.wait(30) == 0, d.log()
         assert not sock.exists()  # removed on a clean exit
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(10)
+        d.kill()
         shutil.rmtree(sock_dir, ignore_errors=True)
 
 

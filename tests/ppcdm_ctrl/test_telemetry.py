@@ -10,7 +10,6 @@ import re
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -19,7 +18,7 @@ import can
 import numpy as np
 import pyarrow as pa
 import pytest
-import yaml
+from daemon_harness import DaemonProcess, demo_config, write_config
 
 from ppcdm_ctrl import telemetry
 from ppcdm_ctrl.daemon import RECORD_COLUMNS
@@ -32,12 +31,6 @@ from ppcdm_ctrl.telemetry import (
     to_parquet,
 )
 
-REPO = Path(__file__).resolve().parents[2]
-DEMO = REPO / "config" / "demo.yaml"
-SCRUBBED_ENV = ("NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID", "JOURNAL_STREAM")
-# The demo's 50 ms sensor-staleness limit trips on a loaded shared machine (measured: 3 of 4
-# demo runs ended in SAFE at load average 2.5 on 2 CPUs); these tests are about recording.
-STALE_AFTER_S = 0.5
 RATE_HZ = 200.0
 STOP_RAMP_S = 1.0
 COLS = ["t_s", "a", "b"]
@@ -305,64 +298,13 @@ def test_read_schema_of_a_file_without_one(tmp_path):
 
 
 # --- the daemon's recordings -------------------------------------------------------------------
-class DaemonProcess:
-    """``python -m ppcdm_ctrl.cli run --config FILE`` with its log collected line by line."""
-
-    def __init__(self, config: Path) -> None:
-        env = {k: v for k, v in os.environ.items() if k not in SCRUBBED_ENV}
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "ppcdm_ctrl.cli", "run", "--config", str(config)],
-            cwd=config.parent,
-            env=env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            bufsize=1,
-        )
-        self.lines: list[str] = []
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        for line in self.proc.stdout:
-            self.lines.append(line.rstrip("\n"))
-
-    def wait_log(self, text: str, timeout_s: float = 60.0) -> float:
-        """Wait for *text* in the log; the monotonic time it was seen."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if any(text in line for line in list(self.lines)):
-                return time.monotonic()
-            assert self.proc.poll() is None, self.log()
-            time.sleep(0.005)
-        raise AssertionError(f"{text!r} not logged within {timeout_s} s:\n{self.log()}")
-
-    def wait(self, timeout_s: float = 60.0) -> int:
-        rc = self.proc.wait(timeout_s)
-        self._reader.join(5.0)
-        return rc
-
-    def log(self) -> str:
-        return "\n".join(self.lines)
-
-    def close(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.kill()
-        self.wait(10.0)
-
-
 def run_config(tmp_path: Path, **daemon) -> Path:
-    cfg = yaml.safe_load(DEMO.read_text())
-    cfg["daemon"].update(
-        record_dir=str(tmp_path / "rec"), status_socket=str(tmp_path / "status.sock")
-    )
-    cfg["daemon"].update(daemon)
-    cfg["controller"]["limits"]["stale_after_s"] = STALE_AFTER_S
+    """The demo config (``demo_config``) as rig.yaml in *tmp_path*, checked to run at RATE_HZ
+    and stop in STOP_RAMP_S."""
+    cfg = demo_config(tmp_path, **daemon)
     assert cfg["controller"]["rate_hz"] == RATE_HZ
     assert cfg["controller"]["stop_ramp_s"] == STOP_RAMP_S
-    path = tmp_path / "rig.yaml"
-    path.write_text(yaml.safe_dump(cfg, sort_keys=False))
-    return path
+    return write_config(tmp_path / "rig.yaml", cfg)
 
 
 def run_to_end(tmp_path: Path, **daemon) -> SimpleNamespace:
@@ -492,7 +434,7 @@ def test_both_recordings_rotate_by_size(tmp_path):
 def test_kill_9_leaves_every_file_readable_up_to_its_last_flush(tmp_path):
     d = DaemonProcess(run_config(tmp_path, duration_s=120.0))
     try:
-        t_rec = d.wait_log("status on ")  # the recorder runs; the loop starts right after
+        t_rec = d.expect_log("status on ")  # the recorder runs; the loop starts right after
         time.sleep(3.0)
         os.kill(d.proc.pid, signal.SIGKILL)
         t_kill = time.monotonic()
