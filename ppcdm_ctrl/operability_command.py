@@ -16,6 +16,7 @@ from pathlib import Path
 DEFAULT_HS_M = "1,2,3,4,5"
 DEFAULT_TP_S = "5,7,9,11,13"
 SETTLE_KEY = "scenario.metrics_from_s"
+SHIP_START_KEY = "scenario.ship.start"
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
@@ -32,11 +33,18 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", default="1", metavar="LIST", help="wave seeds (%(default)s)")
     p.add_argument("--duration", type=float, default=60.0, metavar="S", help="each run (60)")
     p.add_argument(
+        "--ship-start",
+        choices=("steady", "rest"),
+        default="steady",
+        help="the ship on the sea's steady-state motion at t = 0, or upright and still "
+        "(MODEL.md; a roll transient of ~17 s) (%(default)s)",
+    )
+    p.add_argument(
         "--settle",
         type=float,
         default=20.0,
         metavar="S",
-        help="figures ignore the first S s (the ship starts from rest; %(default)s)",
+        help="figures ignore the first S s (the engage and the payload settling; %(default)s)",
     )
     p.add_argument(
         "--metric", default="theta_max_abs_deg", help="residual swing figure (%(default)s)"
@@ -83,7 +91,12 @@ def run(args: argparse.Namespace) -> int:
         "name": f"operability-{law}",
         "law": law,
         "rig": str(rig_path),
-        "parameters": {omap.HS_KEY: hs, omap.TP_KEY: tp, SETTLE_KEY: [args.settle]},
+        "parameters": {
+            omap.HS_KEY: hs,
+            omap.TP_KEY: tp,
+            SETTLE_KEY: [args.settle],
+            SHIP_START_KEY: [args.ship_start],
+        },
         "scenarios": [args.scenario],
         "seeds": _numbers("--seeds", args.seeds, int),
         "duration_s": args.duration,

@@ -33,6 +33,12 @@ class RegularShipSpec(Section):
     pitch: bool = Field(True, description="apply the pitch component")
 
 
+START_DESCRIPTION = (
+    "rest: upright and still at t = 0 (MODEL.md; a roll transient of ~17 s); "
+    "steady: on the waves' steady-state motion from t = 0"
+)
+
+
 class WaveShipSpec(Section):
     """The ship of Table 2 driven by ITTC irregular waves of Table 1 (MODEL.md §2b).
 
@@ -63,6 +69,7 @@ class WaveShipSpec(Section):
         description="Tp: use the ITTC two-parameter spectrum (default: one-parameter, h only)",
     )
     pitch_model: Literal["ship", "roll"] = Field("ship", description="pitch equation")
+    start: Literal["rest", "steady"] = Field("rest", description=START_DESCRIPTION)
 
 
 class RegularWaveShipSpec(Section):
@@ -72,6 +79,7 @@ class RegularWaveShipSpec(Section):
     slope_amplitude_deg: float = Field(2.0, gt=0, le=30, description="wave slope amplitude")
     wave_period_s: float = Field(12.5, gt=0.5, le=60, description="wave period")
     pitch_model: Literal["ship", "roll"] = Field("ship", description="pitch equation")
+    start: Literal["rest", "steady"] = Field("rest", description=START_DESCRIPTION)
 
 
 ShipSpec = Annotated[

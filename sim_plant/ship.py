@@ -19,6 +19,7 @@ from sim_plant import waves
 
 FloatArray = NDArray[np.float64]
 PitchModel = Literal["ship", "roll"]
+ShipStart = Literal["rest", "steady"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -220,7 +221,11 @@ class WaveDrivenShip:
     φ̈ + 2μω_φ φ̇ + ω_φ² φ = ω_φ² Σ ψ_i cos(ω_i t + ε_i)
     θ̈ + 2ζ_θ ω_θ θ̇ + ω_θ² θ = ω_θ² Σ κ(ω_i) ψ_i cos(ω_i t + ε_p,i)
     pitch_model="roll" drives pitch with the roll equation (ω_φ, μ, κ = 1) and its own phases.
-    Solved exactly from rest and upright at t = 0, with the waves already present.
+    Solved exactly, with the waves already present at t = 0. start="rest" (MODEL.md): the
+    ship is upright and still at t = 0, and the damped free response that makes it so rings
+    for about 1/(μω_φ) ≈ 17 s in roll. start="steady": the ship is on the waves' steady-state
+    motion from t = 0 (the free response is left out), as if the sea had been running for
+    long; what sweeps and operability maps of a sea state want.
     """
 
     def __init__(
@@ -236,7 +241,11 @@ class WaveDrivenShip:
         ship_length_m: float = 109.0,
         pitch_model: PitchModel = "ship",
         g: float = waves.G_STD,
+        start: ShipStart = "rest",
     ) -> None:
+        if start not in ("rest", "steady"):
+            raise ValueError(f"start must be 'rest' or 'steady', not {start!r}")
+        self.start: ShipStart = start
         self.omega = _frozen(omega)  # rad/s
         self.slope_amplitudes = _frozen(slope_amplitudes)  # rad
         self.roll_phases = _frozen(roll_phases)  # rad
@@ -276,7 +285,8 @@ class WaveDrivenShip:
         )
         # (m, 6) steady-state amplitudes of φ, φ̇, φ̈, θ, θ̇, θ̈; both share the e^{iω_i t}.
         self._k = np.concatenate([roll[0], pitch[0]], axis=1)
-        self._c = (roll[1], pitch[1])
+        # the free response that starts the ship from rest; none on the steady-state motion
+        self._c = (roll[1], pitch[1]) if start == "rest" else (0j, 0j)
         self._lam = (roll[2], pitch[2])
 
     @classmethod

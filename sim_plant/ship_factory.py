@@ -34,11 +34,13 @@ def build_ship(spec: ShipSpec, seed: int) -> ShipMotion:
             h_sig=spec.significant_height_m,
             peak_period_s=spec.peak_period_s,
             pitch_model=spec.pitch_model,
+            start=spec.start,
         )
     if isinstance(spec, RegularWaveShipSpec):
         return WaveDrivenShip.regular_wave(
             math.radians(spec.slope_amplitude_deg),
             2.0 * math.pi / spec.wave_period_s,
             pitch_model=spec.pitch_model,
+            start=spec.start,
         )
     raise TypeError(f"unknown ship spec {type(spec).__name__}")  # pragma: no cover

@@ -72,6 +72,9 @@ def test_the_command_runs_the_grid_and_writes_map_and_table(tmp_path, capsys):
     for r in rows:  # the verdict follows the limit
         assert (r["operable"] == "True") == (float(r["worst_theta_max_abs_deg"]) <= 0.05)
     assert (tmp_path / "operability.png").read_bytes()[:4] == b"\x89PNG"
+    # every run had the ship on the sea's steady-state motion (the default --ship-start)
+    runs = list(csv.DictReader((tmp_path / "results.csv").open()))
+    assert len(runs) == 4 and {r["param:scenario.ship.start"] for r in runs} == {"steady"}
 
 
 @pytest.mark.parametrize(

@@ -263,6 +263,7 @@ def test_regular_wave_steady_state_amplitude() -> None:
         RegularCompoundMotion(math.radians(10), 5.0, pitch_phase_rad=0.3, ramp_s=4.0),
         WaveDrivenShip.from_table(1, seed=3),
         WaveDrivenShip.from_table(2, seed=1, pitch_model="roll"),
+        WaveDrivenShip.from_table(2, seed=4, start="steady"),
     ],
 )
 def test_angles_at_equals_angles(motion) -> None:
@@ -340,3 +341,53 @@ def test_peak_period_from_yaml_dict_and_validation() -> None:
         load_model(
             Scenario, "ws.yaml", {"name": "r", "ship": {"model": "regular", "peak_period_s": 9.0}}
         )
+
+
+# --- start: rest (MODEL.md) or on the steady-state motion -----------------------------------
+def test_steady_start_is_the_rest_start_without_its_free_response() -> None:
+    """The two starts differ by the damped free response only: by e^{-μω_φ t} in roll, so
+    they agree once it has died out, and not at the start."""
+    rest = WaveDrivenShip.from_table(2, seed=1)
+    steady = WaveDrivenShip.from_table(2, seed=1, start="steady")
+    assert rest.start == "rest" and steady.start == "steady"
+    early, late = np.linspace(0.0, 5.0, 51), np.linspace(300.0, 320.0, 201)
+    assert np.max(np.abs(steady.angles(early).roll - rest.angles(early).roll)) > 1e-3
+    decay = math.exp(-MU * 2 * math.pi / T_ROLL * 300.0)
+    assert np.max(np.abs(steady.angles(late).roll - rest.angles(late).roll)) < 10 * decay
+    # at t = 0 the steady ship is already moving: neither upright nor still
+    a0 = steady.angles(np.array([0.0]))
+    assert abs(a0.roll[0]) > 1e-4 and abs(a0.roll_rate[0]) > 1e-4
+
+
+def test_steady_start_satisfies_the_odes_and_has_no_transient() -> None:
+    """Same equations of motion; a regular wave at resonance has its steady amplitude
+    |H| ψ = ψ/(2μ) from the first period on (from rest it builds up over ~17 s)."""
+    wn = 2 * math.pi / T_ROLL
+    steady = WaveDrivenShip.regular_wave(0.01, wn, start="steady")
+    t = np.linspace(0.0, T_ROLL, 2001)
+    a = steady.angles(t)
+    psi_r, _ = steady.wave_slopes(t)
+    res = a.roll_acc + 2 * MU * wn * a.roll_rate + wn**2 * (a.roll - psi_r)
+    assert np.max(np.abs(res)) < 1e-12
+    assert np.max(np.abs(a.roll)) == pytest.approx(0.01 / (2 * MU), rel=1e-3)
+    rest = WaveDrivenShip.regular_wave(0.01, wn)
+    assert np.max(np.abs(rest.angles(t).roll)) < 0.6 * np.max(np.abs(a.roll))
+
+
+@pytest.mark.parametrize("model", ["waves", "regular-waves"])
+def test_ship_start_from_a_scenario_and_its_validation(model: str) -> None:
+    data = {"name": "s", "ship": {"model": model, "start": "steady"}}
+    ship = build_ship(load_model(Scenario, "s.yaml", data).ship, seed=1)
+    assert ship.start == "steady"
+    del data["ship"]["start"]
+    assert build_ship(load_model(Scenario, "s.yaml", data).ship, seed=1).start == "rest"
+    data["ship"]["start"] = "running"
+    with pytest.raises(ConfigError, match="start"):
+        load_model(Scenario, "s.yaml", data)
+    with pytest.raises(ValueError, match="start must be"):
+        WaveDrivenShip.regular_wave(0.01, 0.5, start="running")
+
+
+def test_ship_start_is_refused_for_a_ship_without_waves() -> None:
+    with pytest.raises(ConfigError, match="start"):
+        load_model(Scenario, "r.yaml", {"name": "r", "ship": {"model": "regular", "start": "x"}})
