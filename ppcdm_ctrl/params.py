@@ -265,9 +265,9 @@ class HalSettings(Section):
     node_timeout_s: float = Field(2.0, gt=0, le=60, description="configure: wait for nodes")
     heartbeat_timeout_s: float = Field(
         0.35,
-        ge=0.2,
-        le=10,
-        description="a drive silent this long is lost (nodes beat every 100 ms; >= 2 periods)",
+        ge=0.25,
+        le=2.0,
+        description="a drive silent this long is lost (it beats every 100 ms: 2.5 to 20 beats)",
     )
 
 

@@ -101,9 +101,23 @@ def test_can_backend_takes_its_timeouts_from_the_rig_config() -> None:
     assert backend.heartbeat_timeout_s == 1.25 and backend.node_timeout_s == 7.0
 
 
-@pytest.mark.parametrize("value", [0.1, 0.0, -1.0, 11.0])
-def test_a_heartbeat_timeout_below_two_periods_or_absurd_is_refused(value: float) -> None:
+@pytest.mark.parametrize("value", [0.2, 0.249, 0.0, -1.0, 2.01, 11.0])
+def test_a_heartbeat_timeout_within_one_late_beat_or_too_long_is_refused(value: float) -> None:
+    """Below 2.5 producer periods one late heartbeat (jitter on top of a lost one) would be a
+    lost drive; beyond 2 s a silent drive goes unnoticed for too long (the heartbeat is what
+    detects it)."""
+    from hal.canopen import profile
     from ppcdm_ctrl.params import Rig
 
+    assert 2 * profile.HEARTBEAT_PERIOD_MS / 1000.0 < 0.25  # the floor is above two beats
     with pytest.raises(ValueError, match="heartbeat_timeout_s"):
         Rig.model_validate({"hal": {"heartbeat_timeout_s": value}})
+
+
+@pytest.mark.parametrize("value", [0.25, 1.0, 2.0])
+def test_a_heartbeat_timeout_in_range_is_taken(value: float) -> None:
+    from ppcdm_ctrl.params import Rig
+
+    assert (
+        Rig.model_validate({"hal": {"heartbeat_timeout_s": value}}).hal.heartbeat_timeout_s == value
+    )

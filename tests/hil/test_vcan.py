@@ -6,8 +6,9 @@ guest of ``../shared/tools/vcan-guest`` on machines without it (``.ci/run`` does
     ../shared/tools/vcan-guest uml .venv/bin/python -m pytest -m vcan -p no:cacheprovider tests/hil
 
 Without a vcan0 interface the test fails with a message (it is never silently skipped). The
-guest's CPU is a share of a shared host's: a run whose own loop measured that it could not keep
-its rate, and faulted, is printed and run again (at most MAX_ATTEMPTS runs in all).
+guest's CPU is a share of a shared host's: a run that failed on a timing cause while its own
+loop measured that it could not keep its rate is printed, warned of and run again (at most
+MAX_ATTEMPTS runs in all).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import subprocess
 import sys
 import threading
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,8 +40,9 @@ SCENARIO = "table4-5deg"
 RUN_S = 6.0
 RATE_HZ = 50.0
 MAX_ATTEMPTS = 3
-# an attempt whose loop skipped this share of its cycles had a starved CPU (see Attempt.starved)
+# a failed run whose loop skipped this share of its cycles had a starved CPU (Attempt.starved)
 STARVED_SKIPPED_FRACTION = 0.05
+TIMING_CAUSES = ("stale", "heartbeat lost", "slack")
 
 pytestmark = pytest.mark.vcan
 
@@ -90,21 +93,34 @@ class Attempt:
     def log(self) -> str:
         return self.ctl.stderr
 
+    def failed(self) -> bool:
+        """The daemon exited non-zero or went to FAULT once the drives were enabled."""
+        after = self.log.split("drives enabled", 1)[-1]
+        return self.ctl.returncode != 0 or "FAULT" in after
+
     def first_fault(self) -> str:
         """The cause of the first transition into HOLD or FAULT, or ''."""
         hit = re.search(r"transition [0-9.]+ s \w+ -> (?:HOLD|FAULT): (.*)", self.log)
         return hit.group(1) if hit else ""
 
-    def skipped_fraction(self) -> float:
-        """The share of control cycles the daemon's loop skipped (its own count)."""
+    def loop_figures(self) -> tuple[int, int] | None:
+        """(ticks, cycles skipped) from the daemon's closing loop line."""
         hit = re.search(r"loop: (\d+) ticks, \d+ overruns \((\d+) cycles skipped\)", self.log)
-        return int(hit.group(2)) / max(int(hit.group(1)), 1) if hit else 0.0
+        return (int(hit.group(1)), int(hit.group(2))) if hit else None
 
     def starved(self) -> bool:
-        """The guest could not keep the loop's rate: the run faulted while its own loop skipped
-        many cycles (stale data, a lost heartbeat, or a cable the late commands let go slack,
-        as it would on a rig whose computer stalled)."""
-        return bool(self.first_fault()) and self.skipped_fraction() >= STARVED_SKIPPED_FRACTION
+        """The run failed because the guest could not give the loop its CPU in time, as the
+        daemon measured it: the first fault has a timing cause (stale data, a lost heartbeat,
+        or a cable the late commands let go slack, as on a rig whose computer stalled) and at
+        least STARVED_SKIPPED_FRACTION of the control cycles were skipped. (The daemon's tick
+        time cannot tell a slow tick from a starved one here: on the guest's one CPU it
+        includes the plant process's turn, p50 1.0 to 8.3 ms in passing runs, measured.)"""
+        figures = self.loop_figures()
+        if not self.failed() or figures is None:
+            return False
+        ticks, skipped = figures
+        timing = any(word in self.first_fault() for word in TIMING_CAUSES)
+        return timing and skipped / max(ticks + skipped, 1) >= STARVED_SKIPPED_FRACTION
 
     def summary(self) -> str:
         loop = re.search(r"loop: .*", self.log)
@@ -142,9 +158,10 @@ def _attempt(directory: Path, env: dict[str, str]) -> Attempt:
 
 
 def test_plant_and_controller_as_two_processes_on_vcan0(tmp_path: Path) -> None:
-    """The run must complete ACTIVE without a fault. The guest shares a busy host's CPU, so an
-    attempt that faulted on timing while its own loop skipped many cycles (measured starvation,
-    printed) is run again, at most MAX_ATTEMPTS times; any other failure fails at once."""
+    """The run must complete ACTIVE without a fault. The guest shares a busy host's CPU, so a
+    run that failed on a timing cause while the daemon measured starvation (Attempt.starved;
+    printed and warned) is run again, at most MAX_ATTEMPTS runs in all; any other failure
+    fails at once, and only the last run is judged, in full."""
     assert _vcan_present(), "no vcan0: run this tier where the kernel has vcan, or via vcan-guest"
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
     attempts: list[Attempt] = []
@@ -154,6 +171,8 @@ def test_plant_and_controller_as_two_processes_on_vcan0(tmp_path: Path) -> None:
         print(a.summary())
         if not a.starved() or len(attempts) == MAX_ATTEMPTS:
             break
+        # in the warnings summary, so that a pass after a rerun is seen in CI's log too
+        warnings.warn(f"vcan tier: run again after a starved run: {a.summary()}", stacklevel=1)
     history = "\n".join(x.summary() for x in attempts)
     ctl, plant_err, tmp_path = a.ctl, a.plant_err, a.directory
     truth_file = tmp_path / "truth.npy"

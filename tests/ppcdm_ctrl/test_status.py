@@ -89,7 +89,7 @@ def test_status_json_while_running(daemon):
     r = ppcdm("status", "--socket", str(daemon.sock), "--json")
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
-    assert doc["state"] == "ACTIVE"
+    assert doc["state"] == "ACTIVE", doc["transitions"]
     assert doc["law"] == "hold"
     assert doc["rate_hz"] == pytest.approx(200.0)
     assert doc["ticks"] > 0 and doc["overruns"] >= 0 and doc["skipped_cycles"] >= 0
@@ -127,7 +127,8 @@ def test_status_human_readable(daemon):
 def test_status_socket_from_the_config(daemon):
     r = ppcdm("status", "--config", str(daemon.cfg), "--json")
     assert r.returncode == 0, r.stderr
-    assert json.loads(r.stdout)["state"] == "ACTIVE"
+    doc = json.loads(r.stdout)
+    assert doc["state"] == "ACTIVE", doc["transitions"]
 
 
 def test_status_socket_mode_0660_and_group(daemon):

@@ -388,6 +388,8 @@ def test_ship_start_from_a_scenario_and_its_validation(model: str) -> None:
         WaveDrivenShip.regular_wave(0.01, 0.5, start="running")
 
 
-def test_ship_start_is_refused_for_a_ship_without_waves() -> None:
+@pytest.mark.parametrize("model", ["regular", "still"])
+def test_ship_start_is_refused_for_a_ship_without_waves(model: str) -> None:
+    """A valid value, so the refusal is the key's: these ships have no start to choose."""
     with pytest.raises(ConfigError, match="start"):
-        load_model(Scenario, "r.yaml", {"name": "r", "ship": {"model": "regular", "start": "x"}})
+        load_model(Scenario, "r.yaml", {"name": "r", "ship": {"model": model, "start": "steady"}})
