@@ -63,14 +63,8 @@ def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status (0 identical, 1 different, 2 bad input)."""
     import json
 
-    from ppcdm_ctrl.replay import (
-        RecordingError,
-        format_result,
-        load_run,
-        parse_overrides,
-        replay,
-        result_json,
-    )
+    from ppcdm_ctrl.replay import RecordingError, load_run, parse_overrides, replay
+    from ppcdm_ctrl.replay_output import format_result, result_json
 
     overrides = parse_overrides(args.overrides)  # ConfigError: exit 2 from the CLI
     try:

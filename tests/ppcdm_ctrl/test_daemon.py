@@ -204,6 +204,7 @@ def test_sighup_applies_valid_tuning_and_refuses_the_rest(tmp_path, start_daemon
     # (the refused ones leave no trace), and the whole run replays exactly
     from ppcdm_ctrl import recording_format as rf
     from ppcdm_ctrl import replay as rp
+    from ppcdm_ctrl.replay_output import format_result
 
     run = rp.load_run([tmp_path / "rec"])
     reasons = [m["ppcdm.file_reason"] for m in run.metadata]
@@ -219,7 +220,7 @@ def test_sighup_applies_valid_tuning_and_refuses_the_rest(tmp_path, start_daemon
     )
     assert np.flatnonzero(ev & rf.EVENT_TUNING).tolist() == run.first_rows[1:]
     result = rp.replay(run)
-    assert result.identical and result.tunings_applied == 2, rp.format_result(result)
+    assert result.identical and result.tunings_applied == 2, format_result(result)
 
 
 @pytest.mark.parametrize(
@@ -420,6 +421,7 @@ def test_each_tick_records_the_snapshot_it_read_the_command_it_wrote_and_the_eve
     from ppcdm_ctrl.daemon import RECORD_COLUMNS, Daemon
     from ppcdm_ctrl.loop import FixedRateLoop
     from ppcdm_ctrl.params import Rig, load_rig
+    from ppcdm_ctrl.replay_output import format_result
     from ppcdm_ctrl.supervisor import State
     from ppcdm_ctrl.telemetry import read_recording, read_schema, schema_metadata
 
@@ -470,7 +472,7 @@ def test_each_tick_records_the_snapshot_it_read_the_command_it_wrote_and_the_eve
     np.testing.assert_array_equal(got, np.array(d.backend.writes))
     # the whole run replays exactly, and not without the reload's config
     result = rp.replay(rp.load_run([tmp_path / "rec"]))
-    assert result.identical and result.tunings_applied == 1, rp.format_result(result)
+    assert result.identical and result.tunings_applied == 1, format_result(result)
     first_meta = {**metas[1], "ppcdm.rig": metas[0]["ppcdm.rig"]}
     with (
         pa.OSFile(str(files[1]), "wb") as sink,
