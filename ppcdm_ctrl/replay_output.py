@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from hal.types import DriveMode
 from ppcdm_ctrl.recording_format import (
     META_SOURCE,
     META_VERSION,
@@ -19,18 +20,17 @@ from ppcdm_ctrl.recording_format import (
     package_version,
 )
 from ppcdm_ctrl.replay import ReplayResult, abs_diff
+from ppcdm_ctrl.supervisor import State
 
 
 def _value(column: str, x: float) -> str:
-    if column == "state" and math.isfinite(x) and x == int(x):
-        from ppcdm_ctrl.supervisor import State
-
+    """A compared value as text; a state or drive mode code with its name."""
+    names = {"state": State, "mode": DriveMode}.get(column)
+    if names is not None and math.isfinite(x) and x == int(x):
         try:
-            return f"{x:.0f} ({State(int(x)).name})"
+            return f"{x:.0f} ({names(int(x)).name})"
         except ValueError:
             pass
-    if column == "mode" and x in (9.0, 10.0):
-        return f"{x:.0f} ({'VELOCITY' if x == 9.0 else 'TORQUE'})"
     return repr(float(x))
 
 
