@@ -21,7 +21,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from ppcdm_ctrl.allocation import AllocationLimits, allocate_bracketing, allocate_min_norm
+from ppcdm_ctrl.control.allocation import AllocationLimits, allocate_bracketing, allocate_min_norm
 
 _F = np.array([0.0, 0.0, 0.42])
 _E = _F + 1.2 * np.array([0.0, math.cos(math.pi / 3), math.sin(math.pi / 3)])

@@ -20,7 +20,7 @@ from collections.abc import Callable
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from ppcdm_ctrl.estimator import (
+from ppcdm_ctrl.control.estimator import (
     EstimatorConfig,
     FiniteDifferenceRate,
     SwingEstimator,

@@ -24,8 +24,8 @@ import time
 
 import numpy as np
 
-from ppcdm_ctrl.clock import MonotonicClock
-from ppcdm_ctrl.loop import FixedRateLoop
+from ppcdm_ctrl.runtime.clock import MonotonicClock
+from ppcdm_ctrl.runtime.loop import FixedRateLoop
 
 LATE_US = 500.0  # MEASUREMENTS.md counts cyclictest's wakes over 500 µs
 

@@ -38,7 +38,7 @@ import types
 import numpy as np
 from numba import njit
 
-from ppcdm_ctrl.params import Rig, load_rig
+from ppcdm_ctrl.model.params import Rig, load_rig
 from sim_plant.observe import observe
 from sim_plant.payload import rk4_step
 from sim_plant.plant import CHUNK_STEPS, Plant
@@ -51,7 +51,7 @@ TARGET_RT = 50.0
 COLD_SNIPPET = """
 import time
 t0 = time.perf_counter()
-from ppcdm_ctrl.params import load_rig
+from ppcdm_ctrl.model.params import load_rig
 from sim_plant.run import run_scenario
 from sim_plant.scenario import load_scenario
 t1 = time.perf_counter()

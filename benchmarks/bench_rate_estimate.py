@@ -30,9 +30,9 @@ from dataclasses import dataclass
 import numpy as np
 from bench_tick import record_closed_loop
 
-from ppcdm_ctrl.controller import MAX_DT_S
-from ppcdm_ctrl.estimator import EstimatorConfig, FiniteDifferenceRate, SwingEstimator
-from ppcdm_ctrl.params import Rig, load_rig
+from ppcdm_ctrl.control.controller import MAX_DT_S
+from ppcdm_ctrl.control.estimator import EstimatorConfig, FiniteDifferenceRate, SwingEstimator
+from ppcdm_ctrl.model.params import Rig, load_rig
 from sim_plant.observe import TRUTH_INDEX
 from sim_plant.plant import Plant
 from sim_plant.scenario import Scenario, load_scenario

@@ -18,11 +18,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from ppcdm_ctrl.sweep_executor import execute
-from ppcdm_ctrl.sweep_journal import Journal
-from ppcdm_ctrl.sweep_plan import plan
-from ppcdm_ctrl.sweep_spec import load_sweep
-from ppcdm_ctrl.sweep_worker import run_task
+from ppcdm_ctrl.tools.sweep_executor import execute
+from ppcdm_ctrl.tools.sweep_journal import Journal
+from ppcdm_ctrl.tools.sweep_plan import plan
+from ppcdm_ctrl.tools.sweep_spec import load_sweep
+from ppcdm_ctrl.tools.sweep_worker import run_task
 
 REPO = Path(__file__).resolve().parents[1]
 

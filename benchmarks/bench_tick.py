@@ -4,7 +4,7 @@ Target (issue): one tick median under 0.5 ms on this machine; offline closed loo
 real time at 1 kHz physics and 200 Hz control.
 
 1. Recording: the closed loop is run once per law (``hold``, ``acat``) on ``--scenario``
-   (default sea-state-2, 120 s = 24 001 ticks) exactly as ``ppcdm_ctrl.offline`` does it (the
+   (default sea-state-2, 120 s = 24 001 ticks) exactly as ``ppcdm_ctrl.tools.offline`` does it (the
    ``sim-direct`` backend, ``FixedRateLoop`` on a ``SimulatedClock``), and every tick's
    snapshot, ``dt`` and command are kept.
 2. Replay: a fresh ``Controller`` is fed the recorded snapshots (copied into one preallocated
@@ -43,13 +43,13 @@ import numpy as np
 
 from hal.registry import create_backend
 from hal.types import SensorSnapshot
-from ppcdm_ctrl.clock import SimulatedClock
-from ppcdm_ctrl.controller import Controller
-from ppcdm_ctrl.estimator import EstimatorConfig, SwingEstimator
-from ppcdm_ctrl.loop import FixedRateLoop
-from ppcdm_ctrl.offline import run_closed_loop
-from ppcdm_ctrl.params import Rig, load_rig
-from ppcdm_ctrl.supervisor import State
+from ppcdm_ctrl.control.controller import Controller
+from ppcdm_ctrl.control.estimator import EstimatorConfig, SwingEstimator
+from ppcdm_ctrl.control.supervisor import State
+from ppcdm_ctrl.model.params import Rig, load_rig
+from ppcdm_ctrl.runtime.clock import SimulatedClock
+from ppcdm_ctrl.runtime.loop import FixedRateLoop
+from ppcdm_ctrl.tools.offline import run_closed_loop
 from sim_plant.scenario import Scenario, load_scenario
 
 RIG_FILE = os.path.join(os.path.dirname(__file__), "..", "config", "rig.yaml")
@@ -89,7 +89,8 @@ class Recording:
 
 
 def record_closed_loop(rig: Rig, scenario: Scenario, law: str) -> Recording:
-    """Run the closed loop as ``ppcdm_ctrl.offline.run_closed_loop`` does; keep every snapshot."""
+    """Run the closed loop as ``ppcdm_ctrl.tools.offline.run_closed_loop`` does; keep every
+    snapshot."""
     backend = create_backend("sim-direct", rig, scenario=scenario)
     backend.configure()
     backend.activate()

@@ -45,9 +45,9 @@ def empty_tick(t_now: float, dt: float) -> bool:
 
 # --- the child process: one run of our loop ----------------------------------------------------
 def worker(rate_hz: float, seconds: float, cpu: int, spin_us: float) -> dict:
-    from ppcdm_ctrl.clock import MonotonicClock
-    from ppcdm_ctrl.loop import FixedRateLoop
-    from ppcdm_ctrl.realtime import freeze_gc, setup_realtime, thaw_gc
+    from ppcdm_ctrl.runtime.clock import MonotonicClock
+    from ppcdm_ctrl.runtime.loop import FixedRateLoop
+    from ppcdm_ctrl.runtime.realtime import freeze_gc, setup_realtime, thaw_gc
 
     period = 1.0 / rate_hz
     n = round(seconds * rate_hz)

@@ -29,14 +29,14 @@ import time
 
 import numpy as np
 
-from ppcdm_ctrl.params import load_rig
+from ppcdm_ctrl.model.params import load_rig
 
 RIG_FILE = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "config", "rig.yaml"))
 SCENARIOS = ("table4-5deg", "table4-10deg", "sea-state-1", "sea-state-2", "sea-state-3", "push")
 CONTROLLERS = ("none", "acat", "hold")
 # How the controller reaches the rig. "direct" = the sim-direct HAL backend in-process; "bus" =
 # the same law through the CAN backend against the emulated CANopen devices on python-can's
-# virtual bus (ppcdm_ctrl.hil, lockstep clock).
+# virtual bus (ppcdm_ctrl.tools.hil, lockstep clock).
 TRANSPORTS = ("direct", "bus")
 SETTLE_DEG = 1.0  # push scenario: settled once both swing angles stay below this
 
@@ -90,7 +90,7 @@ def _json_safe(v):
 
 def _active_mask(t: np.ndarray, transitions) -> np.ndarray:
     """Rows of the truth record (times *t*) at which the supervisor was in ACTIVE."""
-    from ppcdm_ctrl.supervisor import State
+    from ppcdm_ctrl.control.supervisor import State
 
     mask = np.zeros(t.shape, dtype=bool)
     since = None
@@ -135,11 +135,11 @@ def run_job(job: tuple[str, str, str]) -> dict:
         out["transitions"] = []
         out["left_active"] = None
     else:
-        from ppcdm_ctrl.offline import run_closed_loop
-        from ppcdm_ctrl.supervisor import State
+        from ppcdm_ctrl.control.supervisor import State
+        from ppcdm_ctrl.tools.offline import run_closed_loop
 
         if transport == "bus":
-            from ppcdm_ctrl.hil import run_hil
+            from ppcdm_ctrl.tools.hil import run_hil
 
             run = run_hil(rig, sc, controller, clocking="sync")
         else:

@@ -20,8 +20,8 @@ import can
 import numpy as np
 
 from hal.canopen import profile as p
-from ppcdm_ctrl.hil import run_hil
-from ppcdm_ctrl.params import Rig
+from ppcdm_ctrl.model.params import Rig
+from ppcdm_ctrl.tools.hil import run_hil
 from sim_plant.scenario import load_scenario
 
 

@@ -1,7 +1,7 @@
 # Demo: the daemon against the emulated rig on python-can's virtual bus, in one process.
 # Differs from rig.yaml only in hal (CAN backend), daemon (duration, record dir) and plant.
 # Lengths in m, angles in deg, forces in N.
-# Every key, its unit, range and meaning: ppcdm_ctrl/params.py. Validate: ppcdm check-config FILE
+# Every key, its unit, range and meaning: ppcdm_ctrl/model/params.py. Validate: ppcdm check-config FILE
 kind: rig
 name: demo - the scale-model rig emulated on the virtual bus
 gravity_m_s2: 9.81

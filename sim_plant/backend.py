@@ -13,7 +13,7 @@ import numpy as np
 
 from hal.base import RigInterface
 from hal.types import DriveCommand, DriveMode, SensorSnapshot, Status
-from ppcdm_ctrl.params import Rig
+from ppcdm_ctrl.model.params import Rig
 from sim_plant.observe import TruthRecord
 from sim_plant.payload import DRIVE_TORQUE, DRIVE_VELOCITY, PP_DRIVE_MODE
 from sim_plant.plant import Plant

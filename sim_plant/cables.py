@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from ppcdm_ctrl.params import Cable, Winch
+from ppcdm_ctrl.model.params import Cable, Winch
 
 SPEED_LIMIT_TIME_CONSTANT_S = 0.001  # how hard the drive's speed limiter acts
 COULOMB_SMOOTHING_RAD_S = 0.05  # tanh width of the Coulomb friction (keeps the ODE smooth)

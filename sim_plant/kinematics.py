@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ppcdm_ctrl.geometry import ArmGeometry, crane_points
-from ppcdm_ctrl.rotation import deck_rotation
+from ppcdm_ctrl.model.geometry import ArmGeometry, crane_points
+from ppcdm_ctrl.model.rotation import deck_rotation
 from sim_plant.crane import JointTrajectory
 from sim_plant.scenario import Push
 

@@ -13,8 +13,8 @@ import math
 
 import numpy as np
 
-from ppcdm_ctrl.geometry import ArmGeometry
-from ppcdm_ctrl.params import Rig
+from ppcdm_ctrl.model.geometry import ArmGeometry
+from ppcdm_ctrl.model.params import Rig
 from sim_plant.cables import CableWinchModel
 from sim_plant.crane import JointTrajectory
 from sim_plant.kinematics import KinematicChunk, Kinematics

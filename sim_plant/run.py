@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ppcdm_ctrl.params import Rig
+from ppcdm_ctrl.model.params import Rig
 from sim_plant.metrics import compute_metrics
 from sim_plant.observe import N_TRUTH, TRUTH_COLUMNS, TRUTH_INDEX
 from sim_plant.plant import Plant

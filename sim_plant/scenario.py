@@ -11,8 +11,8 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from ppcdm_ctrl.config_loader import ConfigError, load_model, read_yaml
-from ppcdm_ctrl.params import Section
+from ppcdm_ctrl.model.config_loader import ConfigError, load_model, read_yaml
+from ppcdm_ctrl.model.params import Section
 
 
 class StillShipSpec(Section):

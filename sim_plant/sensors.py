@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ppcdm_ctrl.params import SensorSpec
+from ppcdm_ctrl.model.params import SensorSpec
 from sim_plant.scenario import Fault
 
 NOISE_BLOCK = 4096

@@ -1,6 +1,6 @@
 # Position-hold gains across four scenarios and two wave seeds: 5 x 5 x 4 x 2 = 200 runs.
 # Run: ppcdm tune config/sweeps/hold-gains.yaml        (results in sweeps/hold-gains/)
-# Keys: ppcdm_ctrl/sweep_spec.py. Parameter keys are dotted paths into the rig file
+# Keys: ppcdm_ctrl/tools/sweep_spec.py. Parameter keys are dotted paths into the rig file
 # (or into the scenario, with a "scenario." prefix).
 kind: sweep
 name: hold-gains

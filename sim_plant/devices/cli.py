@@ -21,7 +21,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from ppcdm_ctrl.config_loader import ConfigError
+from ppcdm_ctrl.model.config_loader import ConfigError
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
@@ -103,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     import can
     import canopen
 
-    from ppcdm_ctrl.params import load_rig
+    from ppcdm_ctrl.model.params import load_rig
     from sim_plant.devices.emulated_rig import NOTIFIER_CYCLE_S, EmulatedRig
     from sim_plant.plant import PlantError
     from sim_plant.scenario import load_scenario

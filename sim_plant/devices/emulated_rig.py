@@ -30,7 +30,7 @@ import canopen
 import numpy as np
 
 from hal.canopen import profile as p
-from ppcdm_ctrl.params import Rig
+from ppcdm_ctrl.model.params import Rig
 from sim_plant.devices.drive import DriveNode
 from sim_plant.devices.node import DeviceNode
 from sim_plant.devices.sensor_nodes import SensorNode

@@ -117,7 +117,7 @@ def test_operator_interrupts_are_not_swallowed(exc: type[BaseException]) -> None
 
 
 def test_the_direct_plant_backend_reads_and_writes_through_the_template() -> None:
-    from ppcdm_ctrl.params import Rig
+    from ppcdm_ctrl.model.params import Rig
     from sim_plant.backend import DirectPlantBackend
     from sim_plant.scenario import Scenario
 

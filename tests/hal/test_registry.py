@@ -46,7 +46,7 @@ def test_known_names_are_listed_sorted(monkeypatch) -> None:
 
 
 def test_create_backend_builds_sim_direct_for_a_rig() -> None:
-    from ppcdm_ctrl.params import Rig
+    from ppcdm_ctrl.model.params import Rig
     from sim_plant.backend import DirectPlantBackend
     from sim_plant.scenario import Scenario
 
@@ -80,7 +80,7 @@ def test_the_registry_imports_no_backend_until_asked() -> None:
         "def loaded(*roots):\n"
         "    return sorted(m for m in sys.modules if m.split('.')[0] in roots"
         " or m.startswith('hal.canopen'))\n"
-        "import hal.registry, ppcdm_ctrl.offline\n"
+        "import hal.registry, ppcdm_ctrl.tools.offline\n"
         "before = loaded('sim_plant', 'can', 'canopen')\n"
         "cls = hal.registry.backend_class('sim-direct')\n"
         "after = 'sim_plant.backend' in sys.modules\n"
@@ -93,7 +93,7 @@ def test_can_backend_takes_its_timeouts_from_the_rig_config() -> None:
     """``hal.heartbeat_timeout_s`` and ``hal.node_timeout_s`` reach the CANopen master; the
     default is the profile's consumer time (three missed 100 ms heartbeats)."""
     from hal.canopen import profile
-    from ppcdm_ctrl.params import Rig
+    from ppcdm_ctrl.model.params import Rig
 
     assert Rig().hal.heartbeat_timeout_s == profile.HEARTBEAT_TIMEOUT_S
     rig = Rig.model_validate({"hal": {"heartbeat_timeout_s": 1.25, "node_timeout_s": 7.0}})
@@ -107,7 +107,7 @@ def test_a_heartbeat_timeout_within_one_late_beat_or_too_long_is_refused(value: 
     lost drive; beyond 2 s a silent drive goes unnoticed for too long (the heartbeat is what
     detects it)."""
     from hal.canopen import profile
-    from ppcdm_ctrl.params import Rig
+    from ppcdm_ctrl.model.params import Rig
 
     assert 2 * profile.HEARTBEAT_PERIOD_MS / 1000.0 < 0.25  # the floor is above two beats
     with pytest.raises(ValueError, match="heartbeat_timeout_s"):
@@ -116,7 +116,7 @@ def test_a_heartbeat_timeout_within_one_late_beat_or_too_long_is_refused(value: 
 
 @pytest.mark.parametrize("value", [0.25, 1.0, 2.0])
 def test_a_heartbeat_timeout_in_range_is_taken(value: float) -> None:
-    from ppcdm_ctrl.params import Rig
+    from ppcdm_ctrl.model.params import Rig
 
     assert (
         Rig.model_validate({"hal": {"heartbeat_timeout_s": value}}).hal.heartbeat_timeout_s == value

@@ -1,6 +1,6 @@
-"""The controller's closed-loop scenarios through the CAN backend (ppcdm_ctrl/hil.py): the real
-loop, controller and CANopen master against the emulated rig on python-can's virtual bus, in one
-process. Control quality against the direct backend on the same scenario and seed, crane
+"""The controller's closed-loop scenarios through the CAN backend (ppcdm_ctrl/tools/hil.py): the
+real loop, controller and CANopen master against the emulated rig on python-can's virtual bus, in
+one process. Control quality against the direct backend on the same scenario and seed, crane
 operations, one wall-clock-paced run, and the true and commanded cable tensions.
 
 Run alone: ``.venv/bin/python -m pytest -m hil tests/hil``.
@@ -18,10 +18,10 @@ import numpy as np
 import pytest
 
 from hal.types import DriveMode
-from ppcdm_ctrl.hil import run_hil
-from ppcdm_ctrl.offline import TICK_COLUMNS, ClosedLoopRun, run_closed_loop
-from ppcdm_ctrl.params import load_rig
-from ppcdm_ctrl.supervisor import State
+from ppcdm_ctrl.control.supervisor import State
+from ppcdm_ctrl.model.params import load_rig
+from ppcdm_ctrl.tools.hil import run_hil
+from ppcdm_ctrl.tools.offline import TICK_COLUMNS, ClosedLoopRun, run_closed_loop
 from sim_plant.metrics import compute_metrics
 from sim_plant.observe import TRUTH_INDEX
 from sim_plant.run import run_scenario

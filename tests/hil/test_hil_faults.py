@@ -1,5 +1,5 @@
-"""Device and bus faults through the CAN backend (ppcdm_ctrl/hil.py): the emulated rig's faults
-(``silence``, ``emergency``, ``bus_quiet``), the plant's sensor freeze, foreign and malformed
+"""Device and bus faults through the CAN backend (ppcdm_ctrl/tools/hil.py): the emulated rig's
+faults (``silence``, ``emergency``, ``bus_quiet``), the plant's sensor freeze, foreign and malformed
 frames on the bus, and python-can errors on the controller's side. Each run ends in the
 supervisor's defined state within a bound derived from the profile and the rig's limits, with
 the cause recorded; on the way the controller commands no slack or over-limit cable and the
@@ -27,10 +27,10 @@ import pytest
 
 from hal.canopen import profile as p
 from hal.types import DriveMode, Status
-from ppcdm_ctrl.hil import run_hil
-from ppcdm_ctrl.offline import TICK_COLUMNS, ClosedLoopRun
-from ppcdm_ctrl.params import load_rig
-from ppcdm_ctrl.supervisor import State
+from ppcdm_ctrl.control.supervisor import State
+from ppcdm_ctrl.model.params import load_rig
+from ppcdm_ctrl.tools.hil import run_hil
+from ppcdm_ctrl.tools.offline import TICK_COLUMNS, ClosedLoopRun
 from sim_plant.observe import TRUTH_INDEX
 from sim_plant.scenario import Scenario, load_scenario
 

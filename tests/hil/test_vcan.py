@@ -28,8 +28,8 @@ import numpy as np
 import pytest
 import yaml
 
-from ppcdm_ctrl.params import Rig, load_rig
-from ppcdm_ctrl.telemetry import read_recording
+from ppcdm_ctrl.model.params import Rig, load_rig
+from ppcdm_ctrl.recording.writer import read_recording
 from sim_plant.metrics import compute_metrics
 from sim_plant.observe import TRUTH_INDEX
 from sim_plant.run import run_scenario

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from scipy.optimize import fsolve
 
-from ppcdm_ctrl.geometry import ArmGeometry, crane_points
-from ppcdm_ctrl.params import Rig
+from ppcdm_ctrl.model.geometry import ArmGeometry, crane_points
+from ppcdm_ctrl.model.params import Rig
 from sim_plant.cables import CableWinchModel, cable_tension, winch_acceleration
 from sim_plant.observe import N_TRUTH, TRUTH_INDEX
 from sim_plant.plant import Plant

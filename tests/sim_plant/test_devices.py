@@ -16,7 +16,7 @@ import pytest
 
 from hal.canopen import profile as p
 from hal.canopen.make_eds import kind_of, load_node_od
-from ppcdm_ctrl.params import Rig
+from ppcdm_ctrl.model.params import Rig
 from sim_plant.devices import EmulatedRig, cia402_next, statusword
 from sim_plant.devices import cli as plant_cli
 from sim_plant.devices.drive import (

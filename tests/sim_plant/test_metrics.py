@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from ppcdm_ctrl.params import Rig
+from ppcdm_ctrl.model.params import Rig
 from sim_plant.metrics import (
     add_reductions,
     compute_metrics,

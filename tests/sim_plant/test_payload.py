@@ -16,7 +16,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.special import ellipk
 
-from ppcdm_ctrl.params import Rig
+from ppcdm_ctrl.model.params import Rig
 from sim_plant.kinematics import COLUMNS
 from sim_plant.observe import N_TRUTH, TRUTH_INDEX
 from sim_plant.payload import N_STATE, applied_forces

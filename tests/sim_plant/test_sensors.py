@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from ppcdm_ctrl.params import Rig, SensorSpec
+from ppcdm_ctrl.model.params import Rig, SensorSpec
 from sim_plant.observe import TRUTH_INDEX
 from sim_plant.plant import Plant
 from sim_plant.scenario import Fault, Scenario

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from ppcdm_ctrl.config_loader import ConfigError, load_model
+from ppcdm_ctrl.model.config_loader import ConfigError, load_model
 from sim_plant import waves
 from sim_plant.scenario import Scenario, WaveShipSpec
 from sim_plant.ship import (

@@ -1,0 +1,1 @@
+"""The ``ppcdm`` command line: argument parsing and one module per subcommand."""

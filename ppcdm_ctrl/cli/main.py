@@ -1,0 +1,195 @@
+"""The ``ppcdm`` command line: one program, one subcommand per job.
+
+Bad input ends with a clear message on stderr and exit status 2, never a traceback. The
+simulator is imported only by the subcommands that need it, so the rig daemon never loads it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from ppcdm_ctrl.model.config_loader import ConfigError, read_yaml
+
+EXIT_OK = 0
+EXIT_FAILURE = 1
+EXIT_BAD_INPUT = 2
+DEFAULT_RIG = Path(__file__).resolve().parents[2] / "config" / "rig.yaml"
+
+# Tuning and analysis subcommands: (name, module, help). Each module offers
+# ``configure_parser(parser)`` and ``run(args) -> int`` and imports its heavy libraries
+# (Dask, matplotlib, the simulator) inside ``run`` only, so ``ppcdm run`` stays lean.
+ANALYSIS_COMMANDS = (
+    ("tune", "ppcdm_ctrl.cli.tune_command", "sweep controller settings over scenarios and seeds"),
+    ("report", "ppcdm_ctrl.cli.report_command", "figures and an HTML page of recorded or sim runs"),
+    (
+        "operability",
+        "ppcdm_ctrl.cli.operability_command",
+        "residual swing over a grid of wave height and period",
+    ),
+    ("replay", "ppcdm_ctrl.cli.replay_command", "rerun the controller over a recording and diff"),
+)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="ppcdm", description="PP-PCDM offshore-crane payload positioning: control and rig."
+    )
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    chk = sub.add_parser("check-config", help="validate config files without running")
+    chk.add_argument("files", nargs="+", metavar="FILE", help="rig or scenario YAML files")
+
+    sim = sub.add_parser("sim", help="run a scenario offline on the software rig")
+    sim.add_argument("scenario", help="standard scenario name (e.g. table4-5deg) or YAML path")
+    sim.add_argument("--rig", default=str(DEFAULT_RIG), help="rig file (default: %(default)s)")
+    sim.add_argument(
+        "--controller",
+        default="none",
+        choices=_controllers(),
+        help="'none' = anti-swing cables detached (the crane without PP-PCDM)",
+    )
+    sim.add_argument("--duration", type=_positive_float, metavar="S", help="override duration")
+    sim.add_argument("--seed", type=_non_negative_int, metavar="N", help="override the seed")
+    sim.add_argument("--out", metavar="FILE.csv", help="write one row per physics step")
+    sim.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    sim.add_argument("--compare", action="store_true", help="run without and with the controller")
+    run = sub.add_parser("run", help="the rig daemon: the control loop in real time")
+    run.add_argument("--config", required=True, metavar="FILE", help="rig file (e.g. demo.yaml)")
+
+    st = sub.add_parser("status", help="the running daemon's state (local unix socket)")
+    st.add_argument("--socket", metavar="PATH", help="status socket (default: from --config)")
+    st.add_argument("--config", default=str(DEFAULT_RIG), metavar="FILE", help="rig file")
+    st.add_argument("--json", action="store_true", help="print the raw status document")
+
+    for name, module, text in ANALYSIS_COMMANDS:
+        mod = importlib.import_module(module)
+        mod.configure_parser(sub.add_parser(name, help=text, description=text))
+
+    try:  # the simulator is not installed on every rig computer
+        from sim_plant.devices.cli import configure_parser
+    except ImportError:  # pragma: no cover
+        return p
+    configure_parser(sub.add_parser("plant", help="the software rig as CANopen devices on a bus"))
+    return p
+
+
+def _controllers() -> list[str]:
+    from ppcdm_ctrl.control.law_names import LAW_NAMES
+
+    return ["none", *LAW_NAMES]
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
+    return value
+
+
+def cmd_check_config(files: Sequence[str]) -> int:
+    """Validate each file by its ``kind``; report every problem, exit 2 if any."""
+    from ppcdm_ctrl.model.params import load_rig
+
+    bad = 0
+    for name in files:
+        try:
+            data = read_yaml(name)
+            if "kind" not in data:
+                raise ConfigError(
+                    name, ["kind: required key is missing: use 'rig', 'overlay' or 'scenario'"]
+                )
+            kind = data["kind"]
+            if kind in ("rig", "overlay"):
+                load_rig(name)
+            elif kind == "scenario":
+                from sim_plant.scenario import load_scenario
+
+                load_scenario(name)
+            else:
+                raise ConfigError(
+                    name,
+                    [f"kind: value {kind!r} is not allowed: use 'rig', 'overlay' or 'scenario'"],
+                )
+            print(f"{name}: ok ({kind})")
+        except ConfigError as exc:
+            bad += 1
+            print(str(exc), file=sys.stderr)
+    return EXIT_BAD_INPUT if bad else EXIT_OK
+
+
+def _compose_plant(rig):
+    """The demo's emulated rig beside the daemon when the config has a ``plant``; the simulator
+    is imported only then, so the rig daemon never loads it."""
+    if rig.plant is None:
+        return None
+    from ppcdm_ctrl.tools.demo_plant import DemoPlant
+
+    return DemoPlant(rig)
+
+
+def cmd_status(args: argparse.Namespace) -> int:
+    """Print the running daemon's status; exit 1 when no daemon answers."""
+    import json
+
+    from ppcdm_ctrl.model.params import load_rig
+    from ppcdm_ctrl.runtime.status import format_status, query
+
+    path = args.socket or load_rig(args.config).daemon.status_socket
+    try:
+        doc = query(path)
+    except OSError as exc:
+        print(f"no ppcdm daemon answers on {path}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    print(json.dumps(doc, indent=2) if args.json else format_status(doc))
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``ppcdm`` program."""
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "check-config":
+            return cmd_check_config(args.files)
+        if args.command == "sim":
+            from ppcdm_ctrl.cli.sim_command import cmd_sim
+
+            return cmd_sim(args)
+        if args.command == "run":
+            from ppcdm_ctrl.runtime.daemon import main as run_daemon
+
+            return run_daemon(args.config, compose=_compose_plant)
+        if args.command == "status":
+            return cmd_status(args)
+        if hasattr(args, "handler"):
+            return args.handler(args)
+        if args.command == "plant":
+            from sim_plant.devices.cli import run as run_plant
+
+            return run_plant(args)
+    except ConfigError as exc:
+        print(str(exc), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except BrokenPipeError:  # pragma: no cover - e.g. piped into head
+        return EXIT_OK
+    return EXIT_FAILURE  # pragma: no cover - argparse rejects unknown commands
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,345 @@
+"""Typed, validated rig parameters (the ``kind: rig`` YAML files in ``config/``).
+
+Each key is declared once, with its type, default, unit (in the name), allowed range and a one-line
+description, as PX4 and ros2_control declare parameters. The objects are frozen: a reload builds
+new ones. Angles are degrees in the files (the edge) and radians inside the code; the ``*_rad``
+properties convert.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from ppcdm_ctrl.model.config_loader import ConfigError, load_model, read_yaml
+
+
+class Section(BaseModel):
+    """Base of every config section: unknown keys are errors and values are strictly typed."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+
+
+class CraneGeometry(Section):
+    """The crane and its three anti-swing arms (MODEL.md §3, paper eqs. 15-17)."""
+
+    base_height_m: float = Field(
+        0.42, gt=0, le=50, description="L_base: crane base G to boom foot F"
+    )
+    boom_length_m: float = Field(1.2, gt=0, le=100, description="L_FE: boom foot F to boom tip E")
+    slew_deg: float = Field(0.0, ge=-180, le=180, description="alpha: slewing angle at start")
+    luff_deg: float = Field(60.0, ge=0, le=85, description="beta: luffing angle at start")
+    arm1_length_m: float = Field(0.4, gt=0, le=20, description="L_I: arm I, hinged at the boom tip")
+    arm1_angle_deg: float = Field(60.0, ge=0, le=180, description="delta_1: arm I below boom line")
+    arm2_offset_m: float = Field(
+        0.16, ge=0, le=20, description="L_FE2: arm II root along +x from F"
+    )
+    arm2_length_m: float = Field(0.5, gt=0, le=20, description="L_II: arm II length")
+    arm2_angle_deg: float = Field(60.0, ge=0, le=180, description="delta_2: arm II from x_S axis")
+    arm3_offset_m: float = Field(
+        0.16, ge=0, le=20, description="L_FE3: arm III root along -x from F"
+    )
+    arm3_length_m: float = Field(0.5, gt=0, le=20, description="L_III: arm III length")
+    arm3_angle_deg: float = Field(60.0, ge=0, le=180, description="delta_3: arm III from -x_S axis")
+
+    @property
+    def slew_rad(self) -> float:
+        return math.radians(self.slew_deg)
+
+    @property
+    def luff_rad(self) -> float:
+        return math.radians(self.luff_deg)
+
+
+class Payload(Section):
+    """Hook and payload as one point mass on a rigid lifting cable."""
+
+    mass_kg: float = Field(20.0, gt=0, le=1e6, description="m: hook + payload mass")
+    hoist_length_m: float = Field(1.0, gt=0.05, le=200, description="H: boom tip to payload")
+    air_damping_n_s_m: float = Field(0.0, ge=0, le=1e5, description="c_air: linear air drag")
+
+
+class Cable(Section):
+    """The anti-swing cables: unilateral elastic members, winch drum to hook over the arm tip."""
+
+    axial_stiffness_n: float = Field(
+        2.0e4, gt=0, le=1e9, description="EA: stiffness per unit strain (k = EA / free length)"
+    )
+    damping_n_s_m: float = Field(300.0, ge=0, le=1e6, description="axial damping while taut")
+    initial_tension_n: float = Field(
+        10.0, ge=0, le=1e5, description="tension the simulated winches start with"
+    )
+
+
+class Winch(Section):
+    """One servo winch (all three are alike): drum, inertia, friction, motor limits, encoder."""
+
+    drum_radius_m: float = Field(0.025, gt=0, le=2, description="r: cable pays out r per radian")
+    inertia_kg_m2: float = Field(2.0e-3, gt=0, le=1e4, description="J: drum + motor, at the drum")
+    viscous_friction_n_m_s: float = Field(2.0e-3, ge=0, le=1e4, description="b: viscous friction")
+    coulomb_friction_n_m: float = Field(0.05, ge=0, le=1e4, description="Coulomb friction torque")
+    torque_limit_n_m: float = Field(9.0, gt=0, le=1e6, description="|tau| the drive can give")
+    speed_limit_rad_s: float = Field(80.0, gt=0, le=1e4, description="|omega| the drive allows")
+    encoder_counts_per_rev: int = Field(4096, ge=4, le=2**24, description="encoder resolution")
+    velocity_loop_bandwidth_rad_s: float = Field(
+        300.0, gt=0, le=1e5, description="the drive's own speed loop (CSV mode): P bandwidth"
+    )
+    velocity_loop_integral_rad_s: float = Field(
+        60.0, ge=0, le=1e5, description="the drive's speed loop: integral corner"
+    )
+
+
+class SensorSpec(Section):
+    """Datasheet figures of one sensor channel (angles in degrees at this edge)."""
+
+    noise_std: float = Field(0.0, ge=0, description="white noise, 1 sigma, in the channel's unit")
+    resolution: float = Field(0.0, ge=0, description="quantisation step (0: none)")
+    rate_hz: float = Field(200.0, gt=0, le=100000, description="sample rate")
+    delay_s: float = Field(0.0, ge=0, le=1.0, description="transport delay to the controller")
+
+
+def _angle_sensor() -> SensorSpec:
+    return SensorSpec(noise_std=0.05, resolution=0.01, rate_hz=200.0, delay_s=0.002)
+
+
+def _load_cell() -> SensorSpec:
+    return SensorSpec(noise_std=0.3, resolution=0.05, rate_hz=500.0, delay_s=0.001)
+
+
+def _ship_motion() -> SensorSpec:
+    return SensorSpec(noise_std=0.02, resolution=0.01, rate_hz=100.0, delay_s=0.005)
+
+
+def _crane_encoder() -> SensorSpec:
+    return SensorSpec(noise_std=0.0, resolution=0.0, rate_hz=200.0, delay_s=0.0)
+
+
+class Sensors(Section):
+    """The rig's sensors. Angle channels in degrees, load cells in newtons, hoist in metres."""
+
+    swing_angle: SensorSpec = Field(default_factory=_angle_sensor, description="2-axis, deg")
+    load_cell: SensorSpec = Field(default_factory=_load_cell, description="4 load cells, N")
+    ship_motion: SensorSpec = Field(default_factory=_ship_motion, description="roll/pitch, deg")
+    crane_encoder: SensorSpec = Field(
+        default_factory=_crane_encoder, description="hoist (m), slew and luff (deg)"
+    )
+    winch_encoder_rate_hz: float = Field(200.0, gt=0, le=100000, description="winch encoders")
+
+
+class Estimator(Section):
+    """The swing-rate Kalman filter (per axis: angle and rate, white-noise acceleration)."""
+
+    sigma_meas_deg: float = Field(
+        0.06, gt=0, le=10, description="measurement noise, 1 sigma (datasheet noise + quantisation)"
+    )
+    q_accel_deg2_s3: float = Field(
+        50.0, gt=0, le=1e8, description="process noise spectral density of the angle's accel."
+    )
+    gate_sigma: float = Field(5.0, ge=2, le=100, description="innovation gate (outlier rejection)")
+
+
+class Acat(Section):
+    """The paper's ACAT law (eqs. 42-43): F_s = k m g |theta_dot|, opposing the swing rate."""
+
+    k_x_s: float = Field(2.0, ge=0, le=100, description="anti-swing coefficient k_x")
+    k_y_s: float = Field(2.0, ge=0, le=100, description="anti-swing coefficient k_y")
+
+
+class Hold(Section):
+    """Position hold: stiffness and damping on the payload's deck-relative displacement."""
+
+    stiffness_n_m: float = Field(600.0, ge=0, le=1e6, description="K_p on the displacement")
+    damping_n_s_m: float = Field(150.0, ge=0, le=1e6, description="K_d on its rate")
+    feedforward: bool = Field(True, description="cancel deck tilt and acceleration")
+
+
+class Limits(Section):
+    """The limits the supervisor owns."""
+
+    t_min_n: float = Field(10.0, gt=0, le=1e5, description="lowest tension of a taut cable")
+    t_max_n: float = Field(300.0, gt=0, le=1e6, description="highest tension of any cable")
+    lift_fraction: float = Field(
+        0.85, gt=0, le=1, description="max vertical pull of the three cables, x payload weight"
+    )
+    t_pre_n: float = Field(15.0, gt=0, le=1e5, description="drive (pre)tension")
+    pretension: Literal["balanced", "constant"] = Field("balanced", description="mode")
+    max_cable_speed_m_s: float = Field(1.5, gt=0, le=20, description="winch speed command limit")
+    max_cable_accel_m_s2: float = Field(
+        30.0, gt=0, le=1000, description="winch speed command slew limit"
+    )
+    max_swing_deg: float = Field(30.0, gt=0, le=80, description="swing beyond this: HOLD")
+    stale_after_s: float = Field(0.05, gt=0, le=5, description="a sensor older than this: stale")
+    freeze_after_s: float = Field(
+        0.5, gt=0, le=60, description="bit-identical angle samples this long: frozen sensor"
+    )
+    slack_margin_n: float = Field(
+        2.0, ge=0, le=1e4, description="a measured tension below this is a slack cable: FAULT"
+    )
+    overload_margin_n: float = Field(
+        30.0, ge=0, le=1e5, description="measured tension above t_max + this: FAULT"
+    )
+    headroom_n: float = Field(
+        40.0, ge=0, le=1e5, description="targets stay this far below t_max (tracking overshoot)"
+    )
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Limits:
+        top = self.t_max_n - self.headroom_n
+        if not self.t_min_n <= self.t_pre_n < top:
+            raise ValueError(
+                f"limits: need t_min_n <= t_pre_n < t_max_n - headroom_n, got t_min_n "
+                f"{self.t_min_n}, t_pre_n {self.t_pre_n}, t_max_n - headroom_n {top}"
+            )
+        return self
+
+
+class TensionLoop(Section):
+    """The controller's tension loop on the load cells, around the drives.
+
+    ``torque`` (default): the drives run cyclic synchronous torque; the motor torque is the
+    target tension times the drum radius, plus friction and inertia feed-forward from the cable
+    length rates of eqs. 27-32 (corrected), plus a PI correction on the load cells. ``velocity``:
+    the drives run cyclic synchronous velocity; the speed is the length-rate feed-forward plus an
+    admittance on the tension error (needs a soft cable: the rig's is stiff, see the README).
+    """
+
+    mode: Literal["torque", "velocity"] = Field("torque", description="drive mode in ACTIVE")
+    proportional: float = Field(0.0, ge=0, le=10, description="torque mode: P on tension error")
+    integral_per_s: float = Field(5.0, ge=0, le=1000, description="torque mode: I gain")
+    integral_limit_n: float = Field(30.0, ge=0, le=1e4, description="torque mode: I clamp")
+    inertia_feedforward: bool = Field(True, description="torque mode: m_eq L'' feed-forward")
+    friction_feedforward: bool = Field(True, description="torque mode: friction feed-forward")
+    gain_m_s_per_n: float = Field(
+        1.5e-3, gt=0, le=1, description="velocity mode: extra pay-out speed per N of excess"
+    )
+    feedforward: bool = Field(True, description="use the cable length rates (both modes)")
+
+
+class Assist(Section):
+    """Tension assist: lift the payload with the cables so the lifting cable stays <= weight."""
+
+    enabled: bool = Field(True, description="on or off")
+    target_fraction: float = Field(
+        0.98, gt=0, le=1.5, description="lifting-cable tension goal, x payload weight"
+    )
+    gain_per_s: float = Field(5.0, ge=0, le=1000, description="integral gain of the assist")
+
+
+class Controller(Section):
+    """The ACAT controller: loop rate, estimator, laws, limits and loops."""
+
+    rate_hz: float = Field(200.0, ge=10, le=2000, description="control loop rate")
+    law: Literal["acat", "hold"] = Field("hold", description="anti-swing law in ACTIVE")
+    pretension_ramp_s: float = Field(0.1, gt=0, le=60, description="IDLE -> ACTIVE ramp time")
+    engage_ramp_s: float = Field(
+        0.1, ge=0, le=60, description="the law's demand fades in over this on entering ACTIVE"
+    )
+    max_tension_rate_n_s: float = Field(
+        2000.0, gt=0, le=1e6, description="slew limit of every target tension"
+    )
+    stop_ramp_s: float = Field(1.0, gt=0, le=60, description="ramp down to pretension on stop")
+    estimator: Estimator = Field(default_factory=Estimator)
+    acat: Acat = Field(default_factory=Acat)
+    hold: Hold = Field(default_factory=Hold)
+    limits: Limits = Field(default_factory=Limits)
+    tension_loop: TensionLoop = Field(default_factory=TensionLoop)
+    assist: Assist = Field(default_factory=Assist)
+
+
+class BusSettings(Section):
+    """The CAN bus (python-can): ``virtual`` in one process, ``socketcan`` across processes."""
+
+    interface: Literal["virtual", "socketcan"] = Field("virtual", description="python-can bus")
+    channel: str = Field("ppcdm", min_length=1, description="e.g. vcan0, can0, or a name")
+    bitrate: int = Field(1_000_000, ge=10_000, le=1_000_000, description="bit/s")
+
+
+class HalSettings(Section):
+    """Which HAL backend the controller talks through."""
+
+    backend: Literal["sim-direct", "can"] = Field("sim-direct", description="registry name")
+    bus: BusSettings = Field(default_factory=BusSettings)
+    node_timeout_s: float = Field(2.0, gt=0, le=60, description="configure: wait for nodes")
+    heartbeat_timeout_s: float = Field(
+        0.35,
+        ge=0.25,
+        le=2.0,
+        description="a drive silent this long is lost (it beats every 100 ms: 2.5 to 20 beats)",
+    )
+
+
+class RealtimeSettings(Section):
+    """Real-time set-up of the daemon's process (each step optional, its outcome logged)."""
+
+    enabled: bool = Field(True, description="try SCHED_FIFO, mlockall, timer slack, gc freeze")
+    priority: int = Field(80, ge=1, le=99, description="SCHED_FIFO priority")
+    cpu: int | None = Field(None, ge=0, le=1023, description="pin the process to this CPU")
+
+
+class DaemonSettings(Section):
+    """The rig daemon (``ppcdm run``): recording, status socket, real-time set-up."""
+
+    record_dir: str = Field("recordings", min_length=1, description="where recordings go")
+    record: bool = Field(True, description="record every tick (Arrow IPC stream)")
+    can_log: bool = Field(True, description="log the raw CAN traffic (candump .log format)")
+    rotate_mb: float = Field(64.0, gt=0, le=1e5, description="rotate a recording at this size")
+    rotate_s: float = Field(3600.0, gt=0, le=1e6, description="rotate a recording at this age")
+    status_socket: str = Field(
+        "ppcdm-status.sock", min_length=1, description="unix socket for `ppcdm status`"
+    )
+    status_group: str | None = Field(None, description="group allowed to read the status")
+    realtime: RealtimeSettings = Field(default_factory=RealtimeSettings)
+    duration_s: float | None = Field(
+        None, gt=0, le=1e7, description="stop safely after this long (demo runs); none: forever"
+    )
+
+
+class PlantSettings(Section):
+    """The emulated rig inside the daemon's process (demo and tests only; absent on the rig)."""
+
+    scenario: str = Field("table4-5deg", min_length=1, description="scenario name or path")
+
+
+class Rig(Section):
+    """One rig: the crane, payload, cables, winches and sensors (``kind: rig``)."""
+
+    kind: Literal["rig"] = "rig"
+    name: str = Field("rig", min_length=1, description="label for reports")
+    gravity_m_s2: float = Field(9.81, gt=0, le=30, description="g")
+    crane: CraneGeometry = Field(default_factory=CraneGeometry)
+    payload: Payload = Field(default_factory=Payload)
+    cable: Cable = Field(default_factory=Cable)
+    winch: Winch = Field(default_factory=Winch)
+    sensors: Sensors = Field(default_factory=Sensors)
+    controller: Controller = Field(default_factory=Controller)
+    hal: HalSettings = Field(default_factory=HalSettings)
+    daemon: DaemonSettings = Field(default_factory=DaemonSettings)
+    plant: PlantSettings | None = Field(None, description="emulated rig in-process (demo)")
+
+    @property
+    def weight_n(self) -> float:
+        return self.payload.mass_kg * self.gravity_m_s2
+
+
+def load_rig(path: str | Path) -> Rig:
+    """Load and validate a rig file.
+
+    A ``kind: overlay`` file (a base rig with a few keys changed, see ``ppcdm_ctrl.model.overlay``)
+    is accepted too and validated merged.
+
+    :raises ConfigError: on any problem, naming file, key path and value.
+    """
+    data = read_yaml(path)
+    kind = data.get("kind", "rig")
+    if kind == "overlay":
+        from ppcdm_ctrl.model.overlay import resolve_overlay
+
+        return load_model(Rig, path, resolve_overlay(path, data))
+    if kind != "rig":
+        raise ConfigError(
+            path, [f"kind: value {kind!r} is not allowed: a rig file needs 'rig' or 'overlay'"]
+        )
+    return load_model(Rig, path, data)

@@ -1,0 +1,125 @@
+"""The daemon's recording format: what ``ppcdm replay`` and ``ppcdm report`` read.
+
+One Arrow IPC stream file per rotation (written by ``ppcdm_ctrl.recording.writer.Recorder`` for
+``ppcdm_ctrl.runtime.daemon``):
+
+* columns: :data:`INPUT_COLUMNS` (the snapshot the tick read, and its inputs) and
+  :data:`COMPARED_COLUMNS` (what it produced), among others; ``event_flags`` holds
+  :data:`EVENT_START`, :data:`EVENT_STOP` and :data:`EVENT_TUNING` (what the daemon did just
+  before that tick);
+* schema metadata of every file (:func:`recording_metadata`): the run id, the validated rig
+  config as JSON, the crane base height, the package version and a hash of the controller's
+  source files, and the file's place in the run (``ppcdm.file_seq``, ``ppcdm.first_row``,
+  ``ppcdm.file_reason``, added by the recorder). A tuning reload starts a new file at the first
+  tick under the new config, so the file's config is the one to apply at that row.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ppcdm_ctrl.recording.source_digest import source_digest
+
+EVENT_START = 1  # controller.start(now) before this tick
+EVENT_STOP = 2  # controller.request_stop(now, cause) before this tick
+EVENT_TUNING = 4  # controller.apply_tuning(new config) before this tick
+
+FORMAT = "2"  # 1: the columns before replay (no metadata)
+META_FORMAT = "ppcdm.format"
+META_RUN_ID = "ppcdm.run_id"
+META_STARTED = "ppcdm.started_utc"
+META_RIG = "ppcdm.rig"
+META_BASE_Z = "ppcdm.base_z_m"
+META_VERSION = "ppcdm.version"
+META_SOURCE = "ppcdm.source_sha256"
+META_PYTHON = "ppcdm.python"
+META_NUMPY = "ppcdm.numpy"
+META_PLATFORM = "ppcdm.platform"
+META_CONFIG_PATH = "ppcdm.config_path"
+# each file's place in the run, written by the recorder (ppcdm_ctrl.recording.writer)
+META_FILE_SEQ = "ppcdm.file_seq"
+META_FIRST_ROW = "ppcdm.first_row"
+META_FILE_REASON = "ppcdm.file_reason"
+REQUIRED_META = (META_RUN_ID, META_RIG, META_BASE_Z, META_FILE_SEQ, META_FIRST_ROW)
+
+# The modules whose source decides what a tick computes (the controller's imports from this
+# project; a test checks the list against what importing the controller loads).
+CONTROLLER_MODULES = (
+    "hal.types",
+    "ppcdm_ctrl.control.allocation",
+    "ppcdm_ctrl.control.antiswing",
+    "ppcdm_ctrl.control.cable_geometry",
+    "ppcdm_ctrl.model.config_loader",
+    "ppcdm_ctrl.control.controller",
+    "ppcdm_ctrl.control.estimator",
+    "ppcdm_ctrl.model.geometry",
+    "ppcdm_ctrl.model.params",
+    "ppcdm_ctrl.model.rotation",
+    "ppcdm_ctrl.control.supervisor",
+)
+
+# what rebuilds a tick: its time, dt, events and the snapshot it read
+INPUT_COLUMNS = (
+    "t_s tick dt_s event_flags swing_t_s theta_x_meas_rad theta_y_meas_rad load_t_s "
+    "T1_meas_n T2_meas_n T3_meas_n T_lift_meas_n ship_t_s roll_rad pitch_rad roll_rate_rad_s "
+    "pitch_rate_rad_s crane_t_s hoist_m slew_rad luff_rad winch_t_s drum1_rad drum2_rad "
+    "drum3_rad drives_ok drive_fault"
+).split()
+# what the tick produced: the drive command ...
+COMMAND_COLUMNS = (
+    "enable mode torque1_n_m torque2_n_m torque3_n_m v1_cmd_m_s v2_cmd_m_s v3_cmd_m_s"
+).split()
+# ... and what the controller decided on the way (state, estimates, targets)
+CONTROLLER_COLUMNS = (
+    "state theta_x_est_rad theta_y_est_rad rate_x_est_rad_s rate_y_est_rad_s "
+    "T1_target_n T2_target_n T3_target_n Fx_demand_n Fy_demand_n gamma assist_n"
+).split()
+COMPARED_COLUMNS = COMMAND_COLUMNS + CONTROLLER_COLUMNS
+REQUIRED_COLUMNS = INPUT_COLUMNS + COMPARED_COLUMNS
+
+
+@functools.cache
+def controller_source_hash() -> str:
+    """sha256 over the source of :data:`CONTROLLER_MODULES` (names and bytes)."""
+    return source_digest(CONTROLLER_MODULES)
+
+
+def package_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("ppcdm")
+    except PackageNotFoundError:  # pragma: no cover - a source tree without the install
+        return "unknown"
+
+
+def rig_metadata(rig) -> dict[str, str]:
+    """The metadata that carries *rig* (a validated ``params.Rig``)."""
+    return {META_RIG: json.dumps(rig.model_dump(mode="json"), separators=(",", ":"))}
+
+
+def recording_metadata(
+    rig, base_z_m: float, run_id: str | None = None, config_path: str | Path = ""
+) -> dict[str, str]:
+    """Schema metadata for every file of a run (the recorder adds each file's place)."""
+    import datetime
+    import platform
+    import uuid
+
+    return {
+        META_FORMAT: FORMAT,
+        META_RUN_ID: run_id or uuid.uuid4().hex[:16],
+        META_STARTED: datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        META_BASE_Z: repr(float(base_z_m)),
+        META_VERSION: package_version(),
+        META_SOURCE: controller_source_hash(),
+        META_PYTHON: platform.python_version(),
+        META_NUMPY: np.__version__,
+        META_PLATFORM: platform.platform(),
+        META_CONFIG_PATH: str(config_path),
+        **rig_metadata(rig),
+    }

@@ -1,0 +1,138 @@
+"""The offline closed loop: the real loop shell and controller on a simulated clock, against the
+software rig through the direct HAL backend, as fast as the machine allows.
+
+This module is a composition root of the simulation commands (``ppcdm sim``, benchmarks, tests):
+it asks the HAL registry for the ``sim-direct`` backend by name, so nothing here imports the
+simulator at module level and the rig daemon never loads it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hal.base import RigInterface
+from hal.registry import create_backend
+from hal.types import SensorSnapshot
+from ppcdm_ctrl.control.controller import Controller
+from ppcdm_ctrl.model.params import Rig
+from ppcdm_ctrl.runtime.clock import SimulatedClock
+from ppcdm_ctrl.runtime.loop import FixedRateLoop
+
+ProgressHook = Callable[[int, int], None]
+
+# Per-tick telemetry columns kept by the offline loop.
+TICK_COLUMNS = (
+    "t_s state theta_x_est_rad theta_y_est_rad rate_x_est_rad_s rate_y_est_rad_s "
+    "Fx_demand_n Fy_demand_n gamma T1_target_n T2_target_n T3_target_n "
+    "v1_cmd_m_s v2_cmd_m_s v3_cmd_m_s assist_n compute_s"
+).split()
+
+
+@dataclass
+class ClosedLoopRun:
+    """What one offline closed-loop run produced."""
+
+    record: np.ndarray  # plant truth, every physics step
+    ticks: np.ndarray  # controller telemetry, every tick (TICK_COLUMNS)
+    controller: Controller
+    loop: FixedRateLoop
+    wall_s: float
+    transitions: list = field(default_factory=list)
+
+
+def run_closed_loop(
+    rig: Rig,
+    scenario,
+    law: str,
+    progress: ProgressHook | None = None,
+    start_delay_s: float = 0.0,
+) -> ClosedLoopRun:
+    """Run *scenario* with the controller's *law* (``acat`` or ``hold``) on the direct backend.
+
+    The controller starts (IDLE -> PRETENSION) at ``start_delay_s`` and runs to the end.
+    """
+    backend = create_backend("sim-direct", rig, scenario=scenario)
+    backend.configure()
+    backend.activate()
+
+    def finish() -> np.ndarray:
+        backend.advance_to(scenario.duration_s)
+        return backend.record()
+
+    return run_loop(rig, scenario, law, backend, SimulatedClock(), finish, progress, start_delay_s)
+
+
+def run_loop(
+    rig: Rig,
+    scenario,
+    law: str,
+    backend: RigInterface,
+    clock,
+    finish: Callable[[], np.ndarray],
+    progress: ProgressHook | None = None,
+    start_delay_s: float = 0.0,
+    on_tick: Callable[[int, float], None] | None = None,
+) -> ClosedLoopRun:
+    """The loop shell: read, tick, write on *clock* until the scenario's end.
+
+    *finish* returns the plant's truth record afterwards; *on_tick(i, now)* (tests) runs
+    before each read, e.g. to inject a fault.
+    """
+    controller = Controller(rig, law, base_z_m=scenario.base_height_m)
+    period = 1.0 / rig.controller.rate_hz
+    n_ticks = int(scenario.duration_s * rig.controller.rate_hz + 1e-9) + 1
+    ticks = np.zeros((n_ticks, len(TICK_COLUMNS)))
+    snap = SensorSnapshot()
+    state = {"i": 0, "started": False}
+    report_every = max(1, n_ticks // 200)
+    perf = time.perf_counter
+
+    def tick(now: float, dt: float) -> bool:
+        t0 = perf()
+        i = state["i"]
+        if on_tick is not None:
+            on_tick(i, now)
+        backend.read(now, snap)
+        if not state["started"] and now >= start_delay_s - 1e-12:
+            controller.start(now)
+            state["started"] = True
+        cmd = controller.tick(now, dt, snap)
+        backend.write(now, cmd)
+        rec = controller.last
+        row = ticks[i]
+        row[0] = now
+        row[1] = controller.supervisor.state
+        row[2] = rec.theta_x_rad
+        row[3] = rec.theta_y_rad
+        row[4] = rec.rate_x_rad_s
+        row[5] = rec.rate_y_rad_s
+        row[6], row[7] = rec.force_demand_n
+        row[8] = rec.gamma
+        row[9], row[10], row[11] = rec.target_tension_n
+        row[12], row[13], row[14] = cmd.cable_speed_m_s
+        row[15] = rec.assist_n
+        row[16] = perf() - t0
+        state["i"] = i + 1
+        if progress is not None and i % report_every == 0:
+            progress(i, n_ticks)
+        return i + 1 < n_ticks
+
+    loop = FixedRateLoop(period, clock, tick)
+    wall0 = perf()
+    loop.run()
+    wall = perf() - wall0
+    record = finish()
+    if progress is not None:
+        progress(n_ticks, n_ticks)
+    return ClosedLoopRun(
+        record=record,
+        ticks=ticks[: state["i"]],
+        controller=controller,
+        loop=loop,
+        wall_s=wall,
+        transitions=list(controller.supervisor.transitions),
+    )
