@@ -99,7 +99,10 @@ daemon:
   rotate_mb: 64.0
   rotate_s: 3600.0
   status_socket: ppcdm-status.sock     # on the rig: /run/ppcdm/status.sock (RuntimeDirectory)
-  status_group: null
+  status_group: null                 # who may read the status (null: any local user)
+  operator_group: null               # who may arm/stop/reset/reload (root, service user: always)
+  autostart: true                    # the demo arms itself (never over a latched fault)
+  state_dir: null                    # latch, run marker, lock; null: the record_dir
   realtime: {enabled: true, priority: 80, cpu: null}
   duration_s: 10.0                   # the demo stops safely after 10 s
 plant:                                 # the emulated rig, in this process (the rig has none)

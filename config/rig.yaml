@@ -97,7 +97,10 @@ daemon:
   rotate_mb: 64.0
   rotate_s: 3600.0
   status_socket: ppcdm-status.sock     # on the rig: /run/ppcdm/status.sock (RuntimeDirectory)
-  status_group: null
+  status_group: null                 # who may read the status (null: any local user)
+  operator_group: null               # who may arm/stop/reset/reload (root, service user: always)
+  autostart: false                   # the rig waits for `ppcdm arm`
+  state_dir: null                    # latch, run marker, lock; null: the record_dir
   realtime: {enabled: true, priority: 80, cpu: null}
   duration_s: null
 plant: null                            # the rig has no plant; see config/demo.yaml

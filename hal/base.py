@@ -25,8 +25,9 @@ class RigInterface(abc.ABC):
     def configure(self) -> None:  # noqa: B027 - optional hook
         """Slow set-up (open the bus, map PDOs, ...). Raises HalConfigurationError."""
 
-    def activate(self) -> None:  # noqa: B027 - optional hook
-        """Enable the drives. Raises HalActivationError."""
+    def activate(self, fault_reset: bool = False) -> None:  # noqa: B027 - optional hook
+        """Enable the drives. Raises HalActivationError. A drive found in fault is reset only
+        when *fault_reset* is set (an operator's reset allowed it); otherwise it is an error."""
 
     def deactivate(self) -> None:  # noqa: B027 - optional hook
         """Disable the drives (after the controller has brought the rig to rest)."""

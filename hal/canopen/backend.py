@@ -189,11 +189,13 @@ class CanBackend(RigInterface):
                     "refusing to start"
                 )
 
-    def activate(self) -> None:
+    def activate(self, fault_reset: bool = False) -> None:
         """NMT start, cyclic synchronous torque at the hold torque, CiA 402 walk to Operation
-        enabled.
+        enabled. A drive in FAULT is fault-reset only with *fault_reset* (after an operator's
+        ``ppcdm reset``): a start never clears a drive fault by itself.
 
-        :raises HalActivationError: a drive stays in FAULT or does not reach Operation enabled.
+        :raises HalActivationError: a drive is in FAULT (without *fault_reset*), stays in FAULT
+            or does not reach Operation enabled.
         """
         if self.network is None:
             raise HalActivationError("configure() first")
@@ -205,6 +207,11 @@ class CanBackend(RigInterface):
             # enabled drives hold the pretension torque until the first cyclic command
             sdo[p.TARGET_TORQUE].raw = p.saturate_i16(self.hold_torque_n_m / p.TORQUE_SCALE_N_M)
             if p.cia402_state(sdo[p.STATUSWORD].raw) == "FAULT":
+                if not fault_reset:
+                    raise HalActivationError(
+                        f"drive {nid} is in FAULT: only an operator's `ppcdm reset` allows the "
+                        "fault reset"
+                    )
                 sdo[p.CONTROLWORD].raw = p.CW_FAULT_RESET
             for word, state in (
                 (p.CW_SHUTDOWN, "READY TO SWITCH ON"),

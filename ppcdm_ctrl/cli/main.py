@@ -34,6 +34,15 @@ ANALYSIS_COMMANDS = (
 )
 
 
+# Operator commands to the running daemon (its control socket): (name, help).
+OPERATOR_COMMANDS = (
+    ("arm", "arm the rig: drives enabled, PRETENSION -> ACTIVE (refused while latched)"),
+    ("stop", "safe stop: tensions ramp to the pretension, drives disabled; the daemon stays up"),
+    ("reset", "clear a latched fault (refused while its cause persists); then `ppcdm arm`"),
+    ("reload", "reload the tuning from the config file; exit 1 if the daemon refuses it"),
+)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="ppcdm", description="PP-PCDM offshore-crane payload positioning: control and rig."
@@ -64,6 +73,11 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--socket", metavar="PATH", help="status socket (default: from --config)")
     st.add_argument("--config", default=str(DEFAULT_RIG), metavar="FILE", help="rig file")
     st.add_argument("--json", action="store_true", help="print the raw status document")
+
+    for name, text in OPERATOR_COMMANDS:
+        op = sub.add_parser(name, help=text, description=text)
+        op.add_argument("--socket", metavar="PATH", help="control socket (default: from --config)")
+        op.add_argument("--config", default=str(DEFAULT_RIG), metavar="FILE", help="rig file")
 
     for name, module, text in ANALYSIS_COMMANDS:
         mod = importlib.import_module(module)
@@ -161,6 +175,56 @@ def cmd_status(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_operator(args: argparse.Namespace) -> int:
+    """Send an operator command to the daemon; exit 0 done, 1 refused or no daemon."""
+    from ppcdm_ctrl.model.params import load_rig
+    from ppcdm_ctrl.runtime.control_socket import request
+
+    rig = None if args.socket else load_rig(args.config)
+    path = args.socket or rig.daemon.status_socket
+    try:
+        answer = request(path, args.command)
+    except OSError as exc:
+        if args.command == "reset" and rig is not None:
+            return _reset_offline(rig, path, exc)
+        print(f"no ppcdm daemon answers on {path}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    ok = bool(answer.get("ok"))
+    print(f"ppcdm {args.command}: {answer.get('message')}", file=sys.stdout if ok else sys.stderr)
+    return EXIT_OK if ok else EXIT_FAILURE
+
+
+def _reset_offline(rig, path, exc: OSError) -> int:
+    """``ppcdm reset`` with no daemon running: clear the latch file directly (a person's act,
+    as the online reset; the next start then comes up disarmed without a latch)."""
+    import getpass
+
+    from ppcdm_ctrl.runtime.latch import StateDir
+
+    d = rig.daemon
+    state = StateDir(d.state_dir if d.state_dir is not None else d.record_dir)
+    holder = StateDir.holder_pid(state.path)
+    if holder is not None:
+        print(
+            f"no answer on {path} ({exc.strerror or exc}), but a daemon (pid {holder}) holds "
+            f"{state.path}: not touching its latch",
+            file=sys.stderr,
+        )
+        return EXIT_FAILURE
+    latch = state.latch()
+    if latch is None and state.previous_unclean_exit() is None:
+        print(f"ppcdm reset: nothing to reset: no fault latched in {state.path}", file=sys.stderr)
+        return EXIT_FAILURE
+    state.clear_latch()
+    state.mark_clean_exit()
+    was = latch.cause if latch is not None else "unclean exit of the previous daemon"
+    print(
+        f"ppcdm reset: no daemon running; latch in {state.path} cleared by {getpass.getuser()} "
+        f"(was: {was})"
+    )
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``ppcdm`` program."""
     args = _parser().parse_args(argv)
@@ -177,6 +241,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return run_daemon(args.config, compose=_compose_plant)
         if args.command == "status":
             return cmd_status(args)
+        if args.command in {name for name, _ in OPERATOR_COMMANDS}:
+            return cmd_operator(args)
         if hasattr(args, "handler"):
             return args.handler(args)
         if args.command == "plant":

@@ -280,7 +280,8 @@ class RealtimeSettings(Section):
 
 
 class DaemonSettings(Section):
-    """The rig daemon (``ppcdm run``): recording, status socket, real-time set-up."""
+    """The rig daemon (``ppcdm run``): recording, status/command socket, arming, state
+    directory, real-time set-up."""
 
     record_dir: str = Field("recordings", min_length=1, description="where recordings go")
     record: bool = Field(True, description="record every tick (Arrow IPC stream)")
@@ -290,7 +291,23 @@ class DaemonSettings(Section):
     status_socket: str = Field(
         "ppcdm-status.sock", min_length=1, description="unix socket for `ppcdm status`"
     )
-    status_group: str | None = Field(None, description="group allowed to read the status")
+    status_group: str | None = Field(
+        None, min_length=1, description="group allowed to read the status (none: any user)"
+    )
+    operator_group: str | None = Field(
+        None,
+        min_length=1,
+        description="group allowed to arm, stop, reset and reload (root and the service user "
+        "always may)",
+    )
+    autostart: bool = Field(
+        False, description="arm at start (never with a latched fault); off: wait for `ppcdm arm`"
+    )
+    state_dir: str | None = Field(
+        None,
+        min_length=1,
+        description="fault latch, run marker and instance lock (none: the record_dir)",
+    )
     realtime: RealtimeSettings = Field(default_factory=RealtimeSettings)
     duration_s: float | None = Field(
         None, gt=0, le=1e7, description="stop safely after this long (demo runs); none: forever"

@@ -27,6 +27,7 @@ from ppcdm_ctrl.recording.source_digest import source_digest
 EVENT_START = 1  # controller.start(now) before this tick
 EVENT_STOP = 2  # controller.request_stop(now, cause) before this tick
 EVENT_TUNING = 4  # controller.apply_tuning(new config) before this tick
+EVENT_RESET = 8  # supervisor.reset(now) before this tick (an operator reset of SAFE)
 
 FORMAT = "2"  # 1: the columns before replay (no metadata)
 META_FORMAT = "ppcdm.format"

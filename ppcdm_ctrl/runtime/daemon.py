@@ -1,16 +1,23 @@
-"""``ppcdm run``: the rig daemon. Validate config, configure the HAL, pretension, ACTIVE, and
-run the fixed-rate loop in real time until told to stop; then stop safely.
+"""``ppcdm run``: the rig daemon. Validate config, configure the HAL, and run the fixed-rate loop
+in real time until told to stop; arm, stop and reset on an operator's command.
 
-* systemd's notify protocol: ``READY=1`` once the drives are enabled and the loop runs in
-  ACTIVE, ``STATUS=`` once a second, ``WATCHDOG=1`` from the loop itself while the supervisor
-  reports healthy (never from a free-running thread), ``STOPPING=1``, ``RELOADING=1``.
+* **Armed or not.** The daemon comes up with the bus configured and the drives disabled. It arms
+  (drives enabled, PRETENSION -> ACTIVE) on ``ppcdm arm``, or by itself at start when
+  ``daemon.autostart`` is on, and never while a fault is latched. ``ppcdm stop`` is a safe stop
+  (tensions ramp to the pretension, drives disabled) after which the daemon stays up, disarmed.
+* **A fault stays latched** until an operator's ``ppcdm reset``: entering FAULT/SAFE writes the
+  latch to the state directory, and a daemon that starts with a latch there, or after a previous
+  daemon died without its clean stop, comes up disarmed (:mod:`ppcdm_ctrl.runtime.latch`). A
+  drive in fault is fault-reset only on the arm that follows an operator's reset.
+* systemd's notify protocol: ``READY=1`` once the daemon is where it rests (ACTIVE after an
+  autostart, else running disarmed), ``STATUS=`` once a second with the health,
+  ``WATCHDOG=1`` from the loop itself in every state while the loop runs (a hung or stalled
+  loop is killed by systemd; a latched SAFE is not), ``STOPPING=1``, ``RELOADING=1``.
 * SIGTERM / SIGINT: safe stop (law off, tensions ramp to the pretension, drives disabled in
   order), exit 0; a second signal during the stop is logged and does not skip the ramp.
-* SIGHUP: reload the tuning (the ``controller`` section) in a helper thread; a file that fails
-  validation, or that changes more than tuning, is refused with the reason and the running
-  config stays; a valid one is applied between two ticks.
-* Logs go to stderr with ``<N>`` syslog prefixes under journald (``JOURNAL_STREAM``), plain
-  otherwise; no colour.
+* SIGHUP or ``ppcdm reload``: reload the tuning (:mod:`ppcdm_ctrl.runtime.reload`).
+* One daemon per rig (an exclusive lock in the state directory); the status/command socket is
+  authorised by peer credentials (:mod:`ppcdm_ctrl.runtime.control_socket`).
 """
 
 from __future__ import annotations
@@ -19,7 +26,6 @@ import logging
 import math
 import os
 import signal
-import sys
 import threading
 import time
 from collections.abc import Callable
@@ -27,27 +33,39 @@ from pathlib import Path
 from typing import Protocol
 
 from hal.base import RigInterface
+from hal.errors import HalError
 from hal.registry import backend_class, create_backend
 from hal.types import SensorSnapshot
 from ppcdm_ctrl.control.controller import Controller
-from ppcdm_ctrl.control.supervisor import State, Supervisor
+from ppcdm_ctrl.control.supervisor import State, Supervisor, Transition
 from ppcdm_ctrl.model.config_loader import ConfigError
 from ppcdm_ctrl.model.params import Rig, load_rig
 from ppcdm_ctrl.recording.format import (
+    EVENT_RESET,
     EVENT_START,
     EVENT_STOP,
     EVENT_TUNING,
     META_RUN_ID,
     recording_metadata,
-    rig_metadata,
 )
 from ppcdm_ctrl.runtime.clock import MonotonicClock
+from ppcdm_ctrl.runtime.control_socket import (
+    Authoriser,
+    ControlServer,
+    Peer,
+    SocketPathError,
+    group_id,
+)
+from ppcdm_ctrl.runtime.latch import LatchRecord, StateDir, StateDirError, utc_now
+from ppcdm_ctrl.runtime.logsetup import setup_logging
 from ppcdm_ctrl.runtime.loop import FixedRateLoop
 from ppcdm_ctrl.runtime.realtime import freeze_gc, setup_realtime, thaw_gc
+from ppcdm_ctrl.runtime.reload import Reloader
 from ppcdm_ctrl.runtime.sdnotify import SystemdNotifier
-from ppcdm_ctrl.runtime.status import StatusServer
+from ppcdm_ctrl.runtime.transitions import TransitionReporter
 
 log = logging.getLogger("ppcdm")
+__all__ = ["RECORD_COLUMNS", "Daemon", "main", "setup_logging"]
 
 # One row per tick: the snapshot the tick saw (read before it), its inputs (now, dt, the
 # operator events of that tick), the command it produced and what the controller decided.
@@ -65,33 +83,9 @@ RECORD_COLUMNS = (
     "enable mode assist_n drive_fault"
 ).split()
 RECORD_STRING_COLUMNS = ("drive_fault",)
-_FLAG_VALUES = tuple(float(i) for i in range(8))  # event_flags without a float per tick
-HEALTHY = (State.PRETENSION, State.ACTIVE, State.HOLD, State.STOPPING)
-SYSLOG_LEVEL = {
-    logging.DEBUG: 7,
-    logging.INFO: 6,
-    logging.WARNING: 4,
-    logging.ERROR: 3,
-    logging.CRITICAL: 2,
-}
-
-
-class _JournalFormatter(logging.Formatter):
-    def format(self, record: logging.LogRecord) -> str:
-        return f"<{SYSLOG_LEVEL.get(record.levelno, 6)}>{super().format(record)}"
-
-
-def setup_logging(level: int = logging.INFO) -> None:
-    """stderr, in a form journald keeps well: ``<N>`` level prefixes under systemd."""
-    handler = logging.StreamHandler(sys.stderr)
-    if os.environ.get("JOURNAL_STREAM"):
-        handler.setFormatter(_JournalFormatter("%(name)s: %(message)s"))
-    else:
-        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)-7s %(name)s: %(message)s"))
-    root = logging.getLogger()
-    root.handlers[:] = [handler]
-    root.setLevel(level)
-    logging.getLogger("canopen").setLevel(logging.WARNING)  # its INFO is one line per SDO
+_FLAG_VALUES = tuple(float(i) for i in range(16))  # event_flags without a float per tick
+ARMED_STATES = (State.PRETENSION, State.ACTIVE, State.HOLD, State.STOPPING)
+COMMAND_TIMEOUT_S = 20.0  # how long a command waits for the tick to carry it out
 
 
 class BackendProvider(Protocol):
@@ -118,8 +112,12 @@ class RegistryBackends:
         """Nothing runs beside the backend."""
 
 
+class StartRefusedError(RuntimeError):
+    """The daemon cannot start as configured (lock held, socket in use, unwritable dirs)."""
+
+
 class Daemon:
-    """One run of the rig daemon."""
+    """One run of the rig daemon: lifecycle, signals, operator commands and the loop's tick."""
 
     def __init__(
         self, config_path: str | Path, rig: Rig, provider: BackendProvider | None = None
@@ -128,129 +126,181 @@ class Daemon:
         self.rig = rig
         self.provider = provider if provider is not None else RegistryBackends()
         self.notifier = SystemdNotifier()
+        d = rig.daemon
+        self.state_dir = StateDir(d.state_dir if d.state_dir is not None else d.record_dir)
+        self.reloader = Reloader(
+            self.config_path,
+            lambda: self.rig,
+            on_start=lambda: self.notifier.reloading(),
+            on_refused=lambda: self.notifier.ready("reload refused"),
+        )
         self.stop_signals = 0
         self.stop_cause = ""
-        self._reload_event = threading.Event()
-        # a validated reload and its recording metadata, handed from the reload worker to the tick
-        self._pending_tuning: tuple[Rig, dict[str, str]] | None = None
-        self._reload_lock = threading.Lock()
-        self.reloads_applied = 0
-        self.reloads_refused = 0
         self.started_wall = time.monotonic()
         self.ready_sent = False
         self.exit_code = 0
         self.recorder = None
         self.can_logger = None
-        self.backend = None
+        self.backend: RigInterface | None = None
         self.controller: Controller | None = None
         self.loop: FixedRateLoop | None = None
+        self.reporter: TransitionReporter | None = None
         self.snap = SensorSnapshot()
         self.base_z_m = 0.0
+        self.run_id = ""
+        self.latch: LatchRecord | None = None
         self._t0 = math.nan  # monotonic time of the first tick
-        self._reported = 0  # supervisor transitions already logged
         self._last_wd = -math.inf
         self._last_status = -math.inf
+        # Who owns the drives. The tick writes commands unless a worker is enabling or
+        # disabling them (``_hal_busy``); operator requests reach the tick as flags.
+        self.armed = False  # drives enabled (activate() done, deactivate() not yet)
+        self._hal_busy = False
+        self._start_request = False  # armed: the next tick starts the controller
+        self._stop_request = ""  # an operator stop, with its cause
+        self._reset_request = False  # an operator reset of SAFE
+        self._disarm = threading.Event()  # the tick asks the HAL worker to disable the drives
+        self._fault_reset_granted = False  # an operator reset allows one drive fault reset
+        self._command_lock = threading.Lock()  # one operator command at a time
 
     # --- signals ----------------------------------------------------------------------------
-    def _on_stop_signal(self, signum: int, frame) -> None:
+    def _on_stop_signal(self, signum: int, frame: object) -> None:
         self.stop_signals += 1
         if self.stop_signals == 1:
             self.stop_cause = f"{signal.Signals(signum).name} received"
         # logging from a signal handler is unsafe; the loop reports the second signal
 
-    def _on_hup(self, signum: int, frame) -> None:
-        self._reload_event.set()
-
-    def _reload_worker(self) -> None:
-        while True:
-            self._reload_event.wait()
-            self._reload_event.clear()
-            self.notifier.reloading()
-            try:
-                new = load_rig(self.config_path)
-                problem = _tuning_only(self.rig, new)
-                if problem:
-                    raise ConfigError(self.config_path, [problem])
-            except ConfigError as exc:
-                self.reloads_refused += 1
-                log.error("reload refused, running config kept: %s", exc)
-                self.notifier.ready("reload refused")
-                continue
-            pending = (new, rig_metadata(new))  # the metadata built here, not in the tick
-            with self._reload_lock:
-                self._pending_tuning = pending
-            log.info("reload validated; applying between two ticks")
-
-    def _report_transitions(self) -> None:
-        """Log the supervisor's transitions as they happen, from a thread (the tick never logs)."""
-        while not self._reporter_stop.wait(0.2):
-            n = self.controller.supervisor.n_transitions
-            self._log_new_transitions(self._reported)
-            self._reported = n
-
-    def _log_new_transitions(self, seen: int) -> None:
-        sup = self.controller.supervisor
-        new = sup.n_transitions - seen
-        if new <= 0:
-            return
-        for t in list(sup.transitions)[-new:]:
-            level = (
-                logging.WARNING
-                if t.target in (State.HOLD, State.FAULT, State.SAFE)
-                else logging.INFO
-            )
-            log.log(
-                level,
-                "transition %.3f s %s -> %s: %s",
-                t.t_s - self._t0,
-                t.source.name,
-                t.target.name,
-                t.cause,
-            )
+    def _on_hup(self, signum: int, frame: object) -> None:
+        self.reloader.request()
 
     # --- lifecycle --------------------------------------------------------------------------
     def run(self) -> int:
-        rig = self.rig
+        """Run until stopped; the exit status."""
         signal.signal(signal.SIGTERM, self._on_stop_signal)
         signal.signal(signal.SIGINT, self._on_stop_signal)
         signal.signal(signal.SIGHUP, self._on_hup)
-        threading.Thread(target=self._reload_worker, name="ppcdm-reload", daemon=True).start()
-        provider = self.provider
-        base_z = provider.base_z_m
-        self.base_z_m = base_z
+        self._take_state_dir()
+        try:
+            return self._run_locked()
+        finally:
+            self.state_dir.release()
+
+    def _take_state_dir(self) -> None:
+        """The instance lock, the latch in force, and a previous daemon's unclean exit."""
+        try:
+            self.state_dir.acquire()
+        except (OSError, StateDirError) as exc:
+            raise StartRefusedError(str(exc)) from None
+        self.latch = self.state_dir.latch()
+        unclean = self.state_dir.previous_unclean_exit()
+        if unclean is not None and self.latch is None:
+            pid = unclean.get("pid")
+            self.latch = LatchRecord(
+                cause=f"the previous daemon (pid {pid}) ended without its safe stop",
+                state="UNCLEAN-EXIT",
+                utc=utc_now(),
+                run_id=str(unclean.get("run_id", ""))[:64],
+                pid=pid if isinstance(pid, int) else 0,
+            )
+            self.state_dir.write_latch(self.latch)
+        if self.latch is not None:
+            log.warning(
+                "latched: %s; the drives stay disabled until an operator's `ppcdm reset`",
+                self.latch.describe(),
+            )
+
+    def _check_start(self) -> None:
+        """What can be refused before anything is enabled: groups, writable directories."""
+        d = self.rig.daemon
+        for key, group in (("status_group", d.status_group), ("operator_group", d.operator_group)):
+            if group is not None:
+                try:
+                    group_id(group)
+                except KeyError:
+                    why = f"daemon.{key}: no group {group!r} on this host"
+                    raise StartRefusedError(why) from None
+        if d.record:
+            _check_writable(Path(d.record_dir), "daemon.record_dir")
+
+    def _run_locked(self) -> int:
+        rig = self.rig
+        d = rig.daemon
+        self.base_z_m = self.provider.base_z_m
         backend_class(rig.hal.backend)  # import it before memory is locked
-        rt = rig.daemon.realtime
+        self._check_start()
+        rt = d.realtime
         if rt.enabled:
             # before the bus threads start: locking the memory stalls the process for up to
             # a second, which would age every heartbeat past its timeout (measured: 0.8 s)
             setup_realtime(rt.priority, rt.cpu)
         # everything that can fail on config comes before the drives are enabled
-        self.controller = Controller(rig, base_z_m=base_z)
-        status = StatusServer(
-            rig.daemon.status_socket, self.status_document, rig.daemon.status_group
-        ).start()
-        log.info("status on %s", rig.daemon.status_socket)
+        self.controller = Controller(rig, base_z_m=self.base_z_m)
         self.loop = FixedRateLoop(1.0 / rig.controller.rate_hz, MonotonicClock(), self._tick)
-        self._reporter_stop = threading.Event()
-        reporter = threading.Thread(
-            target=self._report_transitions, name="ppcdm-report", daemon=True
+        server = ControlServer(
+            d.status_socket,
+            self.status_document,
+            self.handle_command,
+            Authoriser(d.status_group, d.operator_group),
         )
-        reporter.start()
+        try:
+            server.start()
+        except (OSError, SocketPathError) as exc:
+            raise StartRefusedError(str(exc)) from None
+        log.info("status and commands on %s", d.status_socket)
+        self.reporter = TransitionReporter(
+            self.controller.supervisor, lambda: self._t0, self._latch_transition
+        ).start()
+        self.reloader.start()
+        threading.Thread(target=self._hal_worker, name="ppcdm-drives", daemon=True).start()
         try:
             log.info("configuring the HAL (%s)", rig.hal.backend)
-            self.backend = provider.create_backend(rig)
+            self.backend = self.provider.create_backend(rig)
             self.backend.configure()
             self._start_recording()
-            self.backend.activate()
-            log.info("drives enabled")
+            self.state_dir.mark_running(self.run_id)
+            if d.autostart and self.latch is None:
+                self._activate()
+                self._start_request = True
+            elif self.latch is None:
+                log.info("disarmed: drives disabled, waiting for `ppcdm arm`")
             freeze_gc()
             self.loop.run()
         finally:
             thaw_gc()
-            self._reporter_stop.set()
-            reporter.join(1.0)
-            self._shutdown(status)
+            self.reporter.stop()
+            self._shutdown(server)
         return self.exit_code
+
+    def _activate(self) -> None:
+        """Enable the drives (slow, off the loop); a drive fault is reset only when an
+        operator's reset allowed it."""
+        assert self.backend is not None
+        grant, self._fault_reset_granted = self._fault_reset_granted, False
+        self.backend.activate(fault_reset=grant)
+        self.armed = True
+        log.info("drives enabled")
+
+    def _hal_worker(self) -> None:
+        """Disables the drives when the tick asks (after a stop or a reset reached IDLE)."""
+        while True:
+            self._disarm.wait()
+            self._disarm.clear()
+            try:
+                assert self.backend is not None
+                self.backend.deactivate()
+                log.info("drives disabled")
+            except Exception as exc:  # said loudly; the brakes hold with the drives off anyway
+                log.error("disabling the drives failed: %s", exc)
+            finally:
+                self.armed = False
+                self._hal_busy = False
+
+    def _latch_transition(self, t: Transition) -> None:
+        """FAULT or SAFE entered: latch it on disk (from the reporter thread)."""
+        self.latch = LatchRecord(
+            cause=t.cause, state=t.target.name, utc=utc_now(), run_id=self.run_id, pid=os.getpid()
+        )
+        self.state_dir.write_latch(self.latch)
 
     def _start_recording(self) -> None:
         d = self.rig.daemon
@@ -258,6 +308,7 @@ class Daemon:
             from ppcdm_ctrl.recording.writer import Recorder
 
             meta = recording_metadata(self.rig, self.base_z_m, config_path=self.config_path)
+            self.run_id = meta[META_RUN_ID]
             self.recorder = Recorder(
                 d.record_dir,
                 RECORD_COLUMNS,
@@ -267,6 +318,8 @@ class Daemon:
                 string_columns=RECORD_STRING_COLUMNS,
             ).start()
             log.info("recording ticks to %s (run %s)", d.record_dir, meta[META_RUN_ID])
+        else:
+            log.warning("daemon.record is off: this run is not recorded")
         net = getattr(self.backend, "network", None)
         if d.can_log and net is not None:
             Path(d.record_dir).mkdir(parents=True, exist_ok=True)
@@ -274,7 +327,9 @@ class Daemon:
             from ppcdm_ctrl.recording.writer import can_log_writer
 
             self.can_logger = can_log_writer(
-                Path(d.record_dir) / f"can-{stamp}.log", int(d.rotate_mb * 2**20), d.rotate_s
+                Path(d.record_dir) / f"can-{stamp}-{os.getpid()}.log",
+                int(d.rotate_mb * 2**20),
+                d.rotate_s,
             )
             net.notifier.add_listener(self.can_logger)
             log.info("logging raw CAN traffic (candump format) to %s", d.record_dir)
@@ -282,65 +337,197 @@ class Daemon:
     # --- the tick -----------------------------------------------------------------------------
     def _tick(self, now: float, dt: float) -> bool:
         ctl = self.controller
+        assert ctl is not None and self.backend is not None
         sup = ctl.supervisor
         events = 0  # what happened before this tick (recorded: replay repeats it)
         meta = None
+        first = math.isnan(self._t0)
         # not on the first tick: the run's first file carries the config the controller was
         # built with (a reload validated before the loop started applies one tick later)
-        if self._pending_tuning is not None and not math.isnan(self._t0):
-            with self._reload_lock:
-                (new, meta), self._pending_tuning = self._pending_tuning, None
-            ctl.apply_tuning(new.controller)
-            self.rig = new
-            self.reloads_applied += 1
-            self.notifier.ready("tuning reloaded")
-            events |= EVENT_TUNING
-        if math.isnan(self._t0):
+        if not first and self.reloader.has_pending:
+            pending = self.reloader.take()
+            if pending is not None:
+                new, meta = pending
+                ctl.apply_tuning(new.controller)
+                self.rig = new
+                self.notifier.ready("tuning reloaded")
+                events |= EVENT_TUNING
+        if first:
             self._t0 = now
-            ctl.start(now)
-            events |= EVENT_START
-        limit = self.rig.daemon.duration_s
-        if limit is not None and now - self._t0 >= limit and not self.stop_signals:
-            self.stop_signals = 1
-            self.stop_cause = f"duration {limit:g} s reached"
-        if self.stop_signals and sup.state not in (State.STOPPING, State.IDLE, State.SAFE):
-            ctl.request_stop(now, self.stop_cause)
-            self.notifier.stopping(f"safe stop: {self.stop_cause}")
-            events |= EVENT_STOP
+        events |= self._operator_events(now)
         snap = self.snap
         self.backend.read(now, snap)
         cmd = ctl.tick(now, dt, snap)
-        self.backend.write(now, cmd)
+        if not self._hal_busy:
+            self.backend.write(now, cmd)
         state = sup.state
-        if state == State.ACTIVE and not self.ready_sent:
+        if (
+            self.armed
+            and state == State.IDLE
+            and not (self._hal_busy or self._start_request or self.stop_signals)
+        ):  # a stop or a reset brought the rig to rest: disable the drives, off the loop
+            self._hal_busy = True
+            self._disarm.set()
+        if not self.ready_sent and self._at_rest(state):
             self.ready_sent = True
-            self.notifier.ready("ACTIVE")
+            self.notifier.ready(state.name if self.armed else "disarmed")
         self._feed_watchdog(now, state)
         if self.recorder is not None:
             self._record(now, dt, snap, cmd, events, meta)
         if self.stop_signals:
             if state == State.IDLE:
+                if not self.armed and self.latch is not None and self.rig.daemon.autostart:
+                    self.exit_code = 1  # asked to run, but a latched fault kept it disarmed
                 return False
             if state == State.SAFE:
                 self.exit_code = 1 if "safe state" in sup.cause else 0
                 return False
         return True
 
+    def _operator_events(self, now: float) -> int:
+        """Carry out what operators and signals asked for since the last tick; its flags."""
+        ctl = self.controller
+        assert ctl is not None
+        sup = ctl.supervisor
+        events = 0
+        if self._reset_request:
+            self._reset_request = False
+            sup.reset(now)
+            events |= EVENT_RESET
+        if self._start_request and self.armed:
+            self._start_request = False
+            ctl.start(now)
+            events |= EVENT_START
+        limit = self.rig.daemon.duration_s
+        if limit is not None and now - self._t0 >= limit and not self.stop_signals:
+            self.stop_signals = 1
+            self.stop_cause = f"duration {limit:g} s reached"
+        cause = self.stop_cause if self.stop_signals else self._stop_request
+        if cause and sup.state in (State.PRETENSION, State.ACTIVE, State.HOLD):
+            ctl.request_stop(now, cause)
+            self.notifier.stopping(f"safe stop: {cause}")
+            self._stop_request = ""
+            events |= EVENT_STOP
+        return events
+
+    def _at_rest(self, state: State) -> bool:
+        """Where READY=1 is due: ACTIVE, the SAFE state, or disarmed and waiting."""
+        if state in (State.ACTIVE, State.SAFE):
+            return True
+        return not (self.armed or self._hal_busy or self._start_request)
+
     def _feed_watchdog(self, now: float, state: State) -> None:
+        """WATCHDOG=1 while the loop runs, in every state; the health goes in STATUS=."""
         n = self.notifier
-        healthy = state in HEALTHY and self.backend.healthy()
-        if n.watchdog_s is not None and healthy and now - self._last_wd >= n.watchdog_s / 2:
+        if n.watchdog_s is not None and now - self._last_wd >= n.watchdog_s / 2:
             self._last_wd = now
             n.watchdog()
         if now - self._last_status >= 1.0:
             self._last_status = now
-            sup = self.controller.supervisor
             s = self.snap
+            latch = f", LATCHED: {self.latch.cause}" if self.latch is not None else ""
+            bus = "ok" if self.backend is not None and self.backend.healthy() else "NOT HEALTHY"
             n.status(
-                f"{sup.state.name}: theta {math.degrees(s.theta_x_rad):+.2f}/"
-                f"{math.degrees(s.theta_y_rad):+.2f} deg, T {s.tension_n[0]:.0f}/"
-                f"{s.tension_n[1]:.0f}/{s.tension_n[2]:.0f} N"
+                f"{state.name}, {'armed' if self.armed else 'disarmed'}{latch}; bus {bus}; "
+                f"theta {math.degrees(s.theta_x_rad):+.2f}/{math.degrees(s.theta_y_rad):+.2f} "
+                f"deg, T {s.tension_n[0]:.0f}/{s.tension_n[1]:.0f}/{s.tension_n[2]:.0f} N"
             )
+
+    # --- operator commands (client threads of the control socket) ------------------------------
+    def handle_command(self, command: str, peer: Peer) -> dict:
+        """Carry out *command* for *peer*; the outcome as the client's answer."""
+        log.info("command %s from %s (uid %d, pid %d)", command, peer.user, peer.uid, peer.pid)
+        if self.controller is None or self.loop is None or self.backend is None:
+            ok, message = False, "the daemon is still starting"
+        else:
+            with self._command_lock:
+                ok, message = getattr(self, f"_cmd_{command}")(peer)
+        log.log(logging.INFO if ok else logging.WARNING, "command %s: %s", command, message)
+        sup = self.controller.supervisor if self.controller is not None else None
+        return {
+            "ok": ok,
+            "message": message,
+            "state": sup.state.name if sup is not None else "STARTING",
+            "armed": self.armed,
+            "latched": self.latch_cause() is not None,
+        }
+
+    def _wait(self, done: Callable[[], bool], timeout_s: float = COMMAND_TIMEOUT_S) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while not done():
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.01)
+        return True
+
+    def _cmd_arm(self, peer: Peer) -> tuple[bool, str]:
+        sup = self.controller.supervisor
+        if self.stop_signals:
+            return False, "the daemon is shutting down"
+        if self.latch is not None:
+            return False, f"latched: {self.latch.describe()}; `ppcdm reset` first"
+        if self.armed or self._hal_busy or sup.state != State.IDLE:
+            return False, f"already armed ({sup.state.name})"
+        self._hal_busy = True
+        try:
+            self._activate()
+        except (HalError, OSError) as exc:
+            with _LogSuppressed():
+                self.backend.deactivate()
+            self.armed = False
+            return False, f"arm failed, drives disabled: {exc}"
+        finally:
+            self._hal_busy = False
+        self._start_request = True
+        if not self._wait(lambda: not self._start_request):
+            return False, "armed, but the loop did not start the controller"
+        return True, f"armed by {peer.user}: {sup.state.name}"
+
+    def _cmd_stop(self, peer: Peer) -> tuple[bool, str]:
+        sup = self.controller.supervisor
+        state = sup.state
+        if state == State.STOPPING:
+            return True, "already stopping"
+        if state == State.SAFE:
+            return False, "in SAFE: nothing to ramp; `ppcdm reset` brings it to rest"
+        if state not in (State.PRETENSION, State.ACTIVE, State.HOLD):
+            return False, f"nothing to stop: {state.name}, drives disabled"
+        self._stop_request = f"operator stop by {peer.user}"
+        if not self._wait(lambda: not self.armed and not self._hal_busy):
+            return False, f"stop requested; still {sup.state.name} after {COMMAND_TIMEOUT_S:g} s"
+        return True, f"stopped ({sup.state.name}): drives disabled"
+
+    def _cmd_reset(self, peer: Peer) -> tuple[bool, str]:
+        sup = self.controller.supervisor
+        state = sup.state
+        if self.latch is None and state != State.SAFE:
+            return False, "nothing to reset: no fault is latched"
+        if state == State.FAULT or (self.latch is not None and self.armed and state != State.SAFE):
+            return False, f"wait: {state.name} is still settling"
+        if state == State.SAFE:
+            blocker = persisting_fault(sup, self.snap, self.loop_now())
+            if blocker:
+                return False, f"reset refused: the cause persists: {blocker}"
+            self._reset_request = True
+            if not self._wait(lambda: sup.state == State.IDLE and not self.armed):
+                return False, f"reset requested; still {sup.state.name}"
+        elif not self.backend.healthy():
+            return False, "reset refused: the bus is not healthy (receive thread stopped)"
+        was = self.latch.cause if self.latch is not None else sup.cause
+        self.state_dir.clear_latch()
+        self.latch = None
+        self._fault_reset_granted = True
+        return True, f"reset by {peer.user}: latch cleared (was: {was}); `ppcdm arm` to start"
+
+    def _cmd_reload(self, peer: Peer) -> tuple[bool, str]:
+        ok, message = self.reloader.reload_now()
+        if ok and not self._wait(lambda: not self.reloader.has_pending, 5.0):
+            return False, "reload validated but not applied within 5 s"
+        return ok, "reload applied" if ok else message
+
+    def loop_now(self) -> float:
+        """The loop's clock (controller time)."""
+        return time.monotonic()
 
     def _record(self, now, dt, snap, cmd, events, meta) -> None:
         """Hand this tick's row to the recorder: one tuple of the values already in memory (the
@@ -412,7 +599,7 @@ class Daemon:
         else:
             self.recorder.put_new_file(row, meta, "tuning")
 
-    def _shutdown(self, status: StatusServer) -> None:
+    def _shutdown(self, server: ControlServer) -> None:
         """Disable the drives (whatever happened), close everything, say why we stopped."""
         sup = self.controller.supervisor
         if self.stop_signals > 1:
@@ -434,10 +621,14 @@ class Daemon:
             st.compute_max_s * 1e6,
         )
         self.notifier.stopping(f"stopped: {sup.cause}")
+        self._wait(lambda: not self._hal_busy, 5.0)  # a disarm in progress finishes first
+        clean = False
         try:
             if self.backend is not None:
                 self.backend.deactivate()
+                self.armed = False
                 log.info("drives disabled")
+            clean = True
         finally:
             close = getattr(self.backend, "close", None)
             if close is not None:
@@ -455,24 +646,45 @@ class Daemon:
                 )
             if self.can_logger is not None:
                 self.can_logger.stop()
-            status.close()
-            self._log_new_transitions(self._reported)  # what the reporter had not logged yet
-            self._reported = sup.n_transitions
+            server.close()
+            if clean:  # the drives are off: the next start need not latch an unclean exit
+                self.state_dir.mark_clean_exit()
 
     # --- status -----------------------------------------------------------------------------
+    def latch_cause(self) -> str | None:
+        """Why the rig is latched, or None: the latch on disk, or a FAULT/SAFE the reporter
+        thread has not written yet (it looks every 0.2 s)."""
+        if self.latch is not None:
+            return self.latch.cause
+        sup = self.controller.supervisor if self.controller is not None else None
+        if sup is not None and sup.state in (State.FAULT, State.SAFE):
+            return sup.cause
+        return None
+
     def status_document(self) -> dict:
         ctl = self.controller
         loop = self.loop
+        latch = self.latch
+        cause = self.latch_cause()
+        base = {
+            "armed": self.armed,
+            "latched": cause is not None,
+            "latch_cause": cause,
+            "latch": latch.__dict__ if latch is not None else None,
+        }
         if ctl is None or loop is None:
-            return {"state": "STARTING"}
+            return {"state": "STARTING", **base}
         st = loop.stats()
         sup = ctl.supervisor
         s = self.snap
         us = 1e6
+        backend = self.backend
         return {
             "state": sup.state.name,
             "cause": sup.cause,
+            **base,
             "law": ctl.law,
+            "run_id": self.run_id,
             "uptime_s": time.monotonic() - self.started_wall,
             "rate_hz": 1.0 / loop.period_s,
             "ticks": st.ticks,
@@ -489,6 +701,13 @@ class Daemon:
                 "p99": st.compute_p99_s * us,
                 "max": st.compute_max_s * us,
             },
+            "health": {
+                "loop": "running",
+                "bus_healthy": backend.healthy() if backend is not None else False,
+                "hal_read_errors": backend.read_errors if backend is not None else 0,
+                "hal_write_errors": backend.write_errors if backend is not None else 0,
+                "recording": "on" if self.recorder is not None else "off",
+            },
             "tension_n": list(s.tension_n),
             "lift_tension_n": s.lift_tension_n,
             "swing_deg": [math.degrees(s.theta_x_rad), math.degrees(s.theta_y_rad)],
@@ -499,24 +718,42 @@ class Daemon:
             "recorded": self.recorder.accepted if self.recorder else 0,
             "written": self.recorder.written if self.recorder else 0,
             "dropped": self.recorder.dropped if self.recorder else 0,
-            "reloads": {"applied": self.reloads_applied, "refused": self.reloads_refused},
+            "reloads": {"applied": self.reloader.applied, "refused": self.reloader.refused},
         }
 
 
-def _describe(t, t0: float) -> str:
+def persisting_fault(sup: Supervisor, snap: SensorSnapshot, now_s: float) -> str:
+    """What of the supervisor's hard-fault conditions still holds on *snap* ('' if none): a
+    reset of SAFE is refused while its cause persists."""
+    return sup._hard_fault(now_s, snap, sup.limits)
+
+
+class _LogSuppressed:
+    """``contextlib.suppress(Exception)`` that also logs what it swallowed."""
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, kind: object, exc: BaseException | None, tb: object) -> bool:
+        if exc is not None and isinstance(exc, Exception):
+            log.warning("%s: %s", type(exc).__name__, exc)
+            return True
+        return False
+
+
+def _check_writable(directory: Path, key: str) -> None:
+    """Make *directory* and check a file can be created there, or refuse the start."""
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        probe = directory / f".ppcdm-write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise StartRefusedError(f"{key} {directory}: {exc.strerror or exc}") from None
+
+
+def _describe(t: Transition, t0: float) -> str:
     return f"{t.t_s - t0:.3f} s {t.source.name}->{t.target.name}: {t.cause}"
-
-
-def _tuning_only(old: Rig, new: Rig) -> str:
-    """'' when *new* differs from *old* only in reloadable tuning, else why not."""
-    a, b = old.model_dump(), new.model_dump()
-    for key in a:
-        if key != "controller" and a[key] != b[key]:
-            return f"{key}: only the controller tuning can be reloaded; restart for this change"
-    for key in ("law", "rate_hz"):
-        if a["controller"][key] != b["controller"][key]:
-            return f"controller.{key}: cannot change while running; restart for this change"
-    return ""
 
 
 def main(config_path: str, compose: Callable[[Rig], BackendProvider | None] | None = None) -> int:
@@ -532,6 +769,10 @@ def main(config_path: str, compose: Callable[[Rig], BackendProvider | None] | No
     daemon = Daemon(config_path, rig, provider)
     try:
         return daemon.run()
+    except StartRefusedError as exc:
+        log.error("not started: %s", exc)
+        daemon.notifier.stopping(f"not started: {exc}")
+        return 1
     except Exception as exc:  # the daemon says why it stopped
         log.critical("stopped: %s: %s", type(exc).__name__, exc)
         daemon.notifier.stopping(f"failed: {exc}")

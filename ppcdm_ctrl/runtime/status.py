@@ -1,77 +1,15 @@
-"""``ppcdm status``: the running daemon's state over a local unix socket (no network listener).
+"""``ppcdm status``: the running daemon's state, asked over its control socket
+(:mod:`ppcdm_ctrl.runtime.control_socket`), and its short human-readable form.
 
-The daemon serves one JSON document per connection from a thread; the document is built from
-values the loop already keeps (read without locking: floats and small tuples). The socket file
-is created with mode 0660, so only the service's user and the configured group may connect.
+The document is built from values the loop already keeps (read without locking: floats and
+small tuples).
 """
 
 from __future__ import annotations
 
-import contextlib
-import grp
-import json
-import os
-import socket
-import threading
-from collections.abc import Callable
 from pathlib import Path
 
-MODE = 0o660
-
-
-class StatusServer:
-    """Serves ``snapshot()`` as JSON to whoever connects to *path*."""
-
-    def __init__(self, path: str | Path, snapshot: Callable[[], dict], group: str | None = None):
-        self.path = Path(path)
-        self.snapshot = snapshot
-        self.group = group
-        self.errors = 0
-        self._sock: socket.socket | None = None
-        self._thread = threading.Thread(target=self._serve, name="ppcdm-status", daemon=True)
-        self._stop = threading.Event()
-
-    def start(self) -> StatusServer:
-        with contextlib.suppress(FileNotFoundError):
-            self.path.unlink()
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        old = os.umask(0o117)  # the socket file is born 0660
-        try:
-            sock.bind(str(self.path))
-        finally:
-            os.umask(old)
-        os.chmod(self.path, MODE)
-        if self.group:
-            os.chown(self.path, -1, grp.getgrnam(self.group).gr_gid)
-        sock.listen(4)
-        sock.settimeout(0.2)
-        self._sock = sock
-        self._thread.start()
-        return self
-
-    def _serve(self) -> None:
-        assert self._sock is not None
-        while not self._stop.is_set():
-            try:
-                conn, _ = self._sock.accept()
-            except TimeoutError:
-                continue
-            except OSError:
-                break
-            with conn:
-                try:
-                    conn.sendall(json.dumps(self.snapshot(), default=str).encode() + b"\n")
-                except Exception:  # a status request must never take the daemon down
-                    self.errors += 1
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._sock is not None:
-            self._sock.close()
-        self._thread.join(1.0)
-        with contextlib.suppress(FileNotFoundError):
-            self.path.unlink()
+from ppcdm_ctrl.runtime.control_socket import STATUS, request
 
 
 def query(path: str | Path, timeout_s: float = 2.0) -> dict:
@@ -79,22 +17,20 @@ def query(path: str | Path, timeout_s: float = 2.0) -> dict:
 
     :raises OSError: no daemon listening there (or no permission).
     """
-    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as sock:
-        sock.settimeout(timeout_s)
-        sock.connect(str(path))
-        chunks = []
-        while True:
-            data = sock.recv(65536)
-            if not data:
-                break
-            chunks.append(data)
-    return json.loads(b"".join(chunks))
+    return request(path, STATUS, timeout_s)
 
 
 def format_status(doc: dict) -> str:
     """A short human-readable view of a status document."""
+    armed = "armed" if doc.get("armed") else "disarmed"
+    latched = f"LATCHED: {doc.get('latch_cause')}" if doc.get("latched") else "no fault latched"
+    health = doc.get("health", {})
     lines = [
         f"state        {doc.get('state')}   ({doc.get('cause')})",
+        f"drives       {armed}; {latched}",
+        f"health       bus {'ok' if health.get('bus_healthy') else 'NOT HEALTHY'}, "
+        f"HAL errors read {health.get('hal_read_errors', 0)} / write "
+        f"{health.get('hal_write_errors', 0)}, recording {health.get('recording', '?')}",
         f"uptime       {doc.get('uptime_s', 0):.1f} s   law {doc.get('law')}",
         f"loop         {doc.get('rate_hz', 0):.1f} Hz target, {doc.get('ticks')} ticks, "
         f"{doc.get('overruns')} overruns ({doc.get('skipped_cycles')} cycles skipped)",

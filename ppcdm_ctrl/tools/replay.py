@@ -27,6 +27,7 @@ import numpy as np
 from ppcdm_ctrl.model.config_loader import ConfigError
 from ppcdm_ctrl.recording.format import (
     COMPARED_COLUMNS,
+    EVENT_RESET,
     EVENT_START,
     EVENT_STOP,
     EVENT_TUNING,
@@ -411,6 +412,8 @@ def replay(
                         )
                     ctl.apply_tuning(rigs[k].controller)
                     tunings += 1
+                if e & EVENT_RESET:
+                    ctl.supervisor.reset(now)
                 if e & EVENT_START:
                     ctl.start(now)
                 if e & EVENT_STOP:

@@ -182,13 +182,18 @@ def test_sighup_applies_valid_tuning_and_refuses_the_rest(tmp_path, start_daemon
     line = reload("controller: [unclosed\n", "reload refused", 4)
     assert "YAML" in line, line
 
-    # 6. limits and filter noise within their bounds: applied
+    # 6. a safety limit is not tuning: refused while running, restart needed
     lim = copy.deepcopy(good)
     lim["controller"]["limits"]["t_max_n"] = 280.0
-    lim["controller"]["estimator"]["sigma_meas_deg"] = 0.08
-    reload(lim, "reload validated", 2)
+    line = reload(lim, "reload refused", 5)
+    assert "controller.limits" in line and "restart" in line, line
+
+    # 7. filter noise within its bounds: applied
+    noise = copy.deepcopy(good)
+    noise["controller"]["estimator"]["sigma_meas_deg"] = 0.08
+    reload(noise, "reload validated", 2)
     doc = _wait_status(sock, lambda s: s["reloads"]["applied"] == 2)
-    assert doc["reloads"] == {"applied": 2, "refused": 4}
+    assert doc["reloads"] == {"applied": 2, "refused": 5}
     assert doc["state"] == "ACTIVE"
     assert doc["rate_hz"] == pytest.approx(200.0)
     assert doc["law"] == "hold"
@@ -198,7 +203,7 @@ def test_sighup_applies_valid_tuning_and_refuses_the_rest(tmp_path, start_daemon
     check_safe_stop(d, "SIGTERM received", ramp_s=1.0)
     # every SIGHUP: RELOADING=1 then READY=1 (tuning reloaded, or reload refused)
     rel = [m[0] for m in d.listener.fields() if m[0] in ("RELOADING=1", "READY=1")]
-    assert rel == ["READY=1"] + ["RELOADING=1", "READY=1"] * 6, rel
+    assert rel == ["READY=1"] + ["RELOADING=1", "READY=1"] * 7, rel
 
     # the recording: a new file at each applied reload, carrying the config applied there
     # (the refused ones leave no trace), and the whole run replays exactly
@@ -211,7 +216,7 @@ def test_sighup_applies_valid_tuning_and_refuses_the_rest(tmp_path, start_daemon
     assert reasons == ["start", "tuning", "tuning"], reasons
     ctl = [json.loads(m["ppcdm.rig"])["controller"] for m in run.metadata]
     assert [c["hold"]["stiffness_n_m"] for c in ctl] == [600.0, 700.0, 700.0]
-    assert [c["limits"]["t_max_n"] for c in ctl] == [300.0, 300.0, 280.0]
+    assert [c["limits"]["t_max_n"] for c in ctl] == [300.0, 300.0, 300.0]
     assert [c["estimator"]["sigma_meas_deg"] for c in ctl] == [0.06, 0.06, 0.08]
     from ppcdm_ctrl.recording.writer import read_recording
 
@@ -437,7 +442,8 @@ def test_each_tick_records_the_snapshot_it_read_the_command_it_wrote_and_the_eve
     d._start_recording()
     # a reload validated before the first tick is applied on the second one
     new = load_rig(path)
-    d._pending_tuning = (new, rf.rig_metadata(new))
+    d.reloader._pending = (new, rf.rig_metadata(new))
+    d.armed = d._start_request = True  # as after an autostart: the drives are enabled
     d.loop.run(max_ticks=2000)
     d.recorder.close()
     assert d.recorder.error is None and d.recorder.dropped == 0

@@ -30,9 +30,11 @@ from ppcdm_ctrl.runtime.sdnotify import SystemdNotifier
 WATCHDOG_USEC = 1_000_000
 _NUM = r"(?:[+-]?\d+\.\d\d|[+-]?nan)"
 _INT = r"(-?\d+|nan)"
-#: the periodic STATUS= line: state, swing angles, cable tensions (nan before the first samples)
+#: the periodic STATUS= line: state, armed or not, the latch, the bus's health, swing angles,
+#: cable tensions (nan before the first samples)
 STATUS_LINE = re.compile(
-    rf"^STATUS=(IDLE|PRETENSION|ACTIVE|HOLD|STOPPING|FAULT|SAFE): "
+    rf"^STATUS=(IDLE|PRETENSION|ACTIVE|HOLD|STOPPING|FAULT|SAFE), (?:armed|disarmed)"
+    rf"(?:, LATCHED: [^;]*)?; bus (?:ok|NOT HEALTHY); "
     rf"theta {_NUM}/{_NUM} deg, T {_INT}/{_INT}/{_INT} N$"
 )
 
@@ -158,10 +160,11 @@ def test_watchdog_period_and_watchdog_pid(tmp_path, env, expected):
     n.close()
 
 
-def test_the_daemon_feeds_the_watchdog_only_while_healthy(tmp_path):
+def test_the_daemon_feeds_the_watchdog_in_every_state_while_the_loop_runs(tmp_path):
     """``Daemon._feed_watchdog`` (called from the tick) against a real listener, no daemon run:
-    WATCHDOG=1 at most every watchdog_s / 2, only in PRETENSION/ACTIVE/HOLD/STOPPING with a
-    healthy backend; STATUS= once a second whatever the state."""
+    WATCHDOG=1 at most every watchdog_s / 2 in every state, healthy backend or not (the
+    watchdog says the loop is alive: a latched SAFE must not be restarted by systemd); the
+    health goes in STATUS= once a second whatever the state."""
     path = str(tmp_path / "notify")
     lis = Listener(path)
     try:
@@ -180,10 +183,11 @@ def test_the_daemon_feeds_the_watchdog_only_while_healthy(tmp_path):
             (0.50, State.ACTIVE, True, True),
             (1.00, State.HOLD, True, True),
             (1.50, State.STOPPING, True, True),
-            (2.00, State.FAULT, True, False),
-            (2.50, State.SAFE, True, False),
-            (3.00, State.IDLE, True, False),
-            (3.50, State.ACTIVE, False, False),  # the bus notifier died
+            (2.00, State.FAULT, True, True),
+            (2.50, State.SAFE, True, True),
+            (3.00, State.IDLE, True, True),
+            (3.50, State.ACTIVE, False, True),  # the bus notifier died: STATUS says so
+            (3.75, State.ACTIVE, False, False),  # less than half a period since the last
             (4.00, State.ACTIVE, True, True),
         ]
         for t, state, ok, want in plan:
@@ -200,7 +204,8 @@ def test_the_daemon_feeds_the_watchdog_only_while_healthy(tmp_path):
             assert (["WATCHDOG=1"] in new) == want, (t, state, ok, new)
         statuses = [f for m in lis.messages for f in m.fields if f.startswith("STATUS=")]
         assert len(statuses) == 5  # t = 0, 1, 2, 3, 4
-        assert statuses[2].startswith("STATUS=FAULT: ")
+        assert statuses[2].startswith("STATUS=FAULT, disarmed; bus ok; ")
+        assert statuses[3].startswith("STATUS=IDLE, disarmed; bus ok; ")
         assert all(STATUS_LINE.match(s) for s in statuses), statuses
         d.notifier.close()
     finally:

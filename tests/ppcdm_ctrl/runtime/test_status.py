@@ -1,6 +1,6 @@
 """``ppcdm status``: the running daemon's state from its local unix socket (a real ``ppcdm run``
-subprocess on the demo config), the socket's 0660 mode and group, who may open it, and the
-messages when no daemon answers."""
+subprocess on the demo config), the socket's mode, who may read and command (peer credentials),
+and the messages when no daemon answers."""
 
 from __future__ import annotations
 
@@ -38,12 +38,16 @@ def ppcdm(*args: str, **kw) -> subprocess.CompletedProcess:
 
 
 def _status_group() -> str:
-    """A group other than our primary one when we may chown to it (root), else our own."""
+    """A group other than our primary one and than user nobody's (root), else our own."""
     if IS_ROOT:
-        for name in ("nogroup", "daemon", "adm"):
+        try:
+            nobody_gid = pwd.getpwnam("nobody").pw_gid
+        except KeyError:
+            nobody_gid = -1
+        for name in ("daemon", "adm", "nogroup"):
             try:
-                grp.getgrnam(name)
-                return name
+                if grp.getgrnam(name).gr_gid != nobody_gid:
+                    return name
             except KeyError:
                 continue
     return grp.getgrgid(os.getgid()).gr_name
@@ -131,19 +135,20 @@ def test_status_socket_from_the_config(daemon):
     assert doc["state"] == "ACTIVE", doc["transitions"]
 
 
-def test_status_socket_mode_0660_and_group(daemon):
+def test_the_socket_is_reachable_and_authorised_by_peer_credentials(daemon):
     st = daemon.sock.stat()
     assert stat.S_ISSOCK(st.st_mode)
-    assert stat.S_IMODE(st.st_mode) == 0o660, oct(st.st_mode)
+    assert stat.S_IMODE(st.st_mode) == 0o666, oct(st.st_mode)  # who may ask: SO_PEERCRED
     assert st.st_uid == os.geteuid()
-    assert st.st_gid == grp.getgrnam(daemon.group).gr_gid
 
 
 @pytest.mark.skipif(not IS_ROOT, reason="needs root to run the client as another user")
 @pytest.mark.skipif(SYSTEM_PYTHON is None, reason="no /usr/bin/python3 for the other user")
-def test_only_the_user_and_the_group_may_open_it(daemon):
-    """Another user is refused by the socket's mode; the same user in the status group gets
-    the document. (The client is the system python: the venv may not be readable by them.)"""
+def test_only_the_status_group_may_read_and_nobody_else_may_command(daemon):
+    """Another user outside the status group is answered with a refusal; the same user in the
+    group (its process's supplementary group) gets the document, and may still not arm, stop
+    or reset (no operator group configured). (The client is the system python: the venv may
+    not be readable by them.)"""
     try:
         pwd.getpwnam("nobody")
     except KeyError:
@@ -151,38 +156,33 @@ def test_only_the_user_and_the_group_may_open_it(daemon):
     probe = (
         "import socket, sys\n"
         "s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)\n"
-        "try:\n"
-        "    s.connect(sys.argv[1])\n"
-        "except PermissionError:\n"
-        "    print('EACCES'); sys.exit(0)\n"
-        "print(s.recv(20).decode(errors='replace'))\n"
+        "s.connect(sys.argv[1])\n"
+        's.sendall((\'{"command": "%s"}\\n\' % sys.argv[2]).encode())\n'
+        "print(s.recv(200).decode(errors='replace'))\n"
     )
     other_gid = grp.getgrnam(daemon.group).gr_gid
     outsider_group = next(
         g.gr_name for g in grp.getgrall() if g.gr_gid not in (other_gid, 0) and g.gr_name
     )
-    outsider = subprocess.run(
-        [SYSTEM_PYTHON, "-c", probe, str(daemon.sock)],
-        capture_output=True,
-        text=True,
-        timeout=30,
-        user="nobody",
-        group=outsider_group,
-        extra_groups=[],
-        cwd="/",
-    )
-    assert outsider.stdout.strip() == "EACCES", outsider
-    member = subprocess.run(
-        [SYSTEM_PYTHON, "-c", probe, str(daemon.sock)],
-        capture_output=True,
-        text=True,
-        timeout=30,
-        user="nobody",
-        group=outsider_group,
-        extra_groups=[daemon.group],
-        cwd="/",
-    )
-    assert member.stdout.startswith('{"state"'), member
+
+    def ask(command: str, extra_groups: list[str]) -> str:
+        r = subprocess.run(
+            [SYSTEM_PYTHON, "-c", probe, str(daemon.sock), command],
+            capture_output=True,
+            text=True,
+            timeout=30,
+            user="nobody",
+            group=outsider_group,
+            extra_groups=extra_groups,
+            cwd="/",
+        )
+        assert r.returncode == 0, r
+        return r.stdout
+
+    assert "may not status" in ask("status", [])
+    assert ask("status", [daemon.group]).startswith('{"state"')
+    for command in ("arm", "stop", "reset", "reload"):
+        assert "may not " + command in ask(command, [daemon.group])
 
 
 def test_no_daemon_exit_1_with_a_message(tmp_path):
