@@ -49,7 +49,7 @@ from ppcdm_ctrl.control.supervisor import State
 from ppcdm_ctrl.model.params import Rig, load_rig
 from ppcdm_ctrl.runtime.clock import SimulatedClock
 from ppcdm_ctrl.runtime.loop import FixedRateLoop
-from ppcdm_ctrl.tools.offline import run_closed_loop
+from ppcdm_ctrl.tools.offline import TICK_COLUMNS, run_closed_loop
 from sim_plant.scenario import Scenario, load_scenario
 
 RIG_FILE = os.path.join(os.path.dirname(__file__), "..", "config", "rig.yaml")
@@ -284,7 +284,7 @@ def bench_closed_loop(rig: Rig, names: list[str]) -> None:
             run = run_closed_loop(rig, sc, law)
             rt = sc.duration_s / run.wall_s
             share = (run.wall_s - wall_plant) / run.wall_s
-            comp = 1e6 * float(np.median(run.ticks[:, -1]))
+            comp = 1e6 * float(np.median(run.ticks[:, TICK_COLUMNS.index("compute_s")]))
             verdict = "met" if rt >= TARGET_LOOP_RT else "NOT met"
             left = [t for t in run.transitions if t.source == State.ACTIVE]
             note = f"  left ACTIVE {len(left)}x" if left else ""

@@ -3,15 +3,16 @@
 One Arrow IPC stream file per rotation (written by ``ppcdm_ctrl.recording.writer.Recorder`` for
 ``ppcdm_ctrl.runtime.daemon``):
 
-* columns: :data:`INPUT_COLUMNS` (the snapshot the tick read, and its inputs) and
-  :data:`COMPARED_COLUMNS` (what it produced), among others; ``event_flags`` holds
-  :data:`EVENT_START`, :data:`EVENT_STOP` and :data:`EVENT_TUNING` (what the daemon did just
-  before that tick);
+* columns: those of :data:`ppcdm_ctrl.recording.schema.TICK_SCHEMA`, in its order; the column
+  sets below derive from it: :data:`INPUT_COLUMNS` (the snapshot the tick read, and its inputs)
+  and :data:`COMPARED_COLUMNS` (what it produced); ``event_flags`` holds :data:`EVENT_START`,
+  :data:`EVENT_STOP` and :data:`EVENT_TUNING` (what the daemon did just before that tick);
 * schema metadata of every file (:func:`recording_metadata`): the run id, the validated rig
   config as JSON, the crane base height, the package version and a hash of the controller's
-  source files, and the file's place in the run (``ppcdm.file_seq``, ``ppcdm.first_row``,
-  ``ppcdm.file_reason``, added by the recorder). A tuning reload starts a new file at the first
-  tick under the new config, so the file's config is the one to apply at that row.
+  source files, each column's unit (``ppcdm.units``, JSON), and the file's place in the run
+  (``ppcdm.file_seq``, ``ppcdm.first_row``, ``ppcdm.file_reason``, added by the recorder). A
+  tuning reload starts a new file at the first tick under the new config, so the file's config
+  is the one to apply at that row.
 """
 
 from __future__ import annotations
@@ -22,11 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
+# the event flags live with the column they fill; re-exported here, with the format
+from ppcdm_ctrl.recording.schema import EVENT_START as EVENT_START
+from ppcdm_ctrl.recording.schema import EVENT_STOP as EVENT_STOP
+from ppcdm_ctrl.recording.schema import EVENT_TUNING as EVENT_TUNING
+from ppcdm_ctrl.recording.schema import TICK_SCHEMA, TickSchema
 from ppcdm_ctrl.recording.source_digest import source_digest
-
-EVENT_START = 1  # controller.start(now) before this tick
-EVENT_STOP = 2  # controller.request_stop(now, cause) before this tick
-EVENT_TUNING = 4  # controller.apply_tuning(new config) before this tick
 
 FORMAT = "2"  # 1: the columns before replay (no metadata)
 META_FORMAT = "ppcdm.format"
@@ -40,6 +42,7 @@ META_PYTHON = "ppcdm.python"
 META_NUMPY = "ppcdm.numpy"
 META_PLATFORM = "ppcdm.platform"
 META_CONFIG_PATH = "ppcdm.config_path"
+META_UNITS = "ppcdm.units"  # {column: unit} of the tick schema, JSON
 # each file's place in the run, written by the recorder (ppcdm_ctrl.recording.writer)
 META_FILE_SEQ = "ppcdm.file_seq"
 META_FIRST_ROW = "ppcdm.first_row"
@@ -62,24 +65,15 @@ CONTROLLER_MODULES = (
     "ppcdm_ctrl.control.supervisor",
 )
 
+# the column sets, from the schema (lists, as the tools compare them with Arrow's column names)
 # what rebuilds a tick: its time, dt, events and the snapshot it read
-INPUT_COLUMNS = (
-    "t_s tick dt_s event_flags swing_t_s theta_x_meas_rad theta_y_meas_rad load_t_s "
-    "T1_meas_n T2_meas_n T3_meas_n T_lift_meas_n ship_t_s roll_rad pitch_rad roll_rate_rad_s "
-    "pitch_rate_rad_s crane_t_s hoist_m slew_rad luff_rad winch_t_s drum1_rad drum2_rad "
-    "drum3_rad drives_ok drive_fault"
-).split()
+INPUT_COLUMNS = list(TICK_SCHEMA.input_names)
 # what the tick produced: the drive command ...
-COMMAND_COLUMNS = (
-    "enable mode torque1_n_m torque2_n_m torque3_n_m v1_cmd_m_s v2_cmd_m_s v3_cmd_m_s"
-).split()
+COMMAND_COLUMNS = list(TICK_SCHEMA.command_names)
 # ... and what the controller decided on the way (state, estimates, targets)
-CONTROLLER_COLUMNS = (
-    "state theta_x_est_rad theta_y_est_rad rate_x_est_rad_s rate_y_est_rad_s "
-    "T1_target_n T2_target_n T3_target_n Fx_demand_n Fy_demand_n gamma assist_n"
-).split()
-COMPARED_COLUMNS = COMMAND_COLUMNS + CONTROLLER_COLUMNS
-REQUIRED_COLUMNS = INPUT_COLUMNS + COMPARED_COLUMNS
+CONTROLLER_COLUMNS = list(TICK_SCHEMA.controller_names)
+COMPARED_COLUMNS = list(TICK_SCHEMA.compared_names)
+REQUIRED_COLUMNS = list(TICK_SCHEMA.required_names)
 
 
 @functools.cache
@@ -103,9 +97,14 @@ def rig_metadata(rig) -> dict[str, str]:
 
 
 def recording_metadata(
-    rig, base_z_m: float, run_id: str | None = None, config_path: str | Path = ""
+    rig,
+    base_z_m: float,
+    run_id: str | None = None,
+    config_path: str | Path = "",
+    schema: TickSchema = TICK_SCHEMA,
 ) -> dict[str, str]:
-    """Schema metadata for every file of a run (the recorder adds each file's place)."""
+    """Schema metadata for every file of a run (the recorder adds each file's place); the
+    units are *schema*'s, the one the rows are built with."""
     import datetime
     import platform
     import uuid
@@ -121,5 +120,6 @@ def recording_metadata(
         META_NUMPY: np.__version__,
         META_PLATFORM: platform.platform(),
         META_CONFIG_PATH: str(config_path),
+        META_UNITS: json.dumps(schema.units, separators=(",", ":")),
         **rig_metadata(rig),
     }

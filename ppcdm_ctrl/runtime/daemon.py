@@ -41,6 +41,7 @@ from ppcdm_ctrl.recording.format import (
     recording_metadata,
     rig_metadata,
 )
+from ppcdm_ctrl.recording.schema import TICK_SCHEMA, build_row
 from ppcdm_ctrl.runtime.clock import MonotonicClock
 from ppcdm_ctrl.runtime.loop import FixedRateLoop
 from ppcdm_ctrl.runtime.realtime import freeze_gc, setup_realtime, thaw_gc
@@ -50,22 +51,12 @@ from ppcdm_ctrl.runtime.status import StatusServer
 log = logging.getLogger("ppcdm")
 
 # One row per tick: the snapshot the tick saw (read before it), its inputs (now, dt, the
-# operator events of that tick), the command it produced and what the controller decided.
-# Everything float64 but drive_fault (text). ``ppcdm replay`` rebuilds the ticks from these and
-# the config in the files' schema metadata (ppcdm_ctrl/recording/format.py); the first 31 names
-# are the original columns, kept for the tools that read them.
-RECORD_COLUMNS = (
-    "t_s state theta_x_meas_rad theta_y_meas_rad theta_x_est_rad theta_y_est_rad "
-    "rate_x_est_rad_s rate_y_est_rad_s T1_meas_n T2_meas_n T3_meas_n T_lift_meas_n "
-    "T1_target_n T2_target_n T3_target_n torque1_n_m torque2_n_m torque3_n_m "
-    "v1_cmd_m_s v2_cmd_m_s v3_cmd_m_s Fx_demand_n Fy_demand_n gamma roll_rad pitch_rad "
-    "hoist_m slew_rad luff_rad latency_s compute_s "
-    "tick dt_s event_flags swing_t_s load_t_s ship_t_s crane_t_s winch_t_s "
-    "roll_rate_rad_s pitch_rate_rad_s drum1_rad drum2_rad drum3_rad drives_ok "
-    "enable mode assist_n drive_fault"
-).split()
-RECORD_STRING_COLUMNS = ("drive_fault",)
-_FLAG_VALUES = tuple(float(i) for i in range(8))  # event_flags without a float per tick
+# operator events of that tick), the command it produced and what the controller decided; the
+# columns are defined once, in ppcdm_ctrl/recording/schema.py (these are its names, kept here
+# for the code and tests that import them). ``ppcdm replay`` rebuilds the ticks from these and
+# the config in the files' schema metadata (ppcdm_ctrl/recording/format.py).
+RECORD_COLUMNS = list(TICK_SCHEMA.names)
+RECORD_STRING_COLUMNS = TICK_SCHEMA.string_names
 HEALTHY = (State.PRETENSION, State.ACTIVE, State.HOLD, State.STOPPING)
 SYSLOG_LEVEL = {
     logging.DEBUG: 7,
@@ -344,69 +335,17 @@ class Daemon:
 
     def _record(self, now, dt, snap, cmd, events, meta) -> None:
         """Hand this tick's row to the recorder: one tuple of the values already in memory (the
-        snapshot is the one the tick read, the command the one it produced); the first tick
-        under a reloaded config starts a new file carrying that config (*meta*)."""
-        ctl = self.controller
-        rec = ctl.last
+        snapshot is the one the tick read, the command the one it produced), built by the tick
+        schema; the first tick under a reloaded config starts a new file carrying that config
+        (*meta*)."""
         loop = self.loop
-        i = (loop.ticks - 1) % len(loop._latency_s) if loop.ticks else 0
-        tension = snap.tension_n
-        drum = snap.drum_angle_rad
-        target = rec.target_tension_n
-        torque = cmd.torque_n_m
-        speed = cmd.cable_speed_m_s
-        force = rec.force_demand_n
-        row = (
-            now,
-            float(ctl.supervisor.state),
-            snap.theta_x_rad,
-            snap.theta_y_rad,
-            rec.theta_x_rad,
-            rec.theta_y_rad,
-            rec.rate_x_rad_s,
-            rec.rate_y_rad_s,
-            tension[0],
-            tension[1],
-            tension[2],
-            snap.lift_tension_n,
-            target[0],
-            target[1],
-            target[2],
-            torque[0],
-            torque[1],
-            torque[2],
-            speed[0],
-            speed[1],
-            speed[2],
-            force[0],
-            force[1],
-            rec.gamma,
-            snap.roll_rad,
-            snap.pitch_rad,
-            snap.hoist_m,
-            snap.slew_rad,
-            snap.luff_rad,
-            float(loop._latency_s[i]) if loop.ticks else math.nan,
-            float(loop._compute_s[i]) if loop.ticks else math.nan,
-            float(loop.ticks),  # this tick's index (the loop counts it when it returns)
-            dt,
-            _FLAG_VALUES[events],
-            snap.swing_t_s,
-            snap.load_t_s,
-            snap.ship_t_s,
-            snap.crane_t_s,
-            snap.winch_t_s,
-            snap.roll_rate_rad_s,
-            snap.pitch_rate_rad_s,
-            drum[0],
-            drum[1],
-            drum[2],
-            1.0 if snap.drives_ok else 0.0,
-            1.0 if cmd.enable else 0.0,
-            float(cmd.mode),
-            rec.assist_n,
-            snap.drive_fault,
-        )
+        n = loop.ticks  # this tick's index (the loop counts it when it returns)
+        if n:
+            i = (n - 1) % len(loop._latency_s)
+            latency, compute = float(loop._latency_s[i]), float(loop._compute_s[i])
+        else:
+            latency = compute = math.nan
+        row = build_row(now, dt, snap, cmd, self.controller.last, n, latency, compute, events)
         if meta is None:
             self.recorder.put(row)
         else:

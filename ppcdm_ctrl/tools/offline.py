@@ -8,6 +8,7 @@ simulator at module level and the rig daemon never loads it.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -19,17 +20,17 @@ from hal.registry import create_backend
 from hal.types import SensorSnapshot
 from ppcdm_ctrl.control.controller import Controller
 from ppcdm_ctrl.model.params import Rig
+from ppcdm_ctrl.recording.schema import TICK_SCHEMA
 from ppcdm_ctrl.runtime.clock import SimulatedClock
 from ppcdm_ctrl.runtime.loop import FixedRateLoop
 
 ProgressHook = Callable[[int, int], None]
 
-# Per-tick telemetry columns kept by the offline loop.
-TICK_COLUMNS = (
-    "t_s state theta_x_est_rad theta_y_est_rad rate_x_est_rad_s rate_y_est_rad_s "
-    "Fx_demand_n Fy_demand_n gamma T1_target_n T2_target_n T3_target_n "
-    "v1_cmd_m_s v2_cmd_m_s v3_cmd_m_s assist_n compute_s"
-).split()
+# Per-tick telemetry columns kept by the offline loop: the tick schema's ``offline`` columns,
+# in its order (address them by name: TICK_COLUMNS.index("state")); compute_s is the tick's own
+# time here (backend read, which steps the physics, + tick + write).
+TICK_COLUMNS = list(TICK_SCHEMA.offline_names)
+_telemetry_row = TICK_SCHEMA.row_builder(TICK_COLUMNS)
 
 
 @dataclass
@@ -90,6 +91,7 @@ def run_loop(
     state = {"i": 0, "started": False}
     report_every = max(1, n_ticks // 200)
     perf = time.perf_counter
+    nan = math.nan
 
     def tick(now: float, dt: float) -> bool:
         t0 = perf()
@@ -102,20 +104,7 @@ def run_loop(
             state["started"] = True
         cmd = controller.tick(now, dt, snap)
         backend.write(now, cmd)
-        rec = controller.last
-        row = ticks[i]
-        row[0] = now
-        row[1] = controller.supervisor.state
-        row[2] = rec.theta_x_rad
-        row[3] = rec.theta_y_rad
-        row[4] = rec.rate_x_rad_s
-        row[5] = rec.rate_y_rad_s
-        row[6], row[7] = rec.force_demand_n
-        row[8] = rec.gamma
-        row[9], row[10], row[11] = rec.target_tension_n
-        row[12], row[13], row[14] = cmd.cable_speed_m_s
-        row[15] = rec.assist_n
-        row[16] = perf() - t0
+        ticks[i] = _telemetry_row(now, dt, snap, cmd, controller.last, i, nan, perf() - t0, 0)
         state["i"] = i + 1
         if progress is not None and i % report_every == 0:
             progress(i, n_ticks)

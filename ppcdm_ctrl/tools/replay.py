@@ -8,7 +8,9 @@ snapshot with the recorded ``now``, ``dt`` and events, and compares what it prod
 command, and the controller's targets, estimates and state) with what was recorded. The same
 controller source gives the same bits; anything else gives a diff.
 
-The recording format is :mod:`ppcdm_ctrl.recording.format`.
+The recording format is :mod:`ppcdm_ctrl.recording.format`; which columns are inputs and which
+are compared, and how a row's inputs fill the snapshot, come from its tick schema
+(:mod:`ppcdm_ctrl.recording.schema`).
 
 Nothing here reads a clock or a random source: the same recording replays the same way.
 """
@@ -26,11 +28,9 @@ import numpy as np
 
 from ppcdm_ctrl.model.config_loader import ConfigError
 from ppcdm_ctrl.recording.format import (
-    COMPARED_COLUMNS,
     EVENT_START,
     EVENT_STOP,
     EVENT_TUNING,
-    INPUT_COLUMNS,
     META_BASE_Z,
     META_FILE_REASON,
     META_FILE_SEQ,
@@ -39,10 +39,10 @@ from ppcdm_ctrl.recording.format import (
     META_RUN_ID,
     META_SOURCE,
     META_STARTED,
-    REQUIRED_COLUMNS,
     REQUIRED_META,
     controller_source_hash,
 )
+from ppcdm_ctrl.recording.schema import TICK_SCHEMA, TickSchema
 
 
 class RecordingError(Exception):
@@ -60,6 +60,7 @@ class RecordedRun:
     metadata: list[dict[str, str]]  # per file
     first_rows: list[int]  # per file: the run's row it starts at
     skipped: list[str] = field(default_factory=list)  # notes on files left out
+    schema: TickSchema = TICK_SCHEMA  # the columns the files hold (checked by load_run)
 
     @property
     def meta(self) -> dict[str, str]:
@@ -102,11 +103,14 @@ def _describe_runs(groups: Mapping[str | None, list[tuple[Path, dict]]]) -> list
     return lines
 
 
-def load_run(paths: Sequence[str | Path], run: str | None = None) -> RecordedRun:
+def load_run(
+    paths: Sequence[str | Path], run: str | None = None, schema: TickSchema = TICK_SCHEMA
+) -> RecordedRun:
     """The files of one run, checked (from their schemas) and in order.
 
     *paths* are recording files and/or directories (every ``*.arrows`` in them). *run* picks one
-    run out of several: a run id (or a prefix of it) or ``latest``.
+    run out of several: a run id (or a prefix of it) or ``latest``. *schema* is the tick schema
+    the files were written with (the replay needs its inputs and compared columns).
 
     :raises RecordingError: a mix of runs, a file without the columns or metadata replay needs,
         a missing first file or a gap between files. (Rows missing inside the files are found
@@ -118,12 +122,12 @@ def load_run(paths: Sequence[str | Path], run: str | None = None) -> RecordedRun
     groups: dict[str | None, list[tuple[Path, dict]]] = {}
     columns: dict[Path, list[str]] = {}
     for f in _collect(paths):
-        schema = read_schema(f)
-        if schema is None:
+        arrow_schema = read_schema(f)
+        if arrow_schema is None:
             skipped.append(f"{f}: skipped, no schema (a file cut off before its first write)")
             continue
-        meta = schema_metadata(schema)
-        columns[f] = schema.names
+        meta = schema_metadata(arrow_schema)
+        columns[f] = arrow_schema.names
         groups.setdefault(meta.get(META_RUN_ID), []).append((f, meta))
     if not groups:
         raise RecordingError("no readable recording files: " + "; ".join(skipped))
@@ -148,7 +152,7 @@ def load_run(paths: Sequence[str | Path], run: str | None = None) -> RecordedRun
     ((run_id, items),) = groups.items()
     for f, meta in items:
         have = set(columns[f])
-        missing = [c for c in REQUIRED_COLUMNS if c not in have]
+        missing = [c for c in schema.required_names if c not in have]
         if missing:
             raise RecordingError(
                 f"{f}: cannot replay this recording: it lacks the columns {', '.join(missing)} "
@@ -185,6 +189,7 @@ def load_run(paths: Sequence[str | Path], run: str | None = None) -> RecordedRun
         metadata=[m for _, m in items],
         first_rows=first_rows,
         skipped=skipped,
+        schema=schema,
     )
 
 
@@ -320,7 +325,9 @@ def replay(
     """Run the controller over *run*'s recorded sensor stream and compare its output.
 
     The files are read one at a time and compared in chunks, so a long run needs no more
-    memory than its largest file.
+    memory than its largest file. Each row's snapshot columns fill one snapshot (of the run's
+    tick schema's snapshot type); its compared columns are built from the replayed command and
+    controller record by the same schema code as the daemon's row.
 
     :param overrides: dotted config keys set on every recorded config before it is used.
     :param tolerance: absolute tolerance of the comparison; 0: exactly equal (every bit but
@@ -329,7 +336,6 @@ def replay(
         tuning event without its config.
     :raises ConfigError: a bad key or value in *overrides*.
     """
-    from hal.types import SensorSnapshot
     from ppcdm_ctrl.control.controller import Controller
     from ppcdm_ctrl.control.supervisor import State
     from ppcdm_ctrl.recording.writer import read_recording_checked
@@ -343,9 +349,15 @@ def replay(
     except ValueError:
         raise RecordingError(f"unreadable {META_BASE_Z}: {run.meta[META_BASE_Z]!r}") from None
     ctl = Controller(rigs[0], base_z_m=base_z)
-    snap = SensorSnapshot()
-    ncol = len(COMPARED_COLUMNS)
-    diffs = {c: ColumnDiff() for c in COMPARED_COLUMNS}
+    schema = run.schema
+    snap = schema.snapshot_type()
+    fill = schema.snapshot_filler()
+    snapshot_names = [c.name for c in schema.snapshot_columns]
+    compared_names = list(schema.compared_names)
+    compared = schema.row_builder(compared_names)  # (now, dt, snap, cmd, rec, ...) -> tuple
+    nan = math.nan
+    ncol = len(compared_names)
+    diffs = {c: ColumnDiff() for c in compared_names}
     first: FirstDifference | None = None
     n_differing = 0
     tunings = 0
@@ -384,22 +396,13 @@ def replay(
                     f"({f}: rows the recorder dropped, or a first file that is not the run's "
                     "start); cannot replay across them"
                 )
-            col = {c: chunk.column(c).to_pylist() for c in INPUT_COLUMNS}
+            col = {c: chunk.column(c).to_pylist() for c in schema.input_names}
             t, dt, ev = col["t_s"], col["dt_s"], [int(e) for e in col["event_flags"]]
             if row0 == 0:
                 t0 = t[0]
                 if not ev[0] & EVENT_START:
                     raise RecordingError(f"run {run.run_id}: its first row is no start event")
-            swing_t, thx, thy = col["swing_t_s"], col["theta_x_meas_rad"], col["theta_y_meas_rad"]
-            load_t, lift = col["load_t_s"], col["T_lift_meas_n"]
-            t1, t2, t3 = col["T1_meas_n"], col["T2_meas_n"], col["T3_meas_n"]
-            ship_t, roll, pitch = col["ship_t_s"], col["roll_rad"], col["pitch_rad"]
-            roll_rate, pitch_rate = col["roll_rate_rad_s"], col["pitch_rate_rad_s"]
-            crane_t, hoist = col["crane_t_s"], col["hoist_m"]
-            slew, luff = col["slew_rad"], col["luff_rad"]
-            winch_t = col["winch_t_s"]
-            d1, d2, d3 = col["drum1_rad"], col["drum2_rad"], col["drum3_rad"]
-            drives_ok, fault = col["drives_ok"], col["drive_fault"]
+            values = [col[c] for c in snapshot_names]
             out = np.empty((m, ncol))
             for i in range(m):
                 now = t[i]
@@ -415,54 +418,18 @@ def replay(
                     ctl.start(now)
                 if e & EVENT_STOP:
                     ctl.request_stop(now, "stop (as recorded)")
-                snap.swing_t_s, snap.theta_x_rad, snap.theta_y_rad = swing_t[i], thx[i], thy[i]
-                snap.load_t_s, snap.lift_tension_n = load_t[i], lift[i]
-                ten = snap.tension_n
-                ten[0], ten[1], ten[2] = t1[i], t2[i], t3[i]
-                snap.ship_t_s, snap.roll_rad, snap.pitch_rad = ship_t[i], roll[i], pitch[i]
-                snap.roll_rate_rad_s, snap.pitch_rate_rad_s = roll_rate[i], pitch_rate[i]
-                snap.crane_t_s, snap.hoist_m = crane_t[i], hoist[i]
-                snap.slew_rad, snap.luff_rad = slew[i], luff[i]
-                snap.winch_t_s = winch_t[i]
-                drum = snap.drum_angle_rad
-                drum[0], drum[1], drum[2] = d1[i], d2[i], d3[i]
-                snap.drives_ok = drives_ok[i] == 1.0
-                snap.drive_fault = fault[i] or ""
+                fill(snap, i, values)
                 cmd = ctl.tick(now, dt[i], snap)
-                rec = ctl.last
-                q, v = cmd.torque_n_m, cmd.cable_speed_m_s
-                target, force = rec.target_tension_n, rec.force_demand_n
-                out[i] = (
-                    1.0 if cmd.enable else 0.0,
-                    float(cmd.mode),
-                    q[0],
-                    q[1],
-                    q[2],
-                    v[0],
-                    v[1],
-                    v[2],
-                    float(ctl.supervisor.state),
-                    rec.theta_x_rad,
-                    rec.theta_y_rad,
-                    rec.rate_x_rad_s,
-                    rec.rate_y_rad_s,
-                    target[0],
-                    target[1],
-                    target[2],
-                    force[0],
-                    force[1],
-                    rec.gamma,
-                    rec.assist_n,
-                )
+                out[i] = compared(now, dt[i], snap, cmd, ctl.last, row0 + i, nan, nan, e)
             recorded = np.column_stack(
-                [chunk.column(c).to_numpy().astype(np.float64) for c in COMPARED_COLUMNS]
+                [chunk.column(c).to_numpy().astype(np.float64) for c in compared_names]
             )
             bad = _differs(recorded, out, tolerance)
             bad_rows = np.flatnonzero(bad.any(axis=1))
             if bad_rows.size:
                 n_differing += int(bad_rows.size)
                 diff = np.where(bad, abs_diff(recorded, out), 0.0)
-                for j, c in enumerate(COMPARED_COLUMNS):
+                for j, c in enumerate(compared_names):
                     bj = bad[:, j]
                     if not bj.any():
                         continue
@@ -495,7 +462,7 @@ def replay(
         run=run,
         tolerance=tolerance,
         overrides=overrides,
-        columns=list(COMPARED_COLUMNS),
+        columns=compared_names,
         n_ticks=row0,
         n_differing=n_differing,
         diffs=diffs,

@@ -32,14 +32,16 @@ from ppcdm_ctrl.recording.format import (
     META_FIRST_ROW,
     META_RIG,
     META_RUN_ID,
+    META_UNITS,
 )
+from ppcdm_ctrl.recording.schema import TICK_SCHEMA, TickSchema
 from ppcdm_ctrl.tools.analysis.run_metrics import compute_metrics
 from ppcdm_ctrl.tools.analysis.run_model import CABLES, DEG, RunData
 
 # schema metadata holding the rig config as JSON (the daemon writes ppcdm.rig)
 CONFIG_KEYS = (META_RIG, "ppcdm.config")
-# per-file keys of ppcdm_ctrl.recording.writer, not shown for the run as a whole
-PER_FILE_KEYS = (META_FILE_SEQ, META_FIRST_ROW, META_FILE_REASON)
+# per-file keys of ppcdm_ctrl.recording.writer (and the column units), not shown for the run
+PER_FILE_KEYS = (META_FILE_SEQ, META_FIRST_ROW, META_FILE_REASON, META_UNITS)
 FROM_RECORDING = "the recording's config"
 MAX_FILE_GAP_S = 1.0  # longer gaps between the files of a directory are shortened
 
@@ -60,21 +62,9 @@ SIM_COLUMNS: dict[str, tuple[str, float]] = {
     "luff_deg": ("luff_rad", DEG),
 }
 
-# series -> recording columns (ppcdm_ctrl.runtime.daemon.RECORD_COLUMNS), first one present wins
-RECORDING_COLUMNS: dict[str, tuple[tuple[str, str], ...]] = {
-    "theta_x_rad": (("theta_x_meas_rad", "measured"), ("theta_x_est_rad", "estimated")),
-    "theta_y_rad": (("theta_y_meas_rad", "measured"), ("theta_y_est_rad", "estimated")),
-    **{f"T{i}_N": ((f"T{i}_meas_n", "measured"),) for i in CABLES},
-    "T_lift_N": (("T_lift_meas_n", "measured"),),
-    "roll_rad": (("roll_rad", "measured"),),
-    "pitch_rad": (("pitch_rad", "measured"),),
-    "H_m": (("hoist_m", "measured"),),
-    "slew_rad": (("slew_rad", "measured"),),
-    "luff_rad": (("luff_rad", "measured"),),
-    "state": (("state", "recorded"),),
-    "latency_s": (("latency_s", "recorded"),),
-    "compute_s": (("compute_s", "recorded"),),
-}
+# series -> recording columns, as (column, how), first one present wins: the tick schema's
+# columns that name a series (ppcdm_ctrl.recording.schema)
+RECORDING_COLUMNS: dict[str, tuple[tuple[str, str], ...]] = TICK_SCHEMA.series()
 
 
 @dataclass(frozen=True)
@@ -124,8 +114,11 @@ class RigSource:
 # --- entry point ---------------------------------------------------------------------------
 
 
-def load_runs(paths: Sequence[str | Path], rig: RigSource) -> list[RunData]:
-    """Every run named, in order, each sim run's baseline (named by its meta) just before it.
+def load_runs(
+    paths: Sequence[str | Path], rig: RigSource, schema: TickSchema = TICK_SCHEMA
+) -> list[RunData]:
+    """Every run named, in order, each sim run's baseline (named by its meta) just before it;
+    recordings are read with *schema*'s series.
 
     :raises ConfigError: naming the file, when a run is missing, of an unknown kind, empty, or
         has no time column.
@@ -148,7 +141,7 @@ def load_runs(paths: Sequence[str | Path], rig: RigSource) -> list[RunData]:
             loaded = [load_sim_csv(p, rig)]
         else:
             groups = recording_groups(p)
-            loaded = [load_recording(p, rig, files, len(groups) > 1) for files in groups]
+            loaded = [load_recording(p, rig, files, len(groups) > 1, schema) for files in groups]
         if why:
             loaded[0].notes.insert(0, why)
         runs.extend(loaded)
@@ -327,10 +320,15 @@ def recording_groups(path: Path) -> list[list[Path]]:
 
 
 def load_recording(
-    path: Path, rig: RigSource, files: list[Path] | None = None, one_of_many: bool = False
+    path: Path,
+    rig: RigSource,
+    files: list[Path] | None = None,
+    one_of_many: bool = False,
+    schema: TickSchema = TICK_SCHEMA,
 ) -> RunData:
     """One daemon run of a recording: *files* (default: all of *path*'s, see
-    :func:`recording_groups`), joined in order.
+    :func:`recording_groups`), joined in order; each series *schema* maps a column to is read
+    from the first of its columns the recording holds.
 
     :raises ConfigError: naming the file, when it is unreadable, holds no ticks or no ``t_s``.
     """
@@ -372,7 +370,8 @@ def load_recording(
         if key not in CONFIG_KEYS and key not in PER_FILE_KEYS:
             run.details[key] = value if len(value) <= 200 else value[:200] + " ..."
     facts = _facts(path, metadata, rig, run.notes)
-    for name, options in RECORDING_COLUMNS.items():
+    mapping = RECORDING_COLUMNS if schema is TICK_SCHEMA else schema.series()
+    for name, options in mapping.items():
         for col, how in options:
             if col in data and np.isfinite(data[col]).any():
                 run.series[name] = data[col]
