@@ -3,7 +3,7 @@
 Run: ``.venv/bin/python benchmarks/bench_allocation.py [--calls 20000] [--seed 1]``
 
 Each call is timed on its own with ``time.perf_counter_ns`` (the timer's own cost is printed as
-the "empty call" row) over a cycle of 256 geometries (swing angles within ±10°, MODEL.md §3) and
+the "empty call" row) over a cycle of 256 geometries (swing angles within ±10°, the rig's arms) and
 ACAT-sized demands (|F_d| up to ~250 N, so some calls saturate). The baseline is
 ``numpy.linalg.lstsq`` of the same 2×3 system A s = F_d, i.e. the cheapest numpy step any
 allocator would need; the allocators get A as tuples (the intended fast path) and as an ndarray.

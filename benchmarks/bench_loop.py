@@ -8,7 +8,7 @@ At 200 Hz and 1 kHz, an empty tick, ``--duration`` seconds each:
   "latency" is the interval error (wake − previous wake − period); its lost cycles are the
   drift against the ideal grid (elapsed / period − ticks).
 
-``--rt`` applies the start-up of MEASUREMENTS.md before the runs: SCHED_FIFO 80, mlockall,
+``--rt`` applies the daemon's start-up (docs/daemon.md) before the runs: SCHED_FIFO 80, mlockall,
 pin to the last CPU, timer slack 1 ns, ``gc.collect(); gc.freeze(); gc.disable()``.
 
 Run: .venv/bin/python benchmarks/bench_loop.py [--duration 10] [--rt]
@@ -27,7 +27,7 @@ import numpy as np
 from ppcdm_ctrl.runtime.clock import MonotonicClock
 from ppcdm_ctrl.runtime.loop import FixedRateLoop
 
-LATE_US = 500.0  # MEASUREMENTS.md counts cyclictest's wakes over 500 µs
+LATE_US = 500.0  # wakes over 500 µs counted, as for the cyclictest baseline (docs/measurements.md)
 
 
 def empty_tick(t_now: float, dt: float) -> bool:

@@ -11,7 +11,7 @@ real time at 1 kHz physics and 200 Hz control.
    ``SensorSnapshot`` before each call, as the backend fills it in place) and ``tick()`` alone
    is timed with ``perf_counter_ns``: median, p99, p99.9, max. The replay is checked to
    reproduce the recorded commands. Passes: gc frozen + disabled (the rig's start-up, see
-   MEASUREMENTS.md) and gc enabled.
+   docs/daemon.md) and gc enabled.
 3. Allocation per tick, from separate replays (the probes perturb timing): tracemalloc's net
    and transient-peak bytes per call and ``sys.getallocatedblocks()`` deltas. Python 3.11 has
    no allocation counter, so these show what a tick keeps and its largest set of live

@@ -7,8 +7,8 @@ quantisation and delay on, the drives' torque and speed limits and the superviso
 Metrics are the plant's truth (``compute_metrics``, reductions by ``add_reductions``).
 
 One table is printed, one row per scenario x controller, and below it the paper's reported
-figures (MODEL.md, top) for comparison. The paper's *controlled* swing spaces use Δx·Δy/2
-instead of π/4·Δx·Δy (MODEL.md §9), which inflates its space reductions; the column ηS* gives
+figures (docs/model.md, the paper's figures) for comparison. Its *controlled* spaces use Δx·Δy/2
+instead of π/4·Δx·Δy (docs/model.md, deviations), which inflates its space reductions; ηS* gives
 ours in the paper's convention (controlled Δx·Δy/2 against uncontrolled π/4·Δx·Δy) so the two
 can be set side by side.
 
@@ -40,7 +40,7 @@ CONTROLLERS = ("none", "acat", "hold")
 TRANSPORTS = ("direct", "bus")
 SETTLE_DEG = 1.0  # push scenario: settled once both swing angles stay below this
 
-# The paper's reported figures (MODEL.md, top); fractions in %.
+# The paper's reported figures (docs/model.md, the paper's figures); fractions in %.
 PAPER = [
     (
         "Table 5, scale model, 5° case (compare table4-5deg)",
@@ -65,7 +65,7 @@ PAPER = [
         "simulation, cables and lifting cable (Figs. 14-17)",
         "cable speeds up to [−0.33, 0.31], [−0.88, 0.86], [−0.79, 0.78] m/s (I, II, III); "
         "lifting-cable tension [−221.3, −196.0] N without, [−174.6, −67.7] N with tension assist "
-        "(MODEL §9: a swinging pendulum gives about [179, 230] N)",
+        "(docs/model.md, deviations: a swinging pendulum gives about [179, 230] N)",
     ),
     (
         "external push, Fig. 25 (compare push)",
@@ -183,7 +183,7 @@ def _pct(v) -> str:
 
 
 def _space_paper(base: dict, m: dict) -> float | None:
-    """Reduction with the controlled space as Δx·Δy/2 (the paper's, MODEL §9)."""
+    """Reduction with the controlled space as Δx·Δy/2 (the paper's; docs/model.md, deviations)."""
     x, y = m["x_deck_range_cm"], m["y_deck_range_cm"]
     s_with = (x[1] - x[0]) * (y[1] - y[0]) / 2.0
     s0 = base["swing_space_cm2"]
@@ -335,7 +335,7 @@ def main() -> None:
     print(table)
     print(
         "\nηS* = space reduction in the paper's convention (controlled Δx·Δy/2 vs uncontrolled "
-        "π/4·Δx·Δy, MODEL §9); ηS uses π/4 for both. T ACTIVE = min..max TRUE cable tension "
+        "π/4·Δx·Δy, docs/model.md); ηS uses π/4 for both. T ACTIVE = min..max TRUE cable tension "
         "while the supervisor was ACTIVE; Tpeak over the whole run; |L'| = peak cable speed; "
         "T lift '!' = the lifting cable went slack (run outside the model); 'n/a' = the "
         "uncontrolled value is 0 (e.g. no x swing in the push)."
@@ -362,7 +362,7 @@ def main() -> None:
                 f"  {r['scenario']} {r['controller']:5s}: peak |θy| "
                 f"{r['peak_abs_theta_y_deg']:.2f}°{red}; settled {settle}"
             )
-    print("\nthe paper's reported figures (MODEL.md):")
+    print("\nthe paper's reported figures (docs/model.md):")
     for label, text in PAPER:
         print(f"  {label}:\n      {text}")
     wall = time.perf_counter() - wall0

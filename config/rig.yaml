@@ -1,4 +1,5 @@
-# The scale-model rig of the paper (MODEL.md §3). Lengths in m, angles in deg, forces in N.
+# The scale-model rig of the paper (docs/model.md, crane geometry).
+# Lengths in m, angles in deg, forces in N.
 # Every key, its unit, range and meaning: ppcdm_ctrl/model/params.py. Validate: ppcdm check-config FILE
 kind: rig
 name: scale-model rig (paper Fig. 18)

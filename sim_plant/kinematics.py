@@ -3,7 +3,7 @@
 The ship's motion and the crane's joints are prescribed by the scenario (the payload does not
 act back on a 6500 t ship), so the boom tip E, the arm tips N1..N3 and the hoist length H are
 evaluated vectorised over a whole chunk of the half-step time grid that RK4 needs, and the hot
-loop then reads plain floats. Inertial motion of a ship-fixed point p(t) (MODEL.md §1):
+loop then reads plain floats. Inertial motion of a ship-fixed point p(t) (docs/model.md, frames):
 x = Q p, x' = Q' p + Q p', x'' = Q'' p + 2 Q' p' + Q p''.
 """
 

@@ -1,4 +1,4 @@
-"""The paper's metrics (eqs. 53-55 as MODEL.md §7 reads them) and the rig's safety figures.
+"""The paper's metrics (eqs. 53-55 as docs/model.md, metrics, reads them) and safety figures.
 
 Reductions are on peak-to-peak ranges (that is how the paper computes its numbers). Swing space
 is pi/4 * dx * dy of the payload's deck-plane path relative to the deck, in cm^2: the area of the
@@ -19,7 +19,7 @@ SLACK_TENSION_N = 1e-9  # a taut cable of the rig carries more than this
 
 
 def swing_space_cm2(x_m: np.ndarray, y_m: np.ndarray) -> float:
-    """pi/4 (x_max - x_min)(y_max - y_min) in cm^2 (eq. 55 as MODEL.md §7 reads it)."""
+    """pi/4 (x_max - x_min)(y_max - y_min) in cm^2 (eq. 55 as docs/model.md, metrics, reads it)."""
     dx = (float(np.max(x_m)) - float(np.min(x_m))) * 100.0
     dy = (float(np.max(y_m)) - float(np.min(y_m))) * 100.0
     return math.pi / 4.0 * dx * dy

@@ -1,4 +1,4 @@
-"""The rig's true observables from the physics state (MODEL.md §5), compiled.
+"""The rig's true observables from the physics state (docs/model.md, sensor quantities), compiled.
 
 Swing angles relative to the deck (eq. 14) and their rates, the payload's deck-relative position,
 cable lengths and rates, tensions and the lifting-cable tension. Column order: TRUTH_COLUMNS.

@@ -1,4 +1,4 @@
-"""The payload: a point mass on a rigid lifting cable from the moving boom tip (MODEL.md §4).
+"""The payload: a point mass on a rigid lifting cable from the moving boom tip (docs/model.md).
 
 State (inertial frame): position x, velocity v, and per anti-swing cable the winch's free length
 l_i, its rate, and the drive speed loop's integral, as one float64 vector of 15. The lifting

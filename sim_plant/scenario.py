@@ -22,7 +22,7 @@ class StillShipSpec(Section):
 
 
 class RegularShipSpec(Section):
-    """Prescribed compound roll and pitch (paper Table 4, MODEL.md §2a)."""
+    """Prescribed compound roll and pitch (paper Table 4; docs/model.md, the motion platform)."""
 
     model: Literal["regular"] = "regular"
     amplitude_deg: float = Field(5.0, ge=0, le=30, description="A: roll and pitch amplitude")
@@ -34,13 +34,13 @@ class RegularShipSpec(Section):
 
 
 START_DESCRIPTION = (
-    "rest: upright and still at t = 0 (MODEL.md; a roll transient of ~17 s); "
+    "rest: upright and still at t = 0 (a roll transient of ~17 s); "
     "steady: on the waves' steady-state motion from t = 0"
 )
 
 
 class WaveShipSpec(Section):
-    """The ship of Table 2 driven by ITTC irregular waves of Table 1 (MODEL.md §2b).
+    """The ship of Table 2 driven by ITTC irregular waves of Table 1 (docs/model.md, ship motion).
 
     Without ``peak_period_s`` (the default) this is the paper's sea: the ITTC one-parameter
     spectrum of height h on the Table 1 frequency grid of ``sea_state``.
@@ -60,7 +60,7 @@ class WaveShipSpec(Section):
         2, ge=1, le=3, description="Table 1 row: frequency grid (resolution with Tp) and h"
     )
     significant_height_m: float | None = Field(
-        None, gt=0, le=20, description="h or Hs; default: MODEL.md's choice for the sea state"
+        None, gt=0, le=20, description="h or Hs; default: the sea state's h (docs/model.md)"
     )
     peak_period_s: float | None = Field(
         None,

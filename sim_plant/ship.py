@@ -1,4 +1,4 @@
-"""Ship roll/pitch motion generators, evaluated analytically (MODEL.md §2).
+"""Ship roll/pitch motion generators, evaluated analytically (docs/model.md, ship motion).
 
 Every generator maps a time array t (s) to a `ShipAngles` of the same shape; there is no time
 stepping, so any t can be sampled independently (also t as a 0-d array or float).
@@ -79,7 +79,7 @@ def _ramp(t: FloatArray, ramp_s: float) -> tuple[FloatArray, FloatArray, FloatAr
 
 @dataclass(frozen=True)
 class RegularCompoundMotion:
-    """Table 4 motion platform: φ = A w sin(2πt/T), θ = A w sin(2πt/T + ϕ) (MODEL §2a).
+    """Table 4 motion platform: φ = A w sin(2πt/T), θ = A w sin(2πt/T + ϕ) (docs/model.md).
 
     roll_scale / pitch_scale multiply the roll and pitch amplitudes (0 gives roll-only or
     pitch-only motion). ramp_s = 0 is the literal sine (velocity jump at t = 0).
@@ -160,7 +160,7 @@ def roll_parameters(
     mu: float = 0.1202,
     g: float = waves.G_STD,
 ) -> RollParameters:
-    """Dh = Δ g GM, I+ΔI = Dh (T_φ/2π)², N_μ = μ ω_φ (I+ΔI) (MODEL §2b)."""
+    """Dh = Δ g GM, I+ΔI = Dh (T_φ/2π)², N_μ = μ ω_φ (I+ΔI) (docs/model.md, irregular waves)."""
     dh = displacement_t * 1000.0 * g * gm_m
     omega_n = 2.0 * np.pi / period_s
     inertia = dh / omega_n**2
@@ -216,12 +216,12 @@ def _frozen(x: ArrayLike) -> FloatArray:
 
 
 class WaveDrivenShip:
-    """Roll (eq. 9) and assumed pitch driven by a sum of wave-slope components (MODEL §2b).
+    """Roll (eq. 9) and assumed pitch driven by a sum of wave-slope components (docs/model.md).
 
     φ̈ + 2μω_φ φ̇ + ω_φ² φ = ω_φ² Σ ψ_i cos(ω_i t + ε_i)
     θ̈ + 2ζ_θ ω_θ θ̇ + ω_θ² θ = ω_θ² Σ κ(ω_i) ψ_i cos(ω_i t + ε_p,i)
     pitch_model="roll" drives pitch with the roll equation (ω_φ, μ, κ = 1) and its own phases.
-    Solved exactly, with the waves already present at t = 0. start="rest" (MODEL.md): the
+    Solved exactly, with the waves already present at t = 0. start="rest" (the default): the
     ship is upright and still at t = 0, and the damped free response that makes it so rings
     for about 1/(μω_φ) ≈ 17 s in roll. start="steady": the ship is on the waves' steady-state
     motion from t = 0 (the free response is left out), as if the sea had been running for

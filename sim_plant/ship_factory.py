@@ -1,4 +1,4 @@
-"""Build the ship-motion generator a scenario asks for (MODEL.md §2)."""
+"""Build the ship-motion generator a scenario asks for (docs/model.md, ship motion)."""
 
 from __future__ import annotations
 

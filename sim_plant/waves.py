@@ -1,6 +1,6 @@
 """Irregular long-crested waves: ITTC spectra, discretisation and wave-slope amplitudes.
 
-MODEL.md §2b. Frequencies in rad/s, heights in m, periods in s, slopes in rad.
+docs/model.md, irregular waves. Frequencies in rad/s, heights in m, periods in s, slopes in rad.
 Two spectra: the paper's ITTC one-parameter spectrum (h only; the period follows from h) and,
 for sea states given by height *and* period, the ITTC two-parameter (Bretschneider /
 Pierson–Moskowitz form) spectrum in Hs and the peak period Tp.
@@ -99,7 +99,7 @@ def sea_state_grid(
 ) -> tuple[float, float, float]:
     """(ω_min, ω_max, Δω) for a Table 1 sea state, optionally with a two-parameter peak period.
 
-    Without peak_period_s: the row's own grid (MODEL.md §2b). With it: `peak_grid_bounds` with
+    Without peak_period_s: the row's own grid (docs/model.md). With it: `peak_grid_bounds` with
     the row's Δω as the coarsest step and the row's component count as the minimum, i.e. the
     band follows ω_p while the row keeps setting the resolution.
     """

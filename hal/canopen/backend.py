@@ -1,6 +1,6 @@
 """The CAN backend: CANopen CiA 402 winch drives and sensor nodes through python-can + canopen.
 
-Lifecycle (STYLE items 3 and 5): ``configure()`` opens the bus, finds every node, checks its
+Lifecycle (docs/architecture.md, HAL): ``configure()`` opens the bus, finds every node, checks its
 device type and that every object the tick needs is PDO-mapped as ``hal.canopen.profile``
 says (it refuses to start otherwise), and subscribes the latest-value cache; ``activate()``
 starts the nodes (NMT), selects cyclic synchronous torque and walks each drive's CiA 402 state

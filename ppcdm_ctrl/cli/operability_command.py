@@ -37,7 +37,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
         choices=("steady", "rest"),
         default="steady",
         help="the ship on the sea's steady-state motion at t = 0, or upright and still "
-        "(MODEL.md; a roll transient of ~17 s) (%(default)s)",
+        "(a roll transient of ~17 s) (%(default)s)",
     )
     p.add_argument(
         "--settle",

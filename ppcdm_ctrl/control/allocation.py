@@ -1,4 +1,4 @@
-"""Tension allocation for the three anti-swing cables (MODEL.md §6).
+"""Tension allocation for the three anti-swing cables (docs/model.md, control laws).
 
 Pure computation, no I/O, no numpy in the cyclic path: the 2×3 algebra is done on plain Python
 floats, which is several times faster than numpy for arrays this small (see
@@ -47,7 +47,7 @@ _new_tuple = tuple.__new__
 
 @dataclass(frozen=True, slots=True)
 class AllocationLimits:
-    """Bounds and pretension settings of the allocator (MODEL.md §6, §8.5).
+    """Bounds and pretension settings of the allocator (docs/model.md: control laws, assumptions).
 
     ``lift_max_n`` is f_lift·m·g, the largest total upward pull of the three cables; the
     default is 0.6 · 20 kg · 9.81 m/s². Validated at construction, never in the cyclic path.
@@ -83,7 +83,7 @@ class AllocationLimits:
     def from_payload(
         cls, mass_kg: float, f_lift: float = 0.6, g_m_s2: float = _G_M_S2, **kwargs: Any
     ) -> AllocationLimits:
-        """Limits with lift_max_n = f_lift · mass_kg · g (MODEL.md §6)."""
+        """Limits with lift_max_n = f_lift · mass_kg · g (docs/model.md, control laws)."""
         return cls(lift_max_n=f_lift * mass_kg * g_m_s2, **kwargs)
 
 
@@ -233,7 +233,7 @@ def _pretension(r: tuple[float, ...], n: Vec3, lim: AllocationLimits) -> tuple[V
 
 
 def pretension_tensions(A: Any, ez: Any, limits: AllocationLimits) -> Pretension:
-    """Pretension (drive tension) set F_b for the geometry (A, ez), MODEL.md §6.
+    """Pretension (drive tension) set F_b for the geometry (A, ez), docs/model.md, control laws.
 
     Balanced: F_b = T_pre·n/min(n), so every cable carries ≥ T_pre and A·F_b = 0; scaled down
     if it alone would exceed ½t_max_n or ½lift_max_n (never below t_min_n). If n is not

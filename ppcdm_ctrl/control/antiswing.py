@@ -2,7 +2,7 @@
 
 Pure functions of the estimate, no I/O. Forces in newtons along x_S and y_S.
 
-* ACAT (paper eqs. 42-43, 52, as MODEL.md §6 reads them): F = -m g [k_x theta_x', k_y theta_y'],
+* ACAT (paper eqs. 42-43, 52, as docs/model.md reads them): F = -m g [k_x theta_x', k_y theta_y'],
   magnitude k m g |theta'| on each axis, always opposing the swing rate. It is a damper on the
   swing rate relative to the deck, so it leaves a residual swing of the order of the deck tilt.
 * Position hold (beyond the paper): hold the payload still relative to the deck, straight below

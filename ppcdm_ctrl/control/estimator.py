@@ -9,7 +9,7 @@ with variance r = sigma_meas² (rad²). For a step dt:
 Q is filterpy's ``Q_continuous_white_noise(2, dt, q)`` (the form whose units match a spectral
 density; ``Q_discrete_white_noise`` takes a variance in rad²/s⁴ instead).
 
-Two interchangeable per-axis filters sit behind one shell (STYLE item 7):
+Two interchangeable per-axis filters sit behind one shell:
 
 * ``"scalar"`` (default): the same equations on Python floats. Measured side by side
   (``benchmarks/bench_estimator.py``, both axes, median): 4.6 µs against filterpy's 83 µs

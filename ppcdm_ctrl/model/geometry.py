@@ -1,4 +1,4 @@
-"""Rig kinematics in the ship frame: boom tip E and arm tips N1..N3 (MODEL.md §3, eqs. 15-17).
+"""Rig kinematics in the ship frame: boom tip E and arm tips N1..N3 (docs/model.md, eqs. 15-17).
 
 Pure functions shared by the controller (scalars, every tick) and the simulator (arrays over
 time). The frame is the ship frame S with its origin at the sway centre R; the crane base G is at

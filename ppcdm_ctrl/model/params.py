@@ -24,7 +24,7 @@ class Section(BaseModel):
 
 
 class CraneGeometry(Section):
-    """The crane and its three anti-swing arms (MODEL.md §3, paper eqs. 15-17)."""
+    """The crane and its three anti-swing arms (docs/model.md, crane geometry; paper eqs. 15-17)."""
 
     base_height_m: float = Field(
         0.42, gt=0, le=50, description="L_base: crane base G to boom foot F"
@@ -203,7 +203,7 @@ class TensionLoop(Section):
     target tension times the drum radius, plus friction and inertia feed-forward from the cable
     length rates of eqs. 27-32 (corrected), plus a PI correction on the load cells. ``velocity``:
     the drives run cyclic synchronous velocity; the speed is the length-rate feed-forward plus an
-    admittance on the tension error (needs a soft cable: the rig's is stiff, see the README).
+    admittance on the tension error (needs a soft cable, the rig's is stiff: docs/architecture.md).
     """
 
     mode: Literal["torque", "velocity"] = Field("torque", description="drive mode in ACTIVE")

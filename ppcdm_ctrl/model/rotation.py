@@ -1,4 +1,4 @@
-"""Deck rotation Q = R_y(pitch) R_x(roll) and its exact time derivatives (MODEL.md §1).
+"""Deck rotation Q = R_y(pitch) R_x(roll) and its exact time derivatives (docs/model.md, frames).
 
 x_I = Q x_S: a ship-fixed point p has inertial position Q p, velocity Q̇ p, acceleration Q̈ p.
 Right-handed rotations, roll applied first. Angles in rad.

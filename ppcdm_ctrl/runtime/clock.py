@@ -2,7 +2,7 @@
 
 The loop only needs ``now()`` and ``sleep_until(deadline)`` on absolute monotonic seconds
 (ros2_control's ``sleeping_policies``); injecting the clock lets tests step the loop without
-sleeping (STYLE item 4).
+sleeping.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ class MonotonicClock:
     Sleeps (``time.sleep`` on the remaining time, which Python 3.11 turns into an absolute
     ``clock_nanosleep``) until ``spin_s`` before the deadline, then spins on the clock. The
     kernel wakes a sleeping thread 50-180 µs late at the median on these VMs; the spin removes
-    that at the price of up to ``spin_s`` of CPU per cycle (see MEASUREMENTS.md).
+    that at the price of up to ``spin_s`` of CPU per cycle (see docs/daemon.md).
     ``spin_s=0`` gives a plain sleeping clock.
     """
 

@@ -1,6 +1,6 @@
 """Real-time set-up of the control process, each step tried, its outcome logged.
 
-MEASUREMENTS.md's best measured loop on this machine kind: SCHED_FIFO, the process pinned to one
+The best measured loop on this machine kind (docs/daemon.md): SCHED_FIFO, the process pinned to one
 core, ``mlockall``, timer slack 1 ns, and the garbage collector frozen after start-up. Every step
 is optional; a step that is not permitted logs a clear warning and the daemon goes on (a loop
 without real-time priority still runs, with more jitter).

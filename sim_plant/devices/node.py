@@ -2,7 +2,7 @@
 
 :class:`DeviceNode` is a canopen ``LocalNode`` (so SDO upload/download, NMT commands, boot-up
 and heartbeat are canopen's own protocol code) with what ``LocalNode`` lacks for a device on a
-SYNC-driven bus (the gaps measured in the shared MEASUREMENTS notes):
+SYNC-driven bus (docs/architecture.md, the emulated devices):
 
 * synchronous TPDOs: the rig calls :meth:`DeviceNode.sync_apply` and
   :meth:`DeviceNode.sync_frames` on every SYNC; a TPDO goes out only in NMT OPERATIONAL, on

@@ -1,4 +1,4 @@
-"""The paper's metrics (MODEL.md §7) and the rig's safety figures (sim_plant/metrics.py), and the
+"""The paper's metrics (docs/model.md) and the safety figures (sim_plant/metrics.py), and the
 determinism of a recorded run."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Payload physics on the rigid lifting cable (MODEL.md §4).
+"""Payload physics on the rigid lifting cable (docs/model.md, payload dynamics).
 
 Each test compares the plant against physics derived independently of its code: the pendulum
 period (small-angle and exact elliptic), conservation of energy and of the vertical angular
@@ -141,7 +141,7 @@ def _spherical_basis(a: float, b: float) -> tuple[np.ndarray, np.ndarray, np.nda
 
 
 def test_moving_pivot_agrees_with_spherical_angle_formulation() -> None:
-    """Regular 5° ship, air damping and a push: Cartesian + constraint vs MODEL §4's angles.
+    """Regular 5° ship, air damping and a push: Cartesian + constraint vs spherical angles.
 
     The angles a, b (inertial) obey ä = u_a·f/H − ḃ² sin a cos a and
     b̈ = u_b·f/(H cos² a) + 2 ȧ ḃ tan a with f = F/m − Ë. Both use the same force routine
@@ -233,7 +233,7 @@ def test_lift_tension_of_a_hanging_payload_is_its_weight() -> None:
 def test_lift_tension_of_a_swing() -> None:
     """From rest at ψ0 from the vertical, T = m g (3 cos ψ − 2 cos ψ0) at every instant.
 
-    So T stays in MODEL §9's [m g cos ψ0, m g (3 − 2 cos ψ0)] and reaches both ends.
+    So T stays in [m g cos ψ0, m g (3 − 2 cos ψ0)] (docs/model.md) and reaches both ends.
     """
     sc = _scenario(duration_s=6.0, initial={"theta_x_deg": 20.0, "theta_y_deg": 10.0})
     rec, _ = _run(Plant(Rig(), sc, cables_attached=False), 6000)

@@ -343,7 +343,7 @@ def test_peak_period_from_yaml_dict_and_validation() -> None:
         )
 
 
-# --- start: rest (MODEL.md) or on the steady-state motion -----------------------------------
+# --- start: rest (docs/model.md, ship motion) or on the steady-state motion ------------------
 def test_steady_start_is_the_rest_start_without_its_free_response() -> None:
     """The two starts differ by the damped free response only: by e^{-μω_φ t} in roll, so
     they agree once it has died out, and not at the start."""

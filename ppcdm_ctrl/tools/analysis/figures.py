@@ -125,7 +125,7 @@ def payload_path(runs: Sequence[RunData]) -> tuple[Figure | None, FigureResult]:
         "The payload's path in the deck plane (x_S along the ship, y_S across it, from the "
         "crane base G), one panel per run with its own scale. Dashed: the bounding box; "
         "dotted: the ellipse inscribed in it, whose area π/4·Δx·Δy is the swing space "
-        "(eq. 55, MODEL.md §7).",
+        "(eq. 55).",
     )
     have = [r for r in runs if r.has("x_deck_m", "y_deck_m")]
     if not have:

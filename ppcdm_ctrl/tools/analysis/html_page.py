@@ -114,7 +114,7 @@ forces in N; time from each run's first sample.</p>
 </table>
 
 <h2>Metrics</h2>
-<p class="note">MODEL.md §7: reductions η are of peak-to-peak ranges against the run without
+<p class="note">Eqs. 53-55: reductions η are of peak-to-peak ranges against the run without
 PP-PCDM; swing space is the area of the ellipse inscribed in the payload path's bounding box.
 {% for r in runs %}{{ r.label }}: {{ r.metrics_source }}.
 {% endfor %}</p>

@@ -11,7 +11,7 @@ metrics use what a run holds and say what it lacks.
 * A recording (``ticks-*.arrows``, one file or a directory of them read in name order) holds
   what the controller saw at its own rate: measured angles and tensions, commanded cable speeds,
   ship motion, crane joints. The payload's deck-plane position and the cable lengths are derived
-  from the measured angles with eq. 14 and the crane geometry (MODEL.md §5); with drum angles
+  from the measured angles with eq. 14 and the crane geometry (docs/model.md); with drum angles
   recorded, a cable's paid-out length changes by drum radius x drum angle. Rig values come from
   the recording's ``ppcdm.rig`` (or ``ppcdm.config``) metadata when it has one, else ``--rig``.
 """

@@ -1,5 +1,5 @@
 """The figures of one run (``run_model.RunData``) for the report's metrics table: the paper's
-metrics (MODEL.md §7) and the rig's safety figures, from whatever series the run holds."""
+metrics (docs/model.md, metrics) and the rig's safety figures, from whatever series it holds."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ def _range(a: np.ndarray, scale: float = 1.0) -> list[float]:
 
 
 def compute_metrics(run: RunData) -> dict[str, object]:
-    """The paper's metrics (MODEL.md §7) and the safety figures of a run, from its series.
+    """The paper's metrics (docs/model.md, metrics) and the safety figures of a run, from its data.
 
     Angle ranges, peak-to-peak and RMS (deg), swing space pi/4 dx dy (cm^2) of the deck-plane
     path, cable tension min/max, lifting-cable tension range and its maximum over the weight,

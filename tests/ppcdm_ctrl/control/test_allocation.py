@@ -1,4 +1,4 @@
-"""Tests of the tension allocation (MODEL.md §3 geometry, §6 allocation rules)."""
+"""Tests of the tension allocation (docs/model.md: crane geometry, control laws)."""
 
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ TOL_N = 1e-9
 
 
 def payload(theta_x: float, theta_y: float) -> np.ndarray:
-    """M = E + H u with u = [sin θx, cos θx sin θy, −cos θx cos θy] (MODEL.md §5)."""
+    """M = E + H u, u = [sin θx, cos θx sin θy, −cos θx cos θy] (docs/model.md, sensors)."""
     u = np.array(
         [
             math.sin(theta_x),
@@ -64,7 +64,7 @@ def inside_triangle(theta_x: float, theta_y: float) -> bool:
 
 
 def acat_demand(rate_x: float, rate_y: float) -> tuple[float, float]:
-    """F_d = −m g k θ̇ (MODEL.md §6)."""
+    """F_d = −m g k θ̇ (docs/model.md, control laws)."""
     return (-M_KG * G * K_S * rate_x, -M_KG * G * K_S * rate_y)
 
 
