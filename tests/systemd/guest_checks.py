@@ -7,7 +7,8 @@ so that each check passes or fails on its own and prints its journal.
     python guest_checks.py REPO OUT
 
 One daemon serves the checks in this order (each leaves it as the next expects): start (a),
-reload (b), second instance (f), stop (c), SAFE state (d), kill -9 (e).
+reload (b), operator access, second instance (f), stop (c); then one each for the SAFE state
+(d) and kill -9 (e); then the sandbox's exposure and the rig's unit without the demo drop-in.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ RECORD_DIR = f"{STATE_DIR}/recordings"
 RIG_UNIT = "ppcdm-rig"
 RIG_CONFIG = Path("/etc/ppcdm/rig-can0.yaml")
 PPCDM = "/opt/ppcdm/.venv/bin/ppcdm"
+OPERATOR_GROUP = "ppcdm-op"  # as docs/systemd.md makes it
 NUMBA_CACHE_DIR = "/var/cache/ppcdm/numba"  # as the demo's drop-in sets it
 # the plant's scenario runs this long (plant time): longer than any daemon run here, so that the
 # emulated rig never reaches its end under a check; its truth record grows with it (~0.25 MB/s)
@@ -146,8 +148,11 @@ def write_config(*, faulty: bool = False, edit: Callable[[dict], None] | None = 
     cfg["controller"]["limits"]["stale_after_s"] = 0.5
     cfg["hal"]["heartbeat_timeout_s"] = 1.0
     d["can_log"] = False
-    if "state_dir" in _daemon_keys():
+    keys = _daemon_keys()
+    if "state_dir" in keys:
         d["state_dir"] = STATE_DIR
+    if "operator_group" in keys:
+        d["operator_group"] = OPERATOR_GROUP
     scenario_name = cfg["plant"]["scenario"]
     scenario = yaml.safe_load((repo / f"config/scenarios/{scenario_name}.yaml").read_text())
     scenario["duration_s"] = SCENARIO_S
@@ -172,8 +177,8 @@ def write_config(*, faulty: bool = False, edit: Callable[[dict], None] | None = 
 
 
 def _daemon_keys() -> set[str]:
-    """The daemon section's keys this checkout knows (``state_dir`` comes with the operator
-    commands)."""
+    """The daemon section's keys this checkout knows (``state_dir`` and ``operator_group``
+    come with the operator commands)."""
     from ppcdm_ctrl.model.params import DaemonSettings
 
     return set(DaemonSettings.model_fields)
@@ -245,14 +250,31 @@ def _reloads_after(before: dict, key: str) -> dict:
     return got or status().get("reloads", {})
 
 
+def as_user(user: str, *cmd: str, timeout: float = 30.0) -> dict:
+    """*cmd* as *user* (their own group and supplementary groups), with a bare environment."""
+    env = {"PATH": "/usr/bin:/bin", "NUMBA_CACHE_DIR": NUMBA_CACHE_DIR, "LANG": "C.UTF-8"}
+    group = sh("id", "-gn", user)["out"].strip()
+    prefix = ("setpriv", f"--reuid={user}", f"--regid={group}", "--init-groups", "--")
+    return sh(*prefix, *cmd, timeout=timeout, env=env)
+
+
+def check_operator_access(rec: dict) -> None:
+    """Commands over the socket: a member of the operator group may, another user may not."""
+    sh("useradd", "--system", "--no-create-home", "--groups", OPERATOR_GROUP, "op1")
+    sh("useradd", "--system", "--no-create-home", "outsider")
+    before = status().get("reloads", {})
+    rec["operator"] = as_user("op1", PPCDM, "reload", "--config", str(CONFIG))
+    rec["operator_reloads"] = [before, _reloads_after(before, "applied")]
+    rec["outsider"] = as_user("outsider", PPCDM, "reload", "--config", str(CONFIG))
+    rec["outsider_status"] = as_user("outsider", PPCDM, "status", "--socket", SOCKET, "--json")
+
+
 def check_second_instance(rec: dict) -> None:
     """(f) ``ppcdm run`` by hand as the service user, beside the unit: exits 1 naming the pid
     that holds the lock, and leaves the unit's daemon alone."""
     rec["pid"] = main_pid()
-    env = {"PATH": "/usr/bin:/bin", "NUMBA_CACHE_DIR": NUMBA_CACHE_DIR, "LANG": "C.UTF-8"}
-    as_ppcdm = ("setpriv", "--reuid=ppcdm", "--regid=ppcdm", "--init-groups", "--")
     # refused before the drives or the plant: the imports and the config take ~10 s here
-    rec["run"] = sh(*as_ppcdm, PPCDM, "run", "--config", str(CONFIG), timeout=45, env=env)
+    rec["run"] = as_user("ppcdm", PPCDM, "run", "--config", str(CONFIG), timeout=45)
     rec["status_after"] = status()
     rec["pid_after"] = main_pid()
 
@@ -391,6 +413,7 @@ def check_rig_unit(rec: dict) -> None:
 CHECKS = {
     "start": check_start,
     "reload": check_reload,
+    "operator_access": check_operator_access,
     "second_instance": check_second_instance,
     "stop": check_stop,
     "safe_state": check_safe_state,

@@ -129,6 +129,23 @@ def test_refused_reload_fails_and_the_daemon_runs_on(guest: dict) -> None:
         assert (bad["active"], bad["state"]) == ("active", "ACTIVE"), what
 
 
+# --- who may command the daemon ----------------------------------------------------------------
+@NEEDS_OPERATOR_COMMANDS
+def test_operator_group_member_may_reload(guest: dict) -> None:
+    rec = _check(guest, "operator_access")
+    assert rec["operator"]["rc"] == 0, _ran(rec["operator"]) + _journal(rec)
+    before, after = rec["operator_reloads"]
+    assert after.get("applied", 0) == before.get("applied", 0) + 1, f"{rec['operator_reloads']}"
+
+
+@NEEDS_OPERATOR_COMMANDS
+def test_other_users_may_not_command(guest: dict) -> None:
+    rec = _check(guest, "operator_access")
+    out = rec["outsider"]
+    assert out["rc"] == 1, _ran(out) + _journal(rec)
+    assert out["err"].strip(), "refused without a reason on stderr: " + _ran(out)
+
+
 # --- (f) a second instance ----------------------------------------------------------------------
 @NEEDS_OPERATOR_COMMANDS
 def test_second_instance_exits_1_naming_the_lock_holder(guest: dict) -> None:
