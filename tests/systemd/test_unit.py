@@ -25,7 +25,6 @@ GUEST_CHECKS = Path(__file__).with_name("guest_checks.py")
 # the whole tier: boot, install, six daemon starts (the first compiles the plant), poweroff
 GUEST_TIMEOUT_S = 420
 EXPOSURE_MAX = 2.5
-NEEDS_OPERATOR_COMMANDS = pytest.mark.xfail(strict=False, reason="needs operator commands on main")
 
 
 def _guest_tool() -> Path:
@@ -109,7 +108,6 @@ def test_recordings_are_not_world_readable(guest: dict) -> None:
 
 
 # --- (b) reload -------------------------------------------------------------------------------
-@NEEDS_OPERATOR_COMMANDS
 def test_good_reload_succeeds(guest: dict) -> None:
     rec = _check(guest, "reload")
     assert rec["good"]["rc"] == 0, _ran(rec["good"]) + _journal(rec)
@@ -117,7 +115,6 @@ def test_good_reload_succeeds(guest: dict) -> None:
     assert after.get("applied", 0) == before.get("applied", 0) + 1, f"{rec['good_reloads']}"
 
 
-@NEEDS_OPERATOR_COMMANDS
 def test_refused_reload_fails_and_the_daemon_runs_on(guest: dict) -> None:
     rec = _check(guest, "reload")
     for bad in rec["bad"]:
@@ -130,7 +127,6 @@ def test_refused_reload_fails_and_the_daemon_runs_on(guest: dict) -> None:
 
 
 # --- who may command the daemon ----------------------------------------------------------------
-@NEEDS_OPERATOR_COMMANDS
 def test_operator_group_member_may_reload(guest: dict) -> None:
     rec = _check(guest, "operator_access")
     assert rec["operator"]["rc"] == 0, _ran(rec["operator"]) + _journal(rec)
@@ -138,7 +134,6 @@ def test_operator_group_member_may_reload(guest: dict) -> None:
     assert after.get("applied", 0) == before.get("applied", 0) + 1, f"{rec['operator_reloads']}"
 
 
-@NEEDS_OPERATOR_COMMANDS
 def test_other_users_may_not_command(guest: dict) -> None:
     rec = _check(guest, "operator_access")
     out = rec["outsider"]
@@ -147,7 +142,6 @@ def test_other_users_may_not_command(guest: dict) -> None:
 
 
 # --- (f) a second instance ----------------------------------------------------------------------
-@NEEDS_OPERATOR_COMMANDS
 def test_second_instance_exits_1_naming_the_lock_holder(guest: dict) -> None:
     rec = _check(guest, "second_instance")
     run = rec["run"]
@@ -172,7 +166,6 @@ def test_stop_is_a_safe_stop_with_exit_0(guest: dict) -> None:
 
 
 # --- (d) SAFE state ---------------------------------------------------------------------------
-@NEEDS_OPERATOR_COMMANDS
 def test_safe_state_stays_up_latched_without_restart(guest: dict) -> None:
     rec = _check(guest, "safe_state")
     assert rec["start"]["rc"] == 0, _ran(rec["start"]) + _journal(rec)
@@ -189,7 +182,6 @@ def test_safe_state_stays_up_latched_without_restart(guest: dict) -> None:
     assert "-> PRETENSION" not in after["journal"], after["journal"]
 
 
-@NEEDS_OPERATOR_COMMANDS
 def test_reset_then_arm_clears_the_latch(guest: dict) -> None:
     rec = _check(guest, "safe_state")
     assert rec["reset"]["rc"] == 0, _ran(rec["reset"]) + _journal(rec)
@@ -199,7 +191,6 @@ def test_reset_then_arm_clears_the_latch(guest: dict) -> None:
 
 
 # --- (e) kill -9 --------------------------------------------------------------------------------
-@NEEDS_OPERATOR_COMMANDS
 def test_kill_9_restarts_disarmed(guest: dict) -> None:
     rec = _check(guest, "kill")
     assert rec["start"]["rc"] == 0, _ran(rec["start"]) + _journal(rec)

@@ -341,7 +341,8 @@ def test_unit_file_settings():
     wd = re.fullmatch(r"(\d+(?:\.\d+)?)\s*(ms|s)?", one("WatchdogSec"))
     assert wd and float(wd.group(1)) > 0
     assert one("Restart") == "on-failure"
-    assert "-HUP" in one("ExecReload") or "SIGHUP" in one("ExecReload")
+    # the reload asks the daemon and exits with its verdict: a refused reload fails
+    assert one("ExecReload").split()[-3:-2] == ["reload"] or " reload " in one("ExecReload")
     if "KillSignal" in svc:
         assert one("KillSignal") == "SIGTERM"
     stop = re.fullmatch(r"(\d+)s?", one("TimeoutStopSec"))
@@ -353,7 +354,10 @@ def test_unit_file_settings():
     assert one("LimitMEMLOCK") == "infinity"
     if "RestrictRealtime" in svc:  # RestrictRealtime=yes would forbid SCHED_FIFO
         assert one("RestrictRealtime") in ("no", "false")
-    assert "MemoryDenyWriteExecute" not in svc  # numba's JIT needs W+X pages
+    # the rig daemon JITs nothing; the demo's drop-in (numba's JIT needs W+X pages) turns it off
+    assert one("MemoryDenyWriteExecute") in ("yes", "true")
+    demo = _unit_settings((UNIT.parent / "ppcdm-demo.conf").read_text())["Service"]
+    assert demo["MemoryDenyWriteExecute"][-1] in ("no", "false")
     # sandboxing
     assert one("NoNewPrivileges") in ("yes", "true")
     assert one("ProtectSystem") in ("strict", "full", "yes", "true")
