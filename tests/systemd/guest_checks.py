@@ -290,6 +290,9 @@ def fresh_start(rec: dict, *, faulty: bool = False) -> None:
     counter it starts from in ``rec["restarts_before"]``."""
     sh("systemctl", "stop", UNIT, timeout=60)
     sh("systemctl", "reset-failed", UNIT)
+    # an earlier check's latch (its SAFE, its kill -9) stays until a person resets it: the
+    # operator's offline reset (no daemon running) clears it for the new start
+    rec["offline_reset"] = command("reset")
     write_config(faulty=faulty)
     rec["restarts_before"] = int(show("NRestarts")["NRestarts"])
     rec["start"] = sh("systemctl", "start", UNIT, timeout=240)
