@@ -44,6 +44,10 @@ class SensorSnapshot:
     drum_angle_rad: list[float] = field(default_factory=lambda: [NAN, NAN, NAN])
     drives_ok: bool = False  # every drive reports operation enabled, no fault
     drive_fault: str = ""  # why not, when known
+    # a sensor node's own report (EMCY, NMT state) beyond what the data's age and values show:
+    # "" when none; hard: tension control is unsafe (FAULT), else the law must wait (HOLD)
+    sensor_fault: str = ""
+    sensor_fault_hard: bool = False
 
 
 class DriveMode(enum.IntEnum):

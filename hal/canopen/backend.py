@@ -7,22 +7,61 @@ starts the nodes (NMT), selects cyclic synchronous torque and walks each drive's
 machine to Operation enabled over SDO. The cyclic ``read()`` only copies the cache; ``write()``
 sends one RPDO per drive and then SYNC, so the devices sample and answer before the next tick.
 No SDO, no waiting and no logging in the cyclic calls.
+
+Drive-side fail-safe: from ``configure()`` on the master produces a heartbeat (node
+``master_node_id``, 0x7F by default, every ``master_heartbeat_period_s``) from its own thread,
+independent of the tick; it dies with the process. ``configure()`` writes to each drive, over
+SDO, a heartbeat consumer entry for it (0x1016, ``consumer_time_s``, 3 periods by default:
+see ``profile.MASTER_HEARTBEAT_CONSUMER_MS``), the RPDO1 deadline (0x1400 sub 5,
+``rpdo_timeout_s``), the abort connection option 0x6007 = 3 (quick stop), the quick stop
+option 0x605A = 2 (quick-stop ramp, then SWITCH ON DISABLED: the holding brake keeps the cable
+length) and the quick-stop deceleration 0x6085, and reads them back. So a controller that is
+killed (no heartbeat) or hangs (no RPDO / SYNC) leaves drums at rest and braked, not pulling.
+
+Bus supervision (:mod:`hal.canopen.cache` judges, the tick copies):
+
+=====================================  ===============================  ======================
+what the bus says                      snapshot                         supervisor (expected)
+=====================================  ===============================  ======================
+a drive left NMT Operational           ``drives_ok`` False,             FAULT
+(stopped, pre-operational, boot-up)    ``drive_fault`` names the node
+a drive EMCY (any code)                the same                         FAULT
+a frame on our RPDO / SYNC / NMT       the same: "another master ..."   FAULT
+COB-IDs that we did not send
+the load-cell node left Operational    ``sensor_fault``,                FAULT
+                                       ``sensor_fault_hard`` True
+another sensor node left Operational   ``sensor_fault``, hard False     HOLD
+sensor EMCY, error register with       ``sensor_fault``, hard True      FAULT
+current / voltage / temperature /
+profile / manufacturer bit (0x02,
+0x04, 0x08, 0x20, 0x80)
+sensor EMCY, generic and/or            ``sensor_fault``, hard False     HOLD until the node's
+communication only (0x01, 0x10)                                         EMCY "no error"
+=====================================  ===============================  ======================
+
+A 29-bit frame is never decoded (counted in ``cache.extended_frames``); the SDO clients'
+response queues are bounded (``SDO_RESPONSE_QUEUE``; a flood of 0x58x frames is dropped and
+counted in :attr:`CanBackend.sdo_responses_dropped`).
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import queue
+import threading
 import time
 from pathlib import Path
 
 import can
 import canopen
+from can.broadcastmanager import ThreadBasedCyclicSendTask
+from canopen.sdo import SdoClient
 from canopen.sdo.exceptions import SdoError
 
 from hal.base import RigInterface
 from hal.canopen import profile as p
-from hal.canopen.cache import BusCache
+from hal.canopen.cache import NMT_HARD_NODES, BusCache, StandardFrameListener
 from hal.errors import HalActivationError, HalConfigurationError
 from hal.types import DriveCommand, DriveMode, SensorSnapshot, Status
 
@@ -37,8 +76,62 @@ NODE_KINDS = {
     p.CRANE_ENCODER_ID: "crane_encoder",
 }
 DEVICE_TYPE_KIND = {"winch_drive": "drive"}
+SENSOR_FAULT_TEXT = {nid: f"node {nid} ({NODE_KINDS[nid]}) " for nid in p.SENSOR_IDS}
 DEG = math.pi / 180.0
 SYNC_HISTORY = 1024
+SDO_RESPONSE_QUEUE = 16  # expedited / segmented transfers need one response at a time
+
+
+class DropWhenFullQueue(queue.Queue):
+    """A bounded queue whose ``put`` drops the item when full instead of blocking (it is called
+    in the receive thread) and counts it."""
+
+    def __init__(self, maxsize: int) -> None:
+        super().__init__(maxsize)
+        self.dropped = 0
+
+    def put(self, item, block: bool = True, timeout: float | None = None) -> None:
+        try:
+            super().put(item, block=False)
+        except queue.Full:
+            self.dropped += 1
+
+
+class BoundedSdoClient(SdoClient):
+    """canopen's SDO client with a bounded response queue.
+
+    canopen queues every 0x58x frame of the node in an unbounded ``queue.Queue`` (and replaces
+    it with a new unbounded one before each request); a flood of such frames would grow it
+    without limit. Every queue assigned to ``responses`` is replaced by a
+    :class:`DropWhenFullQueue`; the drops are added up in ``dropped``.
+    """
+
+    _responses: DropWhenFullQueue
+
+    @property
+    def responses(self) -> DropWhenFullQueue:
+        return self._responses
+
+    @responses.setter
+    def responses(self, _new: queue.Queue) -> None:
+        old = getattr(self, "_responses", None)
+        self._dropped_before = getattr(self, "_dropped_before", 0) + (old.dropped if old else 0)
+        self._responses = DropWhenFullQueue(SDO_RESPONSE_QUEUE)
+
+    @property
+    def dropped(self) -> int:
+        return self._dropped_before + self._responses.dropped
+
+
+class RigRemoteNode(canopen.RemoteNode):
+    """canopen's remote node with :class:`BoundedSdoClient` SDO channels."""
+
+    def add_sdo(self, rx_cobid: int, tx_cobid: int) -> SdoClient:
+        client = BoundedSdoClient(rx_cobid, tx_cobid, self.object_dictionary)
+        self.sdo_channels.append(client)
+        if self.has_network():
+            self.network.subscribe(client.tx_cobid, client.on_response)
+        return client
 
 
 def open_bus(interface: str, channel: str, bitrate: int) -> can.BusABC:
@@ -63,6 +156,9 @@ class CanBackend(RigInterface):
 
     :param drum_radius_m: converts the tick's cable units to drum units.
     :param bus: an open python-can bus (tests) or None to open one from *bus_settings*.
+    :param master_heartbeat_period_s: the master's heartbeat period; *consumer_time_s* the
+        drives' timeout for it (> the period); *rpdo_timeout_s* the drives' RPDO1 deadline;
+        *quick_stop_decel_rad_s2* the drums' quick-stop deceleration.
     """
 
     def __init__(
@@ -73,8 +169,34 @@ class CanBackend(RigInterface):
         node_timeout_s: float = 2.0,
         heartbeat_timeout_s: float = p.HEARTBEAT_TIMEOUT_S,
         hold_torque_n_m: float = 0.0,
+        master_node_id: int = p.MASTER_NODE_ID,
+        master_heartbeat_period_s: float = p.MASTER_HEARTBEAT_PERIOD_MS / 1000.0,
+        consumer_time_s: float = p.MASTER_HEARTBEAT_CONSUMER_MS / 1000.0,
+        rpdo_timeout_s: float = 0.1,
+        quick_stop_decel_rad_s2: float = p.QUICK_STOP_DECEL_MRAD_S2 / 1000.0,
     ) -> None:
         super().__init__()
+        if master_node_id in p.ALL_IDS or not 1 <= master_node_id <= 127:
+            raise HalConfigurationError(
+                f"master node id {master_node_id}: must be 1..127 and not a rig node {p.ALL_IDS}"
+            )
+        if not 0.0 < master_heartbeat_period_s < consumer_time_s <= 65.535:
+            raise HalConfigurationError(
+                f"master heartbeat period {master_heartbeat_period_s} s and consumer time "
+                f"{consumer_time_s} s: need 0 < period < consumer time <= 65.535 s"
+            )
+        if not 0.001 <= rpdo_timeout_s <= 65.535 or not quick_stop_decel_rad_s2 > 0:
+            raise HalConfigurationError(
+                f"RPDO timeout {rpdo_timeout_s} s (0.001..65.535) / quick-stop deceleration "
+                f"{quick_stop_decel_rad_s2} rad/s^2 (> 0)"
+            )
+        self.master_node_id = master_node_id
+        self.master_heartbeat_period_s = master_heartbeat_period_s
+        self.consumer_time_s = consumer_time_s
+        self.rpdo_timeout_s = rpdo_timeout_s
+        self.quick_stop_decel_rad_s2 = quick_stop_decel_rad_s2
+        self._heartbeat: ThreadBasedCyclicSendTask | None = None
+        self.heartbeat_send_errors = 0
         self.drum_radius_m = drum_radius_m
         self.hold_torque_n_m = hold_torque_n_m
         self._bus = bus
@@ -102,14 +224,26 @@ class CanBackend(RigInterface):
 
     @classmethod
     def from_rig(cls, rig, bus: can.BusABC | None = None, **kwargs) -> CanBackend:
-        """The backend as the rig's config describes it (``hal.bus``)."""
+        """The backend as the rig's config describes it (``hal.bus``).
+
+        The drives' RPDO deadline is RPDO_TIMEOUT_PERIODS control periods, and at least twice
+        the supervisor's ``stale_after_s``: a controller stall it notices itself (stale data ->
+        FAULT -> SAFE) gets that far first. The quick-stop deceleration is the controller's own
+        cable acceleration limit, so the quick stop asks nothing of cables and payload that the
+        law could not.
+        """
+        r = rig.winch.drum_radius_m
+        lim = rig.controller.limits
+        rpdo_timeout = max(p.RPDO_TIMEOUT_PERIODS / rig.controller.rate_hz, 2 * lim.stale_after_s)
+        kwargs.setdefault("rpdo_timeout_s", rpdo_timeout)
+        kwargs.setdefault("quick_stop_decel_rad_s2", lim.max_cable_accel_m_s2 / r)
         return cls(
-            rig.winch.drum_radius_m,
+            r,
             bus=bus,
             bus_settings=rig.hal.bus,
             node_timeout_s=rig.hal.node_timeout_s,
             heartbeat_timeout_s=rig.hal.heartbeat_timeout_s,
-            hold_torque_n_m=rig.winch.drum_radius_m * rig.controller.limits.t_pre_n,
+            hold_torque_n_m=r * lim.t_pre_n,
             **kwargs,
         )
 
@@ -123,18 +257,88 @@ class CanBackend(RigInterface):
         if self._bus is None:
             s = self._bus_settings
             self._bus = open_bus(s.interface, s.channel, s.bitrate)
+        # udp_multicast's loopback echoes our frames marked as received (python-can cannot tell)
+        self.cache.echoes_marked_rx = type(self._bus).__name__ == "UdpMulticastBus"
         net = canopen.Network(self._bus)
+        net.listeners[0] = StandardFrameListener(net)  # canopen's, without 29-bit frames
         net.listeners.append(self.cache.monitor())
         for cob_id, handler in self.cache.handlers().items():
             net.subscribe(cob_id, handler)
         net.connect()
         self.network = net
+        self._start_heartbeat()
         for nid, kind in NODE_KINDS.items():
-            self.nodes[nid] = net.add_node(nid, str(EDS_DIR / f"{kind}.eds"))
-        net.nmt.state = "PRE-OPERATIONAL"  # broadcast: every node stops its PDOs
+            self.nodes[nid] = net.add_node(RigRemoteNode(nid, str(EDS_DIR / f"{kind}.eds")))
+        self._nmt("PRE-OPERATIONAL")  # broadcast: every node stops its PDOs
         self._wait_for_nodes()
         for nid, node in self.nodes.items():
             self._check_node(nid, node)
+        for nid in p.DRIVE_IDS:
+            self._configure_failsafe(nid, self.nodes[nid])
+
+    def _nmt(self, state: str) -> None:
+        """Broadcast an NMT command (counted, so its echo is not taken for another master)."""
+        self.cache.count_sent(0x000)
+        self.network.nmt.state = state
+
+    def _start_heartbeat(self) -> None:
+        """The master's heartbeat (NMT state OPERATIONAL), from python-can's thread-based
+        cyclic task rather than ``bus.send_periodic``: SocketCAN would use the kernel's CAN_BCM,
+        which the vcan guest's kernel lacks; the thread is a daemon and dies with the
+        process, as the drives must notice."""
+        msg = can.Message(
+            arbitration_id=p.HEARTBEAT_BASE + self.master_node_id,
+            data=bytes([p.NMT_OPERATIONAL]),
+            is_extended_id=False,
+        )
+
+        def on_error(exc: Exception) -> bool:
+            self.heartbeat_send_errors += 1
+            return True  # keep beating: a transient bus error must not stop the drives
+
+        self._heartbeat = ThreadBasedCyclicSendTask(
+            self._bus, threading.Lock(), msg, self.master_heartbeat_period_s, on_error=on_error
+        )
+
+    def _configure_failsafe(self, nid: int, node: canopen.RemoteNode) -> None:
+        """SDO-write and read back the drive's fail-safe objects (see the module docstring).
+
+        :raises HalConfigurationError: the drive refuses one or reads back another value.
+        """
+        kind = NODE_KINDS[nid]
+        consumer_ms = round(self.consumer_time_s * 1000)
+        writes = (
+            (
+                p.HEARTBEAT_CONSUMER,
+                1,
+                "heartbeat consumer",
+                p.heartbeat_consumer_entry(self.master_node_id, consumer_ms),
+            ),
+            (0x1400, p.RPDO_EVENT_TIMER_SUB, "RPDO1 deadline", round(self.rpdo_timeout_s * 1000)),
+            (p.ABORT_CONNECTION_OPTION, None, "abort connection option", p.ABORT_QUICK_STOP),
+            (p.QUICK_STOP_OPTION, None, "quick stop option", p.QUICK_STOP_RAMP_THEN_DISABLED),
+            (
+                p.QUICK_STOP_DECELERATION,
+                None,
+                "quick stop deceleration",
+                round(self.quick_stop_decel_rad_s2 * 1000),
+            ),
+        )
+        for index, sub, name, value in writes:
+            where = f"0x{index:04X}" + ("" if sub is None else f":{sub}")
+            try:
+                var = node.sdo[index] if sub is None else node.sdo[index][sub]
+                var.raw = value
+                back = var.raw
+            except (SdoError, can.CanError, KeyError) as exc:
+                raise HalConfigurationError(
+                    f"node {nid} ({kind}): cannot set {name} {where} to {value}: {exc}; "
+                    "refusing to start without the drive-side fail-safe"
+                ) from exc
+            if back != value:
+                raise HalConfigurationError(
+                    f"node {nid} ({kind}): {name} {where} reads back {back}, wrote {value}"
+                )
 
     def _wait_for_nodes(self) -> None:
         """Wait (up to node_timeout_s) until every node has sent a heartbeat."""
@@ -197,7 +401,8 @@ class CanBackend(RigInterface):
         """
         if self.network is None:
             raise HalActivationError("configure() first")
-        self.network.nmt.state = "OPERATIONAL"
+        self._nmt("OPERATIONAL")
+        self.cache.arm_nmt()
         for nid in p.DRIVE_IDS:
             sdo = self.nodes[nid].sdo
             sdo[p.MODES_OF_OPERATION].raw = p.MODE_CST
@@ -236,10 +441,15 @@ class CanBackend(RigInterface):
                 self.nodes[nid].sdo[p.CONTROLWORD].raw = p.CW_SHUTDOWN
             except (SdoError, can.CanError) as exc:
                 log.warning("drive %d did not take the shutdown command: %s", nid, exc)
-        self.network.nmt.state = "PRE-OPERATIONAL"
+        self.cache.nmt_armed = False  # the nodes leave OPERATIONAL now, as commanded
+        self._nmt("PRE-OPERATIONAL")
 
     def close(self) -> None:
-        """Disconnect from the bus (and shut it down if this backend opened it)."""
+        """Stop the heartbeat, disconnect from the bus (and shut it down if this backend opened
+        it). The drives keep their heartbeat consumer: they notice the master is gone."""
+        if self._heartbeat is not None:
+            self._heartbeat.stop()
+            self._heartbeat = None
         if self.network is not None:
             self.network.notifier.stop()
             self.network = None
@@ -248,11 +458,25 @@ class CanBackend(RigInterface):
             self._bus = None
 
     def healthy(self) -> bool:
-        """The notifier's receive thread is alive and has not died on an exception."""
+        """The notifier's receive thread is alive and has not died on an exception, and the
+        heartbeat thread runs."""
         net = self.network
         if net is None or net.notifier is None:
             return False
+        hb = self._heartbeat
+        if hb is None or hb.thread is None or not hb.thread.is_alive():
+            return False
         return net.notifier.exception is None and not net.notifier.stopped
+
+    @property
+    def sdo_responses_dropped(self) -> int:
+        """SDO responses dropped because a node's response queue was full (a flood)."""
+        return sum(
+            ch.dropped
+            for node in self.nodes.values()
+            for ch in node.sdo_channels
+            if isinstance(ch, BoundedSdoClient)
+        )
 
     # --- cyclic (never blocks) -------------------------------------------------------------------
     def _sync_time(self, index: int) -> float:
@@ -298,7 +522,31 @@ class CanBackend(RigInterface):
         fault = self._drive_fault()
         snap.drives_ok = not fault
         snap.drive_fault = fault
+        self._sensor_fault(snap)
         return Status.ERROR if fault.startswith("bus") else Status.OK
+
+    def _sensor_fault(self, snap: SensorSnapshot) -> None:
+        """The first hard sensor-node fault, else the first soft one, else none (the texts
+        were made in the receive thread)."""
+        c = self.cache
+        soft = ""
+        for nid in p.SENSOR_IDS:
+            nmt = c.nmt_fault[nid]
+            if nmt:
+                if nid in NMT_HARD_NODES:
+                    snap.sensor_fault = SENSOR_FAULT_TEXT[nid] + nmt
+                    snap.sensor_fault_hard = True
+                    return
+                soft = soft or SENSOR_FAULT_TEXT[nid] + nmt
+            emcy = c.sensor_emcy[nid]
+            if emcy:
+                if c.sensor_emcy_hard[nid]:
+                    snap.sensor_fault = SENSOR_FAULT_TEXT[nid] + emcy
+                    snap.sensor_fault_hard = True
+                    return
+                soft = soft or SENSOR_FAULT_TEXT[nid] + emcy
+        snap.sensor_fault = soft
+        snap.sensor_fault_hard = False
 
     def _drive_fault(self) -> str:
         """Why the drives cannot be trusted now, or '' (judged on cached values only)."""
@@ -306,8 +554,10 @@ class CanBackend(RigInterface):
             return "bus receive thread stopped"
         if self.last_error:
             return f"bus error: {self.last_error}"
-        wall = time.monotonic()
         c = self.cache
+        if c.foreign_master:
+            return c.foreign_master
+        wall = time.monotonic()
         for nid in p.DRIVE_IDS:  # a sensor node's lost heartbeat makes its data stale instead
             age = wall - c.heartbeat_wall_s[nid]
             if not age <= self.heartbeat_timeout_s:
@@ -316,6 +566,8 @@ class CanBackend(RigInterface):
         if not self.active:
             return ""
         for nid in p.DRIVE_IDS:
+            if c.nmt_fault[nid]:
+                return f"node {nid} ({NODE_KINDS[nid]}) {c.nmt_fault[nid]}"
             slot = c.drives[nid]
             if slot.emcy_code:
                 return f"drive {nid} emergency 0x{slot.emcy_code:04X}"
@@ -331,10 +583,12 @@ class CanBackend(RigInterface):
         mode = p.MODE_CST if command.mode == DriveMode.TORQUE else p.MODE_CSV
         cw = p.CW_ENABLE_OPERATION if command.enable else p.CW_SWITCH_ON
         r = self.drum_radius_m
+        sent = self.cache.sent
         try:
             for k, nid in enumerate(p.DRIVE_IDS):
                 if self._mode_sent[nid] != mode:
                     lay2 = self._rpdo2[nid]
+                    self.cache.count_sent(lay2.cob_id)
                     self._bus.send(
                         can.Message(
                             arbitration_id=lay2.cob_id,
@@ -347,9 +601,11 @@ class CanBackend(RigInterface):
                 vel = p.saturate_i32(command.cable_speed_m_s[k] / r / p.VELOCITY_SCALE_RAD_S)
                 msg = self._rpdo_msgs[nid]
                 self._rpdo1[nid].codec.pack_into(msg.data, 0, cw, torque, vel)
+                sent[msg.arbitration_id] += 1
                 self._bus.send(msg)
             self.cache.sync_index += 1
             self._sync_times[self.cache.sync_index % SYNC_HISTORY] = now_s
+            sent[p.SYNC_COB_ID] += 1
             self._bus.send(self._sync_msg)
         except can.CanError as exc:
             self.send_errors += 1

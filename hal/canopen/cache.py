@@ -3,8 +3,24 @@
 Each TPDO's values are decoded on arrival (in python-can's notifier thread) into preallocated
 slots with the index of the last SYNC the master had sent, so the tick can turn it into a sample
 time on its own clock and judge its age. A frame with the wrong length or an impossible value is
-counted and dropped; a frame nobody expects is counted as unknown. Nothing here raises into the
-receive thread.
+counted and dropped; a frame nobody expects is counted as unknown; a 29-bit (extended) frame is
+counted and never decoded (canopen's own listener dispatches on the bare identifier: see
+:class:`StandardFrameListener`). Nothing here raises into the receive thread.
+
+Bus supervision, judged here and reported as text the tick only copies (fault strings are made
+when the event arrives, not per tick):
+
+* NMT: once :meth:`BusCache.arm_nmt` was called (the master started the nodes), a node whose
+  heartbeat said OPERATIONAL and then says anything else (stopped, pre-operational, boot-up
+  after a reset) is latched in :attr:`BusCache.nmt_fault` until the next ``arm_nmt``;
+* sensor EMCY, by the error register (0x1001, byte 2 of the EMCY), :func:`sensor_emcy_hard`;
+  EMCY "error reset / no error" (code 0) from the node clears it;
+* another master: a frame on one of the controller's own COB-IDs (RPDOs, SYNC, NMT) that is
+  not the echo of a frame the controller sent (python-can's ``is_rx`` is False on an echo for
+  the virtual and SocketCAN buses; on a bus that echoes with ``is_rx`` set, such as
+  ``udp_multicast``, ``echoes_marked_rx`` is set and frames are matched by count against
+  :meth:`BusCache.count_sent`) latches
+  :attr:`BusCache.foreign_master`.
 """
 
 from __future__ import annotations
@@ -16,6 +32,55 @@ import time
 import can
 
 from hal.canopen import profile as p
+
+# EMCY error register (CiA 301 0x1001) bits that make a sensor node's emergency a hard fault
+# (the measurement itself cannot be trusted): current, voltage, temperature, device profile
+# specific, manufacturer specific (meaning unknown here: the safe side). Generic alone and
+# communication (bits 0 and 4) are a HOLD: the values still arrive and are checked for age and
+# plausibility, the law waits until the node sends "no error".
+EMCY_REG_CURRENT = 0x02
+EMCY_REG_VOLTAGE = 0x04
+EMCY_REG_TEMPERATURE = 0x08
+EMCY_REG_COMMUNICATION = 0x10
+EMCY_REG_PROFILE = 0x20
+EMCY_REG_MANUFACTURER = 0x80
+EMCY_HARD_BITS = (
+    EMCY_REG_CURRENT
+    | EMCY_REG_VOLTAGE
+    | EMCY_REG_TEMPERATURE
+    | EMCY_REG_PROFILE
+    | EMCY_REG_MANUFACTURER
+)
+# a sensor node that left NMT OPERATIONAL sends no values: as hard as its data going stale
+NMT_HARD_NODES = frozenset({p.LOAD_CELL_ID})
+COB_ID_SPACE = 0x800
+
+
+def sensor_emcy_hard(error_register: int) -> bool:
+    """Whether a sensor node's EMCY with this error register is a hard fault (FAULT), else a
+    HOLD (see EMCY_HARD_BITS)."""
+    return bool(error_register & EMCY_HARD_BITS)
+
+
+class StandardFrameListener(can.Listener):
+    """canopen's ``MessageListener`` for 11-bit frames only.
+
+    canopen dispatches a frame to its subscribers by the arbitration id alone, so a 29-bit
+    frame whose id equals a TPDO's COB-ID would be decoded as that TPDO; here extended, error
+    and remote frames are not dispatched (the cache's monitor counts them).
+    """
+
+    def __init__(self, network) -> None:
+        self.network = network
+        self.errors = 0
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame:
+            return
+        try:
+            self.network.notify(msg.arbitration_id, msg.data, msg.timestamp)
+        except Exception:  # a subscriber's bug must not stop the receive thread
+            self.errors += 1
 
 
 class DriveSlot:
@@ -63,6 +128,23 @@ class BusCache:
         self.error_frames = 0
         self.callback_errors = 0
         self.emcy_events: list[tuple[int, int]] = []  # (node, code), bounded
+        self.extended_frames = 0  # 29-bit frames seen (never decoded)
+        self.foreign_frames = 0  # frames on our own COB-IDs that we did not send
+        self.foreign_master = ""  # latched: the first such frame, as a fault text
+        # NMT supervision (see arm_nmt): seen OPERATIONAL since, and the latched fault text
+        self.nmt_armed = False
+        self.seen_operational = dict.fromkeys(p.ALL_IDS, False)
+        self.nmt_fault = dict.fromkeys(p.ALL_IDS, "")
+        # sensor EMCY: node -> (fault text, hard), "" when none
+        self.sensor_emcy = dict.fromkeys(p.SENSOR_IDS, "")
+        self.sensor_emcy_hard = dict.fromkeys(p.SENSOR_IDS, False)
+        # frames the controller sent / echoes seen, per COB-ID (written by one thread each)
+        self.sent = [0] * COB_ID_SPACE
+        self.echoed = [0] * COB_ID_SPACE
+        self._watched = bytearray(COB_ID_SPACE)  # our RPDO, SYNC, NMT COB-IDs
+        # the bus echoes our own frames with is_rx set (udp_multicast's loopback): the backend
+        # says so; otherwise a frame marked received on our COB-IDs is never ours
+        self.echoes_marked_rx = False
         self._lock = threading.Lock()
         self._known: set[int] = set()
         self._own: set[int] = set()
@@ -91,11 +173,43 @@ class BusCache:
         self._known |= {p.drive_rpdo1(n).cob_id for n in p.DRIVE_IDS}
         self._known |= {p.drive_rpdo2(n).cob_id for n in p.DRIVE_IDS}
         self._known.add(0x000)  # NMT
-        self._own = {p.SYNC_COB_ID, 0x000}
-        self._own |= {p.SDO_RX_BASE + n for n in p.ALL_IDS}
-        self._own |= {p.drive_rpdo1(n).cob_id for n in p.DRIVE_IDS}
-        self._own |= {p.drive_rpdo2(n).cob_id for n in p.DRIVE_IDS}
+        master_hb = p.HEARTBEAT_BASE + p.MASTER_NODE_ID
+        self._known.add(master_hb)
+        watched = {p.SYNC_COB_ID, 0x000}
+        watched |= {p.drive_rpdo1(n).cob_id for n in p.DRIVE_IDS}
+        watched |= {p.drive_rpdo2(n).cob_id for n in p.DRIVE_IDS}
+        for cob in watched:
+            self._watched[cob] = 1
+        self._own = watched | {p.SDO_RX_BASE + n for n in p.ALL_IDS} | {master_hb}
         return table
+
+    def count_sent(self, cob_id: int) -> None:
+        """The controller sent a frame on *cob_id* (before sending it; the tick's thread)."""
+        self.sent[cob_id] += 1
+
+    def arm_nmt(self) -> None:
+        """The master has started the nodes: supervise their NMT state from now on."""
+        for nid in p.ALL_IDS:
+            self.seen_operational[nid] = False
+            self.nmt_fault[nid] = ""
+        self.nmt_armed = True
+
+    def _own_frame(self, msg: can.Message) -> None:
+        """A frame on one of our COB-IDs: our echo, or another master's (receive thread)."""
+        cob = msg.arbitration_id
+        if not self._watched[cob]:
+            return  # SDO requests and our heartbeat: not judged
+        if not msg.is_rx:
+            return  # our echo, marked so by the bus
+        if self.echoes_marked_rx and self.echoed[cob] < self.sent[cob]:
+            self.echoed[cob] += 1  # the bus echoes ours as received: matched by count
+            return
+        self.foreign_frames += 1
+        if not self.foreign_master:
+            self.foreign_master = (
+                f"another master on the bus (frame on 0x{cob:03X}, the controller's own "
+                "COB-ID, not sent by this controller)"
+            )
 
     def monitor(self) -> can.Listener:
         """A bus-wide listener that counts unknown identifiers and error frames."""
@@ -103,8 +217,14 @@ class BusCache:
 
         class _Monitor(can.Listener):
             def on_message_received(self, msg: can.Message) -> None:
+                if msg.is_extended_id:
+                    cache.frames_received += 1
+                    cache.extended_frames += 1
+                    return
                 if msg.arbitration_id in cache._own:
-                    return  # our own SYNC, RPDOs, SDO requests, NMT (receive_own_messages)
+                    # our own SYNC, RPDOs, SDO requests, NMT (receive_own_messages), or not
+                    cache._own_frame(msg)
+                    return
                 cache.frames_received += 1
                 if msg.is_error_frame:
                     cache.error_frames += 1
@@ -156,7 +276,15 @@ class BusCache:
             self.malformed += 1
             return
         self.heartbeat_wall_s[nid] = time.monotonic()
-        self.heartbeat_state[nid] = data[0] & 0x7F
+        state = data[0] & 0x7F
+        self.heartbeat_state[nid] = state
+        if not self.nmt_armed:
+            return
+        if state == p.NMT_OPERATIONAL:
+            self.seen_operational[nid] = True
+        elif self.seen_operational[nid] and not self.nmt_fault[nid]:
+            name = p.NMT_STATE_NAMES.get(state, f"NMT state 0x{state:02X}")
+            self.nmt_fault[nid] = f"left NMT Operational ({name})"
 
     def _on_emcy(self, can_id: int, data: bytearray, timestamp: float) -> None:
         nid = can_id - p.EMCY_BASE
@@ -166,6 +294,13 @@ class BusCache:
         code = int.from_bytes(data[0:2], "little")
         if nid in self.drives:
             self.drives[nid].emcy_code = code
+        elif code == 0:  # error reset / no error
+            self.sensor_emcy[nid] = ""
+            self.sensor_emcy_hard[nid] = False
+        else:
+            register = data[2]
+            self.sensor_emcy_hard[nid] = sensor_emcy_hard(register)
+            self.sensor_emcy[nid] = f"emergency 0x{code:04X} (error register 0x{register:02X})"
         with self._lock:
             if len(self.emcy_events) < 1000:
                 self.emcy_events.append((nid, code))

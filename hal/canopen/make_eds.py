@@ -50,7 +50,7 @@ VENDOR_ID = 0x00000000  # no CiA vendor id: a software rig
 REVISION = 0x00010000
 FILE_INFO = {  # fixed, so the files are reproducible; bump FileRevision when the profile changes
     "FileVersion": "1",
-    "FileRevision": "1",
+    "FileRevision": "2",
     "EdsVersion": "4.0",
     "CreationDate": "01-01-2025",
     "CreationTime": "12:00AM",
@@ -200,8 +200,9 @@ def _var(
 
 def _record(cls: type[ODRecord] | type[ODArray], name: str, index: int, subs: list) -> ODRecord:
     r = cls(name, index)
+    highest = max(v.subindex for v in subs)
     r.add_member(
-        _var("Highest sub-index supported", index, 0, datatypes.UNSIGNED8, "const", len(subs))
+        _var("Highest sub-index supported", index, 0, datatypes.UNSIGNED8, "const", highest)
     )
     for v in subs:
         r.add_member(v)
@@ -231,6 +232,10 @@ def _pdo_objects(od: ObjectDictionary, node_id: int, layouts, com: int, mapping:
                 transmission_type(node_id, layout),
             ),
         ]
+        if not tx:  # CiA 301: an RPDO's event timer is its deadline (timeout) monitor
+            com_subs.append(
+                _var("Event timer", com + k, p.RPDO_EVENT_TIMER_SUB, datatypes.UNSIGNED16, "rw", 0)
+            )
         od.add_object(_record(ODRecord, f"{name} communication parameter", com + k, com_subs))
         entries = layout.mapping_entries()
         m = ODRecord(f"{name} mapping parameter", mapping + k)
@@ -290,12 +295,40 @@ def _app_objects(od: ObjectDictionary, node_id: int) -> None:
                 factor,
             )
         )
+        _drive_failsafe_objects(od)
         modes = (1 << (p.MODE_CSV - 1)) | (1 << (p.MODE_CST - 1))
         od.add_object(
             _var(
                 "Supported drive modes", SUPPORTED_DRIVE_MODES, 0, datatypes.UNSIGNED32, "ro", modes
             )
         )
+
+
+def _drive_failsafe_objects(od: ObjectDictionary) -> None:
+    """Heartbeat consumer (off until the master writes its entry), abort connection option,
+    quick stop option and deceleration, with the rig's safe defaults (profile.py)."""
+    consumer = [
+        _var("Consumer heartbeat time 1", p.HEARTBEAT_CONSUMER, 1, datatypes.UNSIGNED32, "rw", 0)
+    ]
+    od.add_object(_record(ODArray, "Consumer heartbeat time", p.HEARTBEAT_CONSUMER, consumer))
+    i16 = datatypes.INTEGER16
+    for index, name, default in (
+        (p.ABORT_CONNECTION_OPTION, "Abort connection option code", p.ABORT_QUICK_STOP),
+        (p.QUICK_STOP_OPTION, "Quick stop option code", p.QUICK_STOP_RAMP_THEN_DISABLED),
+    ):
+        od.add_object(_var(name, index, 0, i16, "rw", default))
+    od.add_object(
+        _var(
+            "Quick stop deceleration",
+            p.QUICK_STOP_DECELERATION,
+            0,
+            datatypes.UNSIGNED32,
+            "rw",
+            p.QUICK_STOP_DECEL_MRAD_S2,
+            unit="rad/s^2",
+            factor=1e-3,
+        )
+    )
 
 
 def _representative_id(kind: str) -> int:

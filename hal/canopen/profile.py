@@ -40,6 +40,40 @@ HEARTBEAT_PERIOD_MS = 100  # producer heartbeat time (0x1017) of every node
 HEARTBEAT_TIMEOUT_S = 0.35  # consumer: 3 missed heartbeats -> node lost
 POSITION_EVERY_N_SYNC = 10  # transmission type of the drives' TPDO2
 
+# --- the master's heartbeat and the drives' fail-safe (CiA 301 / CiA 402) ----------------------
+# The controller produces a heartbeat as node MASTER_NODE_ID; each drive consumes it (0x1016)
+# and watches RPDO1 (0x1400 sub 5, event timer = deadline); on a loss it takes the abort
+# connection option (0x6007): quick stop, with the quick stop option (0x605A) below.
+MASTER_NODE_ID = 0x7F  # not a rig node; the heartbeat goes out on 0x77F
+MASTER_HEARTBEAT_PERIOD_MS = 100
+# consumer time: 3 periods. One lost or late frame (a busy host delays a thread-based producer
+# by tens of ms) must not stop the rig; a dead master is noticed within 0.3 s, when the
+# payload has moved a fraction of a swing period (about 2 s on the scale rig)
+MASTER_HEARTBEAT_CONSUMER_MS = 3 * MASTER_HEARTBEAT_PERIOD_MS
+RPDO_TIMEOUT_PERIODS = 20  # a drive's RPDO1 deadline, in control periods (100 ms at 200 Hz)
+HEARTBEAT_CONSUMER = 0x1016  # sub n: node id << 16 | consumer time in ms (UNSIGNED32)
+RPDO_EVENT_TIMER_SUB = 5  # 0x1400 sub 5: RPDO deadline monitoring, ms (0: off)
+ABORT_CONNECTION_OPTION = 0x6007  # INTEGER16
+QUICK_STOP_OPTION = 0x605A  # INTEGER16
+QUICK_STOP_DECELERATION = 0x6085  # UNSIGNED32, drum mrad/s per s
+# 0x6007 values (CiA 402): 0 no action, 1 fault signal, 2 disable voltage, 3 quick stop
+ABORT_NO_ACTION, ABORT_FAULT, ABORT_DISABLE_VOLTAGE, ABORT_QUICK_STOP = 0, 1, 2, 3
+# 0x605A values (CiA 402): 0 disable drive function; 1..4 slow down on the slow-down ramp /
+# quick-stop ramp / current limit / voltage limit, then SWITCH ON DISABLED; 5..8 the same, then
+# stay in QUICK STOP ACTIVE. The rig uses 2: the quick-stop ramp (a known deceleration, 0x6085)
+# brings the drum to rest, then SWITCH ON DISABLED applies the holding brake, which keeps the
+# cable length without the drive's power stage, and the drive needs the full CiA 402 walk
+# (shutdown, switch on, enable) to move again: a restarted controller cannot resume it with
+# one stale "enable operation" (QUICK STOP ACTIVE -> OPERATION ENABLED is one transition).
+QUICK_STOP_RAMP_THEN_DISABLED = 2
+# the EDS default of 0x6085: 1200 rad/s^2 at the drum, 30 m/s^2 of cable at r = 25 mm (the
+# controller's own max_cable_accel_m_s2); the master writes the rig's value at configure()
+QUICK_STOP_DECEL_MRAD_S2 = 1_200_000
+EMCY_HEARTBEAT_ERROR = 0x8130  # life guard / heartbeat error
+EMCY_RPDO_TIMEOUT = 0x8250
+NMT_STATE_NAMES = {0x00: "boot-up", 0x04: "stopped", 0x05: "operational", 0x7F: "pre-operational"}
+NMT_OPERATIONAL = 0x05
+
 # --- CiA 402 ----------------------------------------------------------------------------------
 CONTROLWORD = 0x6040
 STATUSWORD = 0x6041
@@ -181,6 +215,13 @@ DEVICE_TYPE = {  # 0x1000: profile number in the low word
     "ship_motion": 0x00000194,
     "crane_encoder": 0x00000196,  # CiA 406 (encoders)
 }
+
+
+def heartbeat_consumer_entry(node_id: int, time_ms: int) -> int:
+    """A 0x1016 entry: consume node *node_id*'s heartbeat with a timeout of *time_ms*."""
+    if not (1 <= node_id <= 127 and 0 <= time_ms <= 0xFFFF):
+        raise ValueError(f"heartbeat consumer: node {node_id} (1..127), {time_ms} ms (0..65535)")
+    return (node_id << 16) | time_ms
 
 
 def saturate_i16(x: float) -> int:

@@ -3,11 +3,14 @@
     ppcdm plant --config config/rig.yaml --scenario table4-5deg --bus socketcan:vcan0 [--rate HZ]
 
 Runs :class:`~sim_plant.devices.emulated_rig.EmulatedRig` with ``clocking="realtime"`` until
-SIGINT / SIGTERM or the scenario's end, with a one-line status on stderr every few seconds.
-``--bus virtual[:CHANNEL]`` (python-can's in-process bus: useful only when the controller runs
-in the same process) or ``socketcan:IFACE``. ``--rate`` is the controller's SYNC rate (default:
-the rig file's ``controller.rate_hz``), for the status line. Exit 0; bad input: message, 2; the
-bus cannot be opened: message, 1.
+SIGINT / SIGTERM or the scenario's end, with a one-line status on stderr every few seconds and
+a line for every change of a drive's CiA 402 state (with its monotonic wall time, comparable
+between processes on one host, and the plant time). ``--bus virtual[:CHANNEL]`` (python-can's
+in-process bus: useful only when the controller runs in the same process),
+``socketcan:IFACE``, or ``udp_multicast:GROUP:PORT`` (python-can's UDP multicast bus, hop
+limit 1: processes on one host share a bus without kernel CAN). ``--rate`` is the controller's
+SYNC rate (default: the rig file's ``controller.rate_hz``), for the status line. Exit 0; bad
+input: message, 2; the bus cannot be opened: message, 1.
 """
 
 from __future__ import annotations
@@ -39,7 +42,8 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "--bus",
         default="socketcan:vcan0",
         metavar="BUS",
-        help="virtual[:CHANNEL] or socketcan:IFACE (default: %(default)s)",
+        help="virtual[:CHANNEL], socketcan:IFACE or udp_multicast:GROUP:PORT "
+        "(default: %(default)s)",
     )
     p.add_argument("--rate", type=_rate, metavar="HZ", help="SYNC rate (default: the rig's)")
     p.add_argument(
@@ -70,8 +74,9 @@ def _rate(text: str) -> float:
     return value
 
 
-def parse_bus(spec: str) -> dict[str, str]:
-    """``virtual[:CHANNEL]`` or ``socketcan:IFACE`` -> python-can ``Bus`` arguments.
+def parse_bus(spec: str) -> dict[str, str | int]:
+    """``virtual[:CHANNEL]``, ``socketcan:IFACE`` or ``udp_multicast:GROUP:PORT`` -> python-can
+    ``Bus`` arguments.
 
     :raises ValueError: any other form.
     """
@@ -80,7 +85,29 @@ def parse_bus(spec: str) -> dict[str, str]:
         return {"interface": "virtual", "channel": channel or DEFAULT_VIRTUAL_CHANNEL}
     if kind == "socketcan" and channel:
         return {"interface": "socketcan", "channel": channel}
-    raise ValueError(f"--bus: {spec!r} is not virtual[:CHANNEL] or socketcan:IFACE")
+    if kind == "udp_multicast":
+        group, _, port = channel.rpartition(":")
+        if group and port.isdigit() and 0 < int(port) < 65536:
+            return {"interface": "udp_multicast", "channel": group, "port": int(port)}
+    raise ValueError(
+        f"--bus: {spec!r} is not virtual[:CHANNEL], socketcan:IFACE or "
+        "udp_multicast:GROUP:PORT (port 1..65535)"
+    )
+
+
+def _drive_transitions(rig, printed: dict[int, int]) -> list[str]:
+    """Lines for the drives' state changes not printed yet (*printed*: node -> count)."""
+    lines = []
+    with rig.lock:
+        for d in rig.drives:
+            new = d.transitions[printed.get(d.id, 0) :]
+            printed[d.id] = printed.get(d.id, 0) + len(new)
+            for wall, t, state, why in new:
+                lines.append(
+                    f"ppcdm plant: drive {d.id} -> {state} at monotonic {wall:.6f} s, "
+                    f"plant t={t:.4f} s ({why})"
+                )
+    return lines
 
 
 def _status(rig, expected_hz: float, last: dict, now: float) -> str:
@@ -147,12 +174,17 @@ def run(args: argparse.Namespace) -> int:
         if args.clocking == "realtime":
             emulated.start()
         next_status = time.monotonic() + args.status_period
+        printed: dict[int, int] = {}
         while not stop.is_set() and not emulated.finished.is_set():
             stop.wait(0.05)
+            for line in _drive_transitions(emulated, printed):
+                print(line, file=sys.stderr, flush=True)
             now = time.monotonic()
             if now >= next_status:
                 print(_status(emulated, rate, last, now), file=sys.stderr, flush=True)
                 next_status = now + args.status_period
+        for line in _drive_transitions(emulated, printed):
+            print(line, file=sys.stderr, flush=True)
         why = "scenario ended" if emulated.finished.is_set() else "stopped"
         print(f"{_status(emulated, rate, last, time.monotonic())} ({why})", file=sys.stderr)
         emulated.close()

@@ -11,7 +11,13 @@ counted as rejected). In OPERATION ENABLED the drive applies, per SYNC (RPDO1 is
 * CSV: target velocity, drum mrad/s -> cable m/s = omega * r -> ``plant.set_drive(i,
   'velocity', m/s)``, positive pays out;
 
-and in any other state the brake holds (``set_drive(i, 'brake', 0)``). TPDO1 reports the
+in QUICK STOP ACTIVE the quick-stop ramp (0x6085, drum mrad/s per s) takes the cable speed the
+drive had on entering it down to zero (``set_drive(i, 'velocity', v)``, updated by
+:meth:`DriveNode.update_quick_stop` as the physics advances), then, as the quick stop option
+(0x605A) says, SWITCH ON DISABLED (2; 0: at once) or QUICK STOP ACTIVE at rest (6); and in any
+other state the brake holds (``set_drive(i, 'brake', 0)``). A lost master heartbeat or a
+missed RPDO deadline (:class:`~sim_plant.devices.node.DeviceNode`) takes the abort connection
+option (0x6007: 0 nothing, 1 FAULT, 2 disable voltage, 3 quick stop). TPDO1 reports the
 statusword, the torque the drive gives (the torque command, or its speed loop's torque, clipped
 to the torque limit; per mille) and the drum velocity (mrad/s); TPDO2 the drum encoder
 (``plant.sensors['winch_encoder']``, counts of ``ENCODER_COUNTS_PER_REV``). Leaving NMT
@@ -23,6 +29,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 
 from canopen.objectdictionary import ObjectDictionary
 from canopen.sdo import SdoAbortedError
@@ -64,6 +71,16 @@ STATUSWORD = {
     FAULT: p.SW_FAULT,
 }
 SUPPORTED_MODES = (p.MODE_CSV, p.MODE_CST)
+SUPPORTED_ABORT_OPTIONS = (
+    p.ABORT_NO_ACTION,
+    p.ABORT_FAULT,
+    p.ABORT_DISABLE_VOLTAGE,
+    p.ABORT_QUICK_STOP,
+)
+# 0x605A: 0 disable drive function, 2 quick-stop ramp then SWITCH ON DISABLED, 6 quick-stop
+# ramp then stay in QUICK STOP ACTIVE (the slow-down ramp and the current/voltage limits of
+# 1, 3, 4, 5, 7, 8 are not emulated: refused with an SDO abort)
+SUPPORTED_QUICK_STOP_OPTIONS = (0, p.QUICK_STOP_RAMP_THEN_DISABLED, 6)
 
 CW_SWITCH_ON_BIT = 0x01
 CW_ENABLE_VOLTAGE_BIT = 0x02
@@ -147,6 +164,12 @@ class DriveNode(DeviceNode):
         self.rated_torque_mnm = p.RATED_TORQUE_MNM
         self.error_code = 0
         self.applied: tuple[str, float] = ("brake", 0.0)
+        self.abort_option = p.ABORT_QUICK_STOP
+        self.quick_stop_option = p.QUICK_STOP_RAMP_THEN_DISABLED
+        self.quick_stop_decel_m_s2 = p.QUICK_STOP_DECEL_MRAD_S2 * 1e-3 * self.drum_radius_m
+        self._qs_t0 = 0.0  # plant time and cable speed on entering QUICK STOP ACTIVE
+        self._qs_v0 = 0.0
+        self.transitions: list[tuple[float, float, str, str]] = []  # (wall, plant t, state, why)
         super().__init__(node_id, plant, lock, od)
         self.reset_application()
 
@@ -158,10 +181,42 @@ class DriveNode(DeviceNode):
     def set_controlword(self, word: int) -> None:
         previous, self.controlword = self.controlword, word
         new = cia402_next(self.state, word, previous, bool(self.emergency_code))
+        # transition 16 (QUICK STOP ACTIVE -> OPERATION ENABLED) only with options 5..8
+        qs_held = self.state == QUICK_STOP_ACTIVE and self.quick_stop_option < 5
+        if qs_held and new == OPERATION_ENABLED:
+            new = QUICK_STOP_ACTIVE
         if self.state == FAULT and new != FAULT:
             self.error_code = 0
             self.error_reset()
+        self._set_state(new, f"controlword 0x{word:04X}")
+
+    def _set_state(self, new: str, why: str) -> None:
+        """Change state; entering QUICK STOP ACTIVE starts the quick-stop ramp."""
+        if new == self.state:
+            return
+        if new == QUICK_STOP_ACTIVE:
+            self._qs_t0 = self.plant.t
+            self._qs_v0 = float(self.plant.state[STATE_L_DOT + self.axis])
+            if self.quick_stop_option == 0:  # disable drive function: no ramp
+                new = SWITCH_ON_DISABLED
         self.state = new
+        if len(self.transitions) < 1000:
+            self.transitions.append((time.monotonic(), self.plant.t, new, why))
+
+    def quick_stop_speed(self) -> float:
+        """The quick-stop ramp's cable speed now (m/s, + pays out)."""
+        dv = self.quick_stop_decel_m_s2 * (self.plant.t - self._qs_t0)
+        v0 = self._qs_v0
+        return 0.0 if dv >= abs(v0) else math.copysign(abs(v0) - dv, v0)
+
+    def update_quick_stop(self) -> None:
+        """Follow the quick-stop ramp as the physics advances (under the lock); at rest, SWITCH
+        ON DISABLED unless 0x605A says stay (5..8)."""
+        if self.state != QUICK_STOP_ACTIVE:
+            return
+        if self.quick_stop_speed() == 0.0 and self.quick_stop_option < 5:
+            self._set_state(SWITCH_ON_DISABLED, "quick stop: drum at rest")
+        self.actuate()
 
     def actuate(self) -> None:
         """Give the plant what the drive does now (under the lock)."""
@@ -175,6 +230,10 @@ class DriveNode(DeviceNode):
                 value = self.target_velocity * p.VELOCITY_SCALE_RAD_S * self.drum_radius_m
                 self.plant.set_drive(i, "velocity", value)
                 self.applied = ("velocity", value)
+        elif self.state == QUICK_STOP_ACTIVE:
+            value = self.quick_stop_speed()
+            self.plant.set_drive(i, "velocity", value)
+            self.applied = ("quick stop", value)
         else:
             self.plant.set_drive(i, "brake", 0.0)
             self.applied = ("brake", 0.0)
@@ -208,7 +267,19 @@ class DriveNode(DeviceNode):
     def write_app(self, index: int, subindex: int, value) -> None:
         if index == p.MODES_OF_OPERATION and value not in SUPPORTED_MODES:
             raise SdoAbortedError(ABORT_VALUE_RANGE)
-        if index == p.RATED_TORQUE:
+        if index == p.ABORT_CONNECTION_OPTION:
+            if value not in SUPPORTED_ABORT_OPTIONS:
+                raise SdoAbortedError(ABORT_VALUE_RANGE)
+            self.abort_option = value
+        elif index == p.QUICK_STOP_OPTION:
+            if value not in SUPPORTED_QUICK_STOP_OPTIONS:
+                raise SdoAbortedError(ABORT_VALUE_RANGE)
+            self.quick_stop_option = value
+        elif index == p.QUICK_STOP_DECELERATION:
+            if value <= 0:
+                raise SdoAbortedError(ABORT_VALUE_TOO_LOW)
+            self.quick_stop_decel_m_s2 = value * 1e-3 * self.drum_radius_m
+        elif index == p.RATED_TORQUE:
             if value <= 0:
                 raise SdoAbortedError(ABORT_VALUE_TOO_LOW)
             self.rated_torque_mnm = value
@@ -218,7 +289,20 @@ class DriveNode(DeviceNode):
 
     def left_operational(self) -> None:
         if self.state != FAULT:
-            self.state = SWITCH_ON_DISABLED
+            self._set_state(SWITCH_ON_DISABLED, "left NMT OPERATIONAL")
+        self.actuate()
+
+    def on_connection_lost(self, code: int) -> None:
+        what = f"EMCY 0x{code:04X}: abort connection option {self.abort_option}"
+        if self.abort_option == p.ABORT_FAULT:
+            self._set_state(FAULT, what)
+            self.error_code = code
+        elif self.abort_option == p.ABORT_DISABLE_VOLTAGE and self.state != FAULT:
+            self._set_state(SWITCH_ON_DISABLED, what)
+        elif self.abort_option == p.ABORT_QUICK_STOP and self.state != FAULT:
+            # the quick stop command: QUICK STOP ACTIVE from OPERATION ENABLED, else disabled
+            quick_stop = self.controlword & ~CW_QUICK_STOP_BIT | CW_ENABLE_VOLTAGE_BIT
+            self._set_state(cia402_next(self.state, quick_stop, self.controlword, False), what)
         self.actuate()
 
     def reset_application(self) -> None:
@@ -228,6 +312,11 @@ class DriveNode(DeviceNode):
         self.target_velocity = 0
         self.mode = od[p.MODES_OF_OPERATION].default
         self.rated_torque_mnm = od[p.RATED_TORQUE].default
+        self.abort_option = od[p.ABORT_CONNECTION_OPTION].default
+        self.quick_stop_option = od[p.QUICK_STOP_OPTION].default
+        self.quick_stop_decel_m_s2 = (
+            od[p.QUICK_STOP_DECELERATION].default * 1e-3 * self.drum_radius_m
+        )
         if self.emergency_code:
             self.state = FAULT
             self.error_code = self.emergency_code
@@ -237,7 +326,7 @@ class DriveNode(DeviceNode):
         self.actuate()
 
     def on_emergency(self, code: int) -> None:
-        self.state = FAULT
+        self._set_state(FAULT, f"emergency 0x{code:04X}")
         self.error_code = code
         self.actuate()
 

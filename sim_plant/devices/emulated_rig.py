@@ -16,6 +16,17 @@ when late, counting the late episodes); SYNC only samples and transmits.
 Device faults: the scenario's ``device_faults`` at their start times (plant time), and at run
 time :meth:`~EmulatedRig.silence`, :meth:`~EmulatedRig.emergency`,
 :meth:`~EmulatedRig.bus_quiet` and :meth:`~EmulatedRig.restore`.
+
+Communication supervision: a thread calls every node's
+:meth:`~sim_plant.devices.node.DeviceNode.supervise` every ``SUPERVISE_PERIOD_S`` (the drives'
+heartbeat consumer of the master and their RPDO deadline). A real device's receive path never
+waits for its application; here seven devices and the physics share one receive thread, so
+time in which that thread was answering a SYNC, or in which the supervision thread itself
+could not run for ``STALL_S`` (the process stalled: the lock held by the physics, the CPU
+taken), is not counted against the master: a frame may still be queued behind it. With
+``clocking="sync"`` the RPDO deadline runs on the plant's clock: lockstep runs on simulated
+time, the wall-clock gaps between a healthy master's RPDOs are whatever the test process
+makes them, and a master that stops sending also stops the physics.
 """
 
 from __future__ import annotations
@@ -43,6 +54,8 @@ MAX_SYNC_GAP_PERIODS = 10  # sync-wall: a longer gap between SYNCs advances at m
 CHUNK_S = 0.002  # realtime: physics stepped per lock hold
 LATE_S = 0.005  # realtime: a backlog beyond this is a late episode
 NOTIFIER_CYCLE_S = 0.1  # receive timeout of a network made here (bounds close())
+SUPERVISE_PERIOD_S = 0.005  # the devices' communication supervision (heartbeat, RPDO deadline)
+STALL_S = 0.025  # a supervision cycle this late: the process stalled, restart the deadlines
 
 
 class EmulatedRig:
@@ -102,6 +115,9 @@ class EmulatedRig:
         self.drives = [DriveNode(nid, self.plant, self.lock) for nid in p.DRIVE_IDS]
         self.sensors = [SensorNode(nid, self.plant, self.lock) for nid in p.SENSOR_IDS]
         self.nodes: dict[int, DeviceNode] = {n.id: n for n in (*self.drives, *self.sensors)}
+        if clocking == "sync":
+            for node in self.nodes.values():
+                node.rpdo_clock = self._plant_time
         self._faults = list(scenario.device_faults)
         self._fault_state = ["pending"] * len(self._faults)
         self.quiet = False
@@ -113,6 +129,9 @@ class EmulatedRig:
         self.finished = threading.Event()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._in_sync = False
+        self._supervised_since = time.monotonic()
+        self._stop_supervision = threading.Event()
         for node in self.nodes.values():
             self.network.add_node(node)
         self.network.subscribe(p.SYNC_COB_ID, self._on_sync)
@@ -120,6 +139,10 @@ class EmulatedRig:
             self._check_faults()
         for node in self.nodes.values():
             node.boot()
+        self._supervisor = threading.Thread(
+            target=self._supervise, name="emulated-rig-supervision", daemon=True
+        )
+        self._supervisor.start()
 
     # --- physics ---------------------------------------------------------------------------
     def _append(self) -> None:
@@ -144,12 +167,43 @@ class EmulatedRig:
             half = 0.5 * self.dt
             while self.plant.t < self._t_target - half:
                 self._step()
-            self._check_faults()
+            self._after_physics()
             if self.plant.t >= self.scenario.duration_s - half:
                 self.finished.set()  # the scenario's end (sync clocking: physics stops here)
 
+    def _plant_time(self) -> float:
+        return self.plant.t
+
+    def _after_physics(self) -> None:
+        """The physics advanced (under the lock): scheduled faults, quick-stop ramps."""
+        self._check_faults()
+        for drive in self.drives:
+            drive.update_quick_stop()
+
+    # --- communication supervision -----------------------------------------------------------
+    def _supervise(self) -> None:
+        previous = time.monotonic()
+        while not self._stop_supervision.wait(SUPERVISE_PERIOD_S):
+            with self.lock:
+                now = time.monotonic()
+                if self._in_sync or now - previous > STALL_S:
+                    self._supervised_since = now
+                previous = now
+                if self._in_sync:
+                    continue
+                for node in self.nodes.values():
+                    node.supervise(now, self._supervised_since)
+
     # --- SYNC ------------------------------------------------------------------------------
     def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        try:
+            self._in_sync = True
+            self._answer_sync()
+        finally:
+            self._supervised_since = time.monotonic()
+            self._in_sync = False
+
+    def _answer_sync(self) -> None:
         out = []
         with self.lock:
             self.syncs += 1
@@ -226,7 +280,7 @@ class EmulatedRig:
                     for _ in range(min(due, chunk)):
                         self._step()
                     self._t_target = plant.t
-                    self._check_faults()
+                    self._after_physics()
                 continue
             if plant.step_index >= end_step:
                 self.finished.set()
@@ -319,6 +373,8 @@ class EmulatedRig:
     def close(self) -> None:
         """Stop the physics, take the nodes off the network (and disconnect one made here)."""
         self.stop()
+        self._stop_supervision.set()
+        self._supervisor.join(5.0)
         net = self.network
         with contextlib.suppress(KeyError, ValueError):
             net.unsubscribe(p.SYNC_COB_ID, self._on_sync)

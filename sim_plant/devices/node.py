@@ -19,14 +19,24 @@ SYNC-driven bus (the gaps measured in the shared MEASUREMENTS notes):
   heartbeat (``NmtSlave`` alone stays in INITIALISING); SDO requests are ignored in STOPPED;
 * faults: ``silenced`` (receives nothing, sends nothing: no PDO, heartbeat, SDO answer, EMCY),
   ``quiet`` (the bus is quiet: sends nothing, still receives), and emergencies (EMCY frame per
-  CiA 301 ``EmcyProducer.send``, error register 0x1001).
+  CiA 301 ``EmcyProducer.send``, error register 0x1001);
+* communication supervision (CiA 301), judged on the wall clock by :meth:`DeviceNode.supervise`
+  (the rig's supervision thread calls it): the heartbeat consumer (0x1016: each entry's node
+  must beat within its consumer time once its first heartbeat was seen) and the RPDO deadline
+  (0x1400.. sub 5, event timer: a synchronous RPDO must have *taken effect* at a SYNC within
+  it, so a master that stops sending SYNC trips it too; armed by the first RPDO in
+  OPERATIONAL). A miss sends EMCY 0x8130 (heartbeat) or 0x8250 (RPDO timeout), sets the
+  communication bit of 0x1001 and calls :meth:`DeviceNode.on_connection_lost`; the next
+  heartbeat / RPDO re-arms it and sends EMCY "no error".
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import struct
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -53,6 +63,7 @@ ABORT_VALUE_RANGE = 0x06090030
 ABORT_VALUE_TOO_LOW = 0x06090032
 
 STALE_PERIODS = 2.0  # a sample older than delay + this many periods: the sensor has stopped
+NAN = float("nan")
 
 
 def saturator(bits: int) -> Callable[[float], int]:
@@ -141,6 +152,8 @@ class PdoChannel:
     codec: struct.Struct | None  # the profile's codec when the mapping is the profile's
     keys: tuple[Key, ...]
     counter: int = 0
+    deadline_s: float = 0.0  # RPDO: event timer (sub 5) as a timeout; 0: not monitored
+    last_wall: float = NAN  # RPDO: when it last took effect (rpdo_clock); NaN: not armed
 
     @property
     def synchronous(self) -> bool:
@@ -192,9 +205,20 @@ class DeviceNode(LocalNode):
         self.tpdos: list[PdoChannel] = []
         self._rpdo_by_cob: dict[int, PdoChannel] = {}
         self._subscribed: set[int] = set()
+        # heartbeat consumer (0x1016): node id -> consumer time (s); last heartbeat (monotonic)
+        self.consumed: dict[int, float] = {}
+        self._heartbeat_seen: dict[int, float] = {}
+        self._hb_subscribed: set[int] = set()
+        # the RPDO deadline's clock: monotonic wall time, or the plant's (lockstep: see
+        # EmulatedRig); the heartbeat consumer is always on the wall clock
+        self.rpdo_clock: Callable[[], float] = time.monotonic
+        self.comm_error_code = 0  # the communication error (EMCY) now signalled, 0: none
+        self.heartbeat_losses = 0
+        self.rpdo_timeouts = 0
         self.add_read_callback(self._on_read)
         self.add_write_callback(self._on_write)
         self._load_pdo_config()
+        self._load_consumers()
 
     # --- network ---------------------------------------------------------------------------
     def associate_network(self, network: canopen.network.Network) -> None:
@@ -210,6 +234,7 @@ class DeviceNode(LocalNode):
         network.subscribe(self.sdo.rx_cobid, self._on_sdo)
         network.subscribe(0, self._on_nmt)
         self._resubscribe_rpdos()
+        self._resubscribe_heartbeats()
 
     def remove_network(self) -> None:
         if not self.has_network():
@@ -221,6 +246,9 @@ class DeviceNode(LocalNode):
         for cob in self._subscribed:
             net.unsubscribe(cob, self._on_rpdo)
         self._subscribed.clear()
+        for cob in self._hb_subscribed:
+            net.unsubscribe(cob, self._on_heartbeat)
+        self._hb_subscribed.clear()
         uninit = canopen.network._UNINITIALIZED_NETWORK
         self.network = uninit
         for service in (self.sdo, self.tpdo, self.rpdo, self.nmt, self.emcy):
@@ -284,6 +312,8 @@ class DeviceNode(LocalNode):
                 ch.reset_counter()
         if old == "OPERATIONAL":
             self._pending.clear()
+            for ch in self.rpdos:
+                ch.last_wall = NAN  # RPDOs are ignored outside OPERATIONAL: not monitored
             self.left_operational()
 
     def reset(self, communication_only: bool = False) -> None:
@@ -298,6 +328,9 @@ class DeviceNode(LocalNode):
                 self.reset_application()
             self._load_pdo_config()
             self._resubscribe_rpdos()
+            self._load_consumers()
+            self._resubscribe_heartbeats()
+            self.comm_error_code = 0
             if old == "OPERATIONAL":
                 self._nmt_changed(old, "INITIALISING")
         self.boot()
@@ -378,6 +411,84 @@ class DeviceNode(LocalNode):
         """The cause is gone; return True when the error stays latched (under the lock)."""
         return False
 
+    def on_connection_lost(self, code: int) -> None:
+        """The master's heartbeat or an RPDO deadline was missed (EMCY *code*; under the lock)."""
+
+    # --- communication supervision (CiA 301 heartbeat consumer, RPDO deadline) --------------
+    def supervise(self, now: float, since: float) -> None:
+        """Judge the heartbeat consumer and the RPDO deadlines at wall time *now* (monotonic),
+        counting no time before *since* (the rig's receive thread was stalled until then, so a
+        late frame may still be queued). Called under the lock."""
+        if self.silenced:
+            return
+        lost = []
+        for nid, timeout in self.consumed.items():
+            last = self._heartbeat_seen.get(nid, NAN)
+            if last == last and now - max(last, since) > timeout:
+                self._heartbeat_seen[nid] = NAN  # disarmed until its next heartbeat
+                self.heartbeat_losses += 1
+                lost.append(p.EMCY_HEARTBEAT_ERROR)
+        if self.operational:
+            if self.rpdo_clock is not time.monotonic:
+                now, since = self.rpdo_clock(), -math.inf
+            for ch in self.rpdos:
+                last = ch.last_wall
+                if ch.deadline_s > 0 and last == last and now - max(last, since) > ch.deadline_s:
+                    ch.last_wall = NAN
+                    self.rpdo_timeouts += 1
+                    lost.append(p.EMCY_RPDO_TIMEOUT)
+        for code in lost:
+            self._connection_lost(code)
+
+    def _connection_lost(self, code: int) -> None:
+        self.comm_error_code = code
+        reg = error_register_for(code)
+        if self.emergency_code:
+            reg |= error_register_for(self.emergency_code)
+        self._store(0x1001, 0, reg)
+        self.on_connection_lost(code)
+        self.emcy.send(code, reg)
+
+    def _connection_back(self, code: int) -> None:
+        """The heartbeat / RPDO that was missed is back: EMCY "no error" (under the lock)."""
+        if self.comm_error_code != code:
+            return
+        self.comm_error_code = 0
+        if not self.emergency_code:
+            self.error_reset()
+
+    def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        if self.silenced:
+            return
+        nid = can_id - p.HEARTBEAT_BASE
+        with self.lock:
+            if nid in self.consumed:
+                self._heartbeat_seen[nid] = time.monotonic()
+                self._connection_back(p.EMCY_HEARTBEAT_ERROR)
+
+    def _load_consumers(self, override=None) -> None:
+        """0x1016 entries (node id << 16 | ms; 0 or a zero time: unused)."""
+        self.consumed = {}
+        if p.HEARTBEAT_CONSUMER not in self.object_dictionary:
+            return
+        n = self._value(p.HEARTBEAT_CONSUMER, 0, override)
+        for s in range(1, n + 1):
+            entry = self._value(p.HEARTBEAT_CONSUMER, s, override)
+            nid, ms = (entry >> 16) & 0x7F, entry & 0xFFFF
+            if nid and ms:
+                self.consumed[nid] = ms / 1000.0
+        self._heartbeat_seen = {n: t for n, t in self._heartbeat_seen.items() if n in self.consumed}
+
+    def _resubscribe_heartbeats(self) -> None:
+        if not self.has_network():
+            return
+        wanted = {p.HEARTBEAT_BASE + nid for nid in self.consumed}
+        for cob in self._hb_subscribed - wanted:
+            self.network.unsubscribe(cob, self._on_heartbeat)
+        for cob in wanted - self._hb_subscribed:
+            self.network.subscribe(cob, self._on_heartbeat)
+        self._hb_subscribed = wanted
+
     # --- SYNC ------------------------------------------------------------------------------
     def sync_apply(self) -> None:
         """At SYNC, first: apply the synchronous RPDOs received since the last one."""
@@ -390,8 +501,11 @@ class DeviceNode(LocalNode):
         pending = self._pending
         if pending:
             self._pending = {}
-            for values in pending.values():
+            now = self.rpdo_clock()
+            for number, values in pending.items():
+                self.rpdos[number - 1].last_wall = now
                 self.apply_values(values)
+            self._connection_back(p.EMCY_RPDO_TIMEOUT)
         self.after_sync_apply()
 
     def sync_frames(self) -> list[tuple[int, bytes]]:
@@ -464,7 +578,9 @@ class DeviceNode(LocalNode):
             if ch.synchronous:
                 self._pending[ch.number] = values
             else:
+                ch.last_wall = self.rpdo_clock()
                 self.apply_values(values)
+                self._connection_back(p.EMCY_RPDO_TIMEOUT)
 
     def _unpack(self, ch: PdoChannel, data: bytes) -> list[tuple[Key, int]]:
         if ch.codec is not None:
@@ -505,6 +621,9 @@ class DeviceNode(LocalNode):
         bits = sum(b for _, _, b in objects_t)
         keys = tuple((i, s) for i, s, _ in objects_t if i >= 0x1000)
         valid = not cob & NOT_VALID and bits % 8 == 0 and all(b % 8 == 0 for *_, b in objects_t)
+        deadline_ms = 0
+        if com == 0x1400 and p.RPDO_EVENT_TIMER_SUB in self.object_dictionary[com + k]:
+            deadline_ms = self._value(com + k, p.RPDO_EVENT_TIMER_SUB, override)
         ch = PdoChannel(
             number=k + 1,
             cob_id=cob & 0x7FF,
@@ -514,15 +633,19 @@ class DeviceNode(LocalNode):
             length=bits // 8,
             codec=layout.codec if objects_t == layout.objects else None,
             keys=keys,
+            deadline_s=deadline_ms / 1000.0,
         )
         ch.reset_counter()
         return ch
 
     def _load_pdo_config(self, override=None) -> None:
+        armed = {ch.number: ch.last_wall for ch in self.rpdos}
         self.rpdos = [
             self._channel(k, 0x1400, 0x1600, lay, override)
             for k, lay in enumerate(self.rpdo_layouts)
         ]
+        for ch in self.rpdos:  # a new timeout applies from the last RPDO on
+            ch.last_wall = armed.get(ch.number, NAN)
         self.tpdos = [
             self._channel(k, 0x1800, 0x1A00, lay, override)
             for k, lay in enumerate(self.tpdo_layouts)
@@ -568,7 +691,11 @@ class DeviceNode(LocalNode):
             raise SdoAbortedError(ABORT_NOT_MAPPABLE)
 
     def _on_write(self, index: int, subindex: int, od, data: bytes) -> None:
-        if 0x1400 <= index < 0x1C00:
+        if index == p.HEARTBEAT_CONSUMER:
+            with self.lock:
+                self._load_consumers(override=(index, subindex, bytes(data)))
+                self._resubscribe_heartbeats()
+        elif 0x1400 <= index < 0x1C00:
             rx = index < 0x1800
             if index & 0x0200:  # 0x16xx / 0x1Axx: mapping
                 self._check_mapping_write(index, subindex, bytes(data), rx)

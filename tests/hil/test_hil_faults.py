@@ -532,3 +532,63 @@ def test_python_can_error_goes_safe_with_a_bus_error(law: str) -> None:
     assert backend.write_errors == backend.send_errors
     _check_on_the_way(fr, k_safe)
     _check_record(fr.run)
+
+
+# --- bus supervision -----------------------------------------------------------------------------
+
+
+def _stop_drive_3(keep: dict) -> None:
+    """Drive 3 goes to NMT STOPPED as if commanded (not on the bus: that would be a foreign NMT
+    frame, see the next test)."""
+    keep["emulated"].nodes[3]._on_nmt(0, bytearray([0x02, 3]), 0.0)
+
+
+def test_drive_leaving_nmt_operational_goes_safe_naming_the_node() -> None:
+    """Its next heartbeat (within one period, wall clock) says STOPPED: a drive fault."""
+    fr = _run("hold", _stop_drive_3, HEARTBEAT_RUN_S)
+    k_fault = fr.first(State.FAULT)
+    cause = fr.run.transitions[-2].cause
+    print(f"hold: drive 3 stopped -> FAULT after {k_fault - fr.k0} ticks; {cause}")
+    assert cause == "drive fault: node 3 (winch_drive) left NMT Operational (stopped)", cause
+    assert fr.wall[k_fault] - fr.wall[fr.k0] <= HB_PERIOD_S + HB_JITTER_S + 0.05
+    k_safe = _check_safe(fr, k_fault, cause)
+    _check_on_the_way(fr, k_safe, torque_floor=False)
+    _check_record(fr.run)
+
+
+def _second_master(keep: dict) -> None:
+    """Another node sends an RPDO to drive 2 (a second virtual bus on the controller's channel)."""
+    channel = keep["backend"]._bus.channel_id
+    lay = p.drive_rpdo1(2)
+    with can.Bus(interface="virtual", channel=channel) as bus:
+        data = lay.codec.pack(p.CW_ENABLE_OPERATION, 0, 0)
+        bus.send(can.Message(arbitration_id=lay.cob_id, data=data, is_extended_id=False))
+
+
+def test_another_master_on_the_bus_goes_safe() -> None:
+    fr = _run("hold", _second_master)
+    k_fault = fr.first(State.FAULT)
+    cause = fr.run.transitions[-2].cause
+    print(f"hold: foreign RPDO -> FAULT after {k_fault - fr.k0} ticks; {cause}")
+    assert cause.startswith("drive fault: another master on the bus (frame on 0x202"), cause
+    assert k_fault - fr.k0 <= 1
+    assert fr.keep["backend"].cache.foreign_frames == 1
+    k_safe = _check_safe(fr, k_fault, cause)
+    _check_on_the_way(fr, k_safe)
+    _check_record(fr.run)
+
+
+def test_extended_frame_on_a_tpdo_id_is_not_decoded() -> None:
+    """A 29-bit frame whose id is the inclinometer's TPDO (95 deg) is counted, not decoded."""
+
+    def extended(keep: dict) -> None:
+        channel = keep["backend"]._bus.channel_id
+        data = struct.pack("<ii", 95_000, 0)
+        with can.Bus(interface="virtual", channel=channel) as bus:
+            bus.send(can.Message(arbitration_id=p.INCLINOMETER_TPDO.cob_id, data=data))
+
+    fr = _run("hold", extended)
+    cache = fr.keep["backend"].cache
+    assert (cache.extended_frames, cache.implausible, cache.malformed) == (1, 0, 0)
+    assert [t.target for t in fr.run.transitions] == [State.PRETENSION, State.ACTIVE]
+    _check_on_the_way(fr, len(fr.run.ticks) - 1)
