@@ -96,9 +96,17 @@ def parse_bus(spec: str) -> dict[str, str | int]:
 
 
 def _drive_transitions(rig, printed: dict[int, int]) -> list[str]:
-    """Lines for the drives' state changes not printed yet (*printed*: node -> count)."""
+    """Lines for the drives' state changes and the supervision's stall restarts not printed yet
+    (*printed*: node -> count, 0 for the restarts)."""
     lines = []
     with rig.lock:
+        new = rig.stall_restarts[printed.get(0, 0) :]
+        printed[0] = printed.get(0, 0) + len(new)
+        for wall, gap in new:
+            lines.append(
+                f"ppcdm plant: supervision restarted at monotonic {wall:.6f} s (the process "
+                f"stalled {1000 * gap:.0f} ms)"
+            )
         for d in rig.drives:
             new = d.transitions[printed.get(d.id, 0) :]
             printed[d.id] = printed.get(d.id, 0) + len(new)

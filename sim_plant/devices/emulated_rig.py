@@ -54,8 +54,8 @@ MAX_SYNC_GAP_PERIODS = 10  # sync-wall: a longer gap between SYNCs advances at m
 CHUNK_S = 0.002  # realtime: physics stepped per lock hold
 LATE_S = 0.005  # realtime: a backlog beyond this is a late episode
 NOTIFIER_CYCLE_S = 0.1  # receive timeout of a network made here (bounds close())
-SUPERVISE_PERIOD_S = 0.005  # the devices' communication supervision (heartbeat, RPDO deadline)
-STALL_S = 0.025  # a supervision cycle this late: the process stalled, restart the deadlines
+SUPERVISE_PERIOD_S = 0.01  # the devices' communication supervision (heartbeat, RPDO deadline)
+STALL_S = 0.03  # a supervision cycle this late: the process stalled, restart the deadlines
 
 
 class EmulatedRig:
@@ -132,6 +132,7 @@ class EmulatedRig:
         self._in_sync = False
         self._supervised_since = time.monotonic()
         self._stop_supervision = threading.Event()
+        self.stall_restarts: list[tuple[float, float]] = []  # (monotonic, stall s), bounded
         for node in self.nodes.values():
             self.network.add_node(node)
         self.network.subscribe(p.SYNC_COB_ID, self._on_sync)
@@ -188,6 +189,8 @@ class EmulatedRig:
                 now = time.monotonic()
                 if self._in_sync or now - previous > STALL_S:
                     self._supervised_since = now
+                    if not self._in_sync and len(self.stall_restarts) < 10_000:
+                        self.stall_restarts.append((now, now - previous))
                 previous = now
                 if self._in_sync:
                     continue

@@ -62,6 +62,8 @@ RPDO_TIMEOUT_S = max(p.RPDO_TIMEOUT_PERIODS * TICK_S, 2 * LIM.stale_after_s)  # 
 # period (heartbeat period; tick) before the kill or hang (one may be in flight: loopback
 # latency, well under a millisecond). So
 #   timeout - period <= reaction <= timeout + SUPERVISE_PERIOD_S + SCHEDULING_S
+# where the reaction counts from the kill, or from the last restart of the deadlines after it
+# (the plant process stalled for STALL_S: a frame may have been queued; printed by the plant).
 # SCHEDULING_S allows for the plant process's threads waking late on a shared 2-core host.
 SCHEDULING_S = 0.1
 CASES = {  # case: (RPDO deadline written, EMCY expected, timeout, period)
@@ -74,6 +76,7 @@ CASES = {  # case: (RPDO deadline written, EMCY expected, timeout, period)
 RAMP_S = LIM.max_cable_speed_m_s / LIM.max_cable_accel_m_s2 + SCHEDULING_S
 ACTIVE_BEFORE_KILL_S = 1.5
 AFTER_S = 3.0  # the plant runs this long after the kill: the payload swings on held cables
+RESTART = re.compile(r"supervision restarted at monotonic ([0-9.]+) s")
 TRANSITION = re.compile(
     r"drive (\d+) -> ([A-Z ]+) at monotonic ([0-9.]+) s, plant t=([0-9.]+) s \((.*)\)"
 )
@@ -160,6 +163,7 @@ def test_controller_killed_or_hung_quick_stops_every_drive(case: str, tmp_path: 
         plant.wait(timeout=60)
     assert plant.returncode == 0, plant_err.text()
 
+    restarts = [float(m[1]) for m in map(RESTART.search, plant_err.lines) if m]
     events = [TRANSITION.search(line) for line in plant_err.lines]
     events = [(int(m[1]), m[2], float(m[3]), float(m[4]), m[5]) for m in events if m]
     report = []
@@ -174,12 +178,15 @@ def test_controller_killed_or_hung_quick_stops_every_drive(case: str, tmp_path: 
         assert qsa[4].startswith(f"EMCY 0x{emcy:04X}: abort connection option 3"), qsa
         assert sod[4] == "quick stop: drum at rest", sod
         reaction, ramp = qsa[2] - t_kill, sod[2] - qsa[2]
+        start = max([t_kill] + [w for w in restarts if w < qsa[2]])
         report.append(
             f"{case}: drive {nid}: QUICK STOP ACTIVE (EMCY 0x{emcy:04X}) {1e3 * reaction:.1f} ms "
-            f"after (bounds {1e3 * low_s:.0f}..{1e3 * high_s:.0f}), SWITCH ON DISABLED "
-            f"{1e3 * ramp:.1f} ms later (bound {1e3 * RAMP_S:.0f})"
+            f"after, {1e3 * (qsa[2] - start):.1f} ms after the last restart (bounds "
+            f"{1e3 * low_s:.0f}..{1e3 * high_s:.0f}), SWITCH ON DISABLED {1e3 * ramp:.1f} ms "
+            f"later (bound {1e3 * RAMP_S:.0f})"
         )
-        assert low_s <= reaction <= high_s, report[-1]
+        assert low_s <= reaction, report[-1]
+        assert qsa[2] - start <= high_s, report[-1]
         assert 0.0 <= ramp <= RAMP_S, report[-1]
         plant_t_kill.append(qsa[3] - reaction)  # the kill on the plant's clock
     print("\n".join(report))
