@@ -425,6 +425,9 @@ class CanBackend(RigInterface):
             ):
                 sdo[p.CONTROLWORD].raw = word
                 self._wait_state(nid, state)
+            # what the cyclic data said before this activation (an earlier arm, the drive's
+            # FAULT) is stale now: judge the drive on its first TPDO after it
+            self.cache.drives[nid].status_sync = -1
         self.active = True
 
     def _wait_state(self, nid: int, state: str) -> None:

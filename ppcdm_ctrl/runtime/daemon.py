@@ -663,8 +663,14 @@ class Daemon:
 
 def persisting_fault(sup: Supervisor, snap: SensorSnapshot, now_s: float) -> str:
     """What of the supervisor's hard-fault conditions still holds on *snap* ('' if none): a
-    reset of SAFE is refused while its cause persists."""
-    return sup._hard_fault(now_s, snap, sup.limits)
+    reset of SAFE is refused while its cause persists. A drive's own fault state (its FAULT,
+    its emergency) does not count: only the fault reset on the arm after the reset can clear
+    it, and that arm fails if the drive's cause persists."""
+    cause = sup._hard_fault(now_s, snap, sup.limits)
+    return "" if cause.startswith(DRIVE_STATE_FAULT) else cause
+
+
+DRIVE_STATE_FAULT = "drive fault: drive "  # the supervisor's cause for a drive's own state
 
 
 class _LogSuppressed:

@@ -179,3 +179,24 @@ def test_a_start_that_cannot_be_safe_is_refused_before_the_drives(tmp_path, what
     assert proc.returncode == 1 and "not started" in proc.stderr and expect in proc.stderr
     assert "drives enabled" not in proc.stderr
     assert (tmp_path / "plain").read_text() == "keep me"
+
+
+def test_reset_of_safe_in_the_running_daemon_then_arm_runs_again(tmp_path):
+    """SAFE -> `ppcdm reset` (IDLE, drives disabled, latch cleared) -> `ppcdm arm`: the drive
+    that faulted is fault-reset on that arm and the rig runs again (judged on fresh drive
+    data, not on what the bus said before the reset)."""
+    config = _config(tmp_path, scenario=_emergency_scenario(tmp_path), autostart=True)
+    d = DaemonProcess(config, notify_socket=tmp_path / "notify")
+    try:
+        _wait_status(tmp_path, lambda s: s.get("state") == "SAFE" and s["latch"], 60.0)
+        reset = _ppcdm(config, "reset")
+        assert reset.returncode == 0, reset.stderr + d.log()
+        doc = _status(tmp_path)
+        assert doc["state"] == "IDLE" and not doc["armed"] and not doc["latched"], doc
+        armed = _ppcdm(config, "arm")
+        assert armed.returncode == 0, armed.stderr + d.log()
+        doc = _wait_status(tmp_path, lambda s: s["state"] in ("ACTIVE", "SAFE"))
+        assert doc["state"] == "ACTIVE", doc
+        assert d.count("reset by operator") == 1
+    finally:
+        d.close()
