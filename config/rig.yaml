@@ -85,9 +85,9 @@ controller:
     enabled: true
     target_fraction: 0.98
     gain_per_s: 5.0
-hal:
-  backend: sim-direct          # or: can (CANopen drives and sensors on the bus below)
-  bus: {interface: virtual, channel: ppcdm, bitrate: 1000000}
+hal:                           # the rig's CANopen drives and sensors on SocketCAN can0
+  backend: can                 # sim-direct (the software rig in-process) needs a plant section
+  bus: {interface: socketcan, channel: can0, bitrate: 1000000}
   node_timeout_s: 2.0
   heartbeat_timeout_s: 0.35  # a drive silent this long is lost (it beats every 100 ms)
 daemon:

@@ -104,8 +104,11 @@ def _non_negative_int(text: str) -> int:
 
 
 def cmd_check_config(files: Sequence[str]) -> int:
-    """Validate each file by its ``kind``; report every problem, exit 2 if any."""
+    """Validate each file by its ``kind`` as ``ppcdm run`` / ``ppcdm sim`` would read it (a rig
+    file also for what the daemon needs, and the scenario its ``plant`` names); report every
+    problem, exit 2 if any."""
     from ppcdm_ctrl.model.params import load_rig
+    from ppcdm_ctrl.model.safe_yaml import short
 
     bad = 0
     for name in files:
@@ -117,7 +120,7 @@ def cmd_check_config(files: Sequence[str]) -> int:
                 )
             kind = data["kind"]
             if kind in ("rig", "overlay"):
-                load_rig(name)
+                _check_plant_scenario(name, load_rig(name))
             elif kind == "scenario":
                 from sim_plant.scenario import load_scenario
 
@@ -125,13 +128,35 @@ def cmd_check_config(files: Sequence[str]) -> int:
             else:
                 raise ConfigError(
                     name,
-                    [f"kind: value {kind!r} is not allowed: use 'rig', 'overlay' or 'scenario'"],
+                    [
+                        f"kind: value {short(kind)} is not allowed: "
+                        "use 'rig', 'overlay' or 'scenario'"
+                    ],
                 )
             print(f"{name}: ok ({kind})")
         except ConfigError as exc:
             bad += 1
             print(str(exc), file=sys.stderr)
     return EXIT_BAD_INPUT if bad else EXIT_OK
+
+
+def _check_plant_scenario(name: str, rig) -> None:
+    """The scenario a rig's ``plant`` names must load, as ``ppcdm run`` loads it at start.
+
+    :raises ConfigError: naming the rig file, ``plant.scenario`` and the scenario's problem.
+    """
+    if rig.plant is None:
+        return
+    try:
+        from sim_plant.scenario import load_scenario
+    except ImportError:  # pragma: no cover - a rig computer without the simulator
+        raise ConfigError(name, ["plant: needs the simulator (sim_plant), not installed"]) from None
+    try:
+        load_scenario(rig.plant.scenario)
+    except ConfigError as exc:
+        raise ConfigError(
+            name, [f"plant.scenario: {line}" for line in str(exc).splitlines()]
+        ) from None
 
 
 def _compose_plant(rig):

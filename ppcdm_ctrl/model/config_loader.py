@@ -13,7 +13,17 @@ from typing import Any, TypeVar
 import pydantic
 import yaml
 
+from ppcdm_ctrl.model.safe_yaml import (
+    FileRefusedError,
+    YamlRefusedError,
+    clip,
+    parse,
+    read_bytes,
+    short,
+)
+
 M = TypeVar("M", bound=pydantic.BaseModel)
+MAX_PROBLEMS = 50  # lines of one file's report; a file can hold up to MAX_NODES bad values
 
 
 class ConfigError(Exception):
@@ -30,34 +40,46 @@ class ConfigError(Exception):
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:
-    """Read one YAML mapping from *path*.
+    """Read one YAML mapping from *path*, with every cost bounded (see ``safe_yaml``).
 
-    :raises ConfigError: missing/unreadable file, YAML syntax error, or a top level that is not
-        a mapping.
+    :raises ConfigError: missing/unreadable file, not a regular file, too big, not UTF-8, YAML
+        syntax error, a key repeated in a mapping, too deep or (with aliases) too many values,
+        or a top level that is not a mapping.
     """
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
+        raw = read_bytes(p)
+    except FileRefusedError as exc:
+        raise ConfigError(p, [str(exc)]) from None
+    except (FileNotFoundError, NotADirectoryError):
         raise ConfigError(p, ["file not found"]) from None
-    except IsADirectoryError:
-        raise ConfigError(p, ["is a directory, not a file"]) from None
     except OSError as exc:
-        raise ConfigError(p, [f"cannot read file: {exc.strerror}"]) from None
+        raise ConfigError(p, [f"cannot read file: {exc.strerror or exc}"]) from None
+    except ValueError:  # os.stat: "embedded null byte"
+        raise ConfigError(p, ["cannot read file: the path contains a NUL character"]) from None
+    try:
+        text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ConfigError(p, [f"not UTF-8 text (byte {exc.start}): is this a YAML file?"]) from None
     try:
-        data = yaml.safe_load(text)
+        data = parse(text)
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise ConfigError(p, [f"YAML syntax error: {where}{problem}"]) from None
+        raise ConfigError(p, [_yaml_problem(exc)]) from None
     if data is None:
         data = {}
     if not isinstance(data, dict):
         raise ConfigError(p, [f"top level must be a mapping of keys, got {type(data).__name__}"])
     return data
+
+
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    """One line for a YAML error: where, and what (PyYAML's or libyaml's words, clipped)."""
+    mark = getattr(exc, "problem_mark", None)
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+    problem = clip(str(getattr(exc, "problem", None) or exc), 200)
+    if isinstance(exc, YamlRefusedError):
+        return f"{where}{problem}"
+    return f"YAML syntax error: {where}{problem}"
 
 
 def _walk(model: type[pydantic.BaseModel], loc: tuple[Any, ...]):
@@ -111,14 +133,15 @@ def _key_path(path: list[Any]) -> str:
         if isinstance(item, int):
             parts.append(f"[{item}]")
         else:
-            parts.append(("." if parts else "") + str(item))
+            parts.append(("." if parts else "") + clip(str(item), 40))
     return "".join(parts) or "(top level)"
 
 
 def describe_errors(model: type[pydantic.BaseModel], exc: pydantic.ValidationError) -> list[str]:
     """Turn pydantic's errors into one line each: key path, value, and what is allowed."""
     lines = []
-    for err in exc.errors():
+    errors = exc.errors()
+    for err in errors[:MAX_PROBLEMS]:
         loc = tuple(err.get("loc", ()))
         path, _ = _walk(model, loc)
         key = _key_path(path)
@@ -136,14 +159,16 @@ def describe_errors(model: type[pydantic.BaseModel], exc: pydantic.ValidationErr
             tags = err.get("ctx", {}).get("expected_tags", "")
             tag_key = _key_path([*path, "model"])
             lines.append(
-                f"{tag_key}: value {err.get('ctx', {}).get('tag')!r} is not allowed: "
+                f"{tag_key}: value {short(err.get('ctx', {}).get('tag'))} is not allowed: "
                 f"use one of {tags}"
             )
         elif kind == "value_error":  # a model's own rule: its message names keys and values
-            text = msg.removeprefix("Value error, ")
+            text = clip(msg.removeprefix("Value error, "), 300)
             lines.append(text if not loc else f"{key}: {text}")
         else:
-            lines.append(f"{key}: value {value!r} is not allowed: {msg}")
+            lines.append(f"{key}: value {short(value)} is not allowed: {clip(msg, 200)}")
+    if len(errors) > MAX_PROBLEMS:
+        lines.append(f"... and {len(errors) - MAX_PROBLEMS} more problems")
     return lines
 
 

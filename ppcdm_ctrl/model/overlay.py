@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from ppcdm_ctrl.model.config_loader import ConfigError, read_yaml
+from ppcdm_ctrl.model.safe_yaml import clip, short
 
 MAX_DEPTH = 8  # overlays on overlays: deeper than this is a loop or a mistake
 OVERLAY_KEYS = {"kind", "base", "set", "comment"}
@@ -69,7 +70,9 @@ def set_paths(data: Mapping[str, Any], flat: Mapping[str, Any], where: str) -> d
                 nxt = node[key] = {}
             if not isinstance(nxt, dict):
                 at = ".".join(keys[: i + 1])
-                raise ConfigError(where, [f"{dotted}: {at} is a value ({nxt!r}), not a section"])
+                raise ConfigError(
+                    where, [f"{clip(dotted)}: {clip(at)} is a value ({short(nxt)}), not a section"]
+                )
             node = nxt
         node[keys[-1]] = copy.deepcopy(value)
     return out
@@ -81,13 +84,16 @@ def resolve_overlay(path: str | Path, data: Mapping[str, Any], depth: int = 0) -
     :raises ConfigError: unknown overlay keys, a missing or unreadable base, a loop of bases.
     """
     path = Path(path)
-    extra = sorted(set(data) - OVERLAY_KEYS)
+    extra = sorted(set(data) - OVERLAY_KEYS, key=str)
     if extra:
         raise ConfigError(
             path,
-            [f"{k}: unknown key; an overlay has {', '.join(sorted(OVERLAY_KEYS))}" for k in extra],
+            [
+                f"{clip(str(k))}: unknown key; an overlay has {', '.join(sorted(OVERLAY_KEYS))}"
+                for k in extra
+            ],
         )
-    if "base" not in data or not isinstance(data["base"], str):
+    if "base" not in data or not isinstance(data["base"], str) or "\0" in data["base"]:
         raise ConfigError(path, ["base: required: the rig file this overlay changes (a path)"])
     changes = data.get("set") or {}
     if not isinstance(changes, dict):
@@ -100,7 +106,10 @@ def resolve_overlay(path: str | Path, data: Mapping[str, Any], depth: int = 0) -
     if kind == "overlay":
         base = resolve_overlay(base_path, base, depth + 1)
     elif kind != "rig":
-        raise ConfigError(path, [f"base: {base_path} is a {kind!r} file, not a rig or overlay"])
+        raise ConfigError(
+            path,
+            [f"base: {clip(str(base_path), 200)} is a {short(kind)} file, not a rig or overlay"],
+        )
     return deep_merge(base, changes)
 
 

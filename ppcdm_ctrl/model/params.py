@@ -4,23 +4,32 @@ Each key is declared once, with its type, default, unit (in the name), allowed r
 description, as PX4 and ros2_control declare parameters. The objects are frozen: a reload builds
 new ones. Angles are degrees in the files (the edge) and radians inside the code; the ``*_rad``
 properties convert.
+
+Every float must be finite (``allow_inf_nan=False``): ``.inf`` or ``.nan`` in a file is refused
+here rather than overflowing in the simulator or the controller. ``load_rig`` also refuses what
+``ppcdm run`` could not start with (:func:`run_problems`).
 """
 
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ppcdm_ctrl.model.config_loader import ConfigError, load_model, read_yaml
+from ppcdm_ctrl.model.safe_yaml import short
+
+NO_NUL = r"^[^\x00]+$"  # a path or name handed to the OS: a NUL in it would raise there
 
 
 class Section(BaseModel):
-    """Base of every config section: unknown keys are errors and values are strictly typed."""
+    """Base of every config section: unknown keys are errors, values are strictly typed and
+    floats finite."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
 
 
 class CraneGeometry(Section):
@@ -95,22 +104,34 @@ class Winch(Section):
 class SensorSpec(Section):
     """Datasheet figures of one sensor channel (angles in degrees at this edge)."""
 
-    noise_std: float = Field(0.0, ge=0, description="white noise, 1 sigma, in the channel's unit")
-    resolution: float = Field(0.0, ge=0, description="quantisation step (0: none)")
+    # 1000 of any channel's unit (deg, N, m) is far beyond a real sensor and keeps the
+    # simulated samples (truth + noise, then quantised) far from overflowing
+    noise_std: float = Field(
+        0.0, ge=0, le=1e3, description="white noise, 1 sigma, in the channel's unit"
+    )
+    resolution: float = Field(0.0, ge=0, le=1e3, description="quantisation step (0: none)")
     rate_hz: float = Field(200.0, gt=0, le=100000, description="sample rate")
     delay_s: float = Field(0.0, ge=0, le=1.0, description="transport delay to the controller")
 
 
-def _angle_sensor() -> SensorSpec:
-    return SensorSpec(noise_std=0.05, resolution=0.01, rate_hz=200.0, delay_s=0.002)
+class AngleSensorSpec(SensorSpec):
+    """An angle channel (deg): noise and step at most 10 deg, the most the swing estimator
+    accepts as measurement noise (``estimator.sigma_meas_deg``)."""
+
+    noise_std: float = Field(0.0, ge=0, le=10, description="white noise, 1 sigma, deg")
+    resolution: float = Field(0.0, ge=0, le=10, description="quantisation step, deg (0: none)")
+
+
+def _angle_sensor() -> AngleSensorSpec:
+    return AngleSensorSpec(noise_std=0.05, resolution=0.01, rate_hz=200.0, delay_s=0.002)
 
 
 def _load_cell() -> SensorSpec:
     return SensorSpec(noise_std=0.3, resolution=0.05, rate_hz=500.0, delay_s=0.001)
 
 
-def _ship_motion() -> SensorSpec:
-    return SensorSpec(noise_std=0.02, resolution=0.01, rate_hz=100.0, delay_s=0.005)
+def _ship_motion() -> AngleSensorSpec:
+    return AngleSensorSpec(noise_std=0.02, resolution=0.01, rate_hz=100.0, delay_s=0.005)
 
 
 def _crane_encoder() -> SensorSpec:
@@ -120,9 +141,11 @@ def _crane_encoder() -> SensorSpec:
 class Sensors(Section):
     """The rig's sensors. Angle channels in degrees, load cells in newtons, hoist in metres."""
 
-    swing_angle: SensorSpec = Field(default_factory=_angle_sensor, description="2-axis, deg")
+    swing_angle: AngleSensorSpec = Field(default_factory=_angle_sensor, description="2-axis, deg")
     load_cell: SensorSpec = Field(default_factory=_load_cell, description="4 load cells, N")
-    ship_motion: SensorSpec = Field(default_factory=_ship_motion, description="roll/pitch, deg")
+    ship_motion: AngleSensorSpec = Field(
+        default_factory=_ship_motion, description="roll/pitch, deg"
+    )
     crane_encoder: SensorSpec = Field(
         default_factory=_crane_encoder, description="hoist (m), slew and luff (deg)"
     )
@@ -253,7 +276,9 @@ class BusSettings(Section):
     """The CAN bus (python-can): ``virtual`` in one process, ``socketcan`` across processes."""
 
     interface: Literal["virtual", "socketcan"] = Field("virtual", description="python-can bus")
-    channel: str = Field("ppcdm", min_length=1, description="e.g. vcan0, can0, or a name")
+    channel: str = Field(
+        "ppcdm", min_length=1, pattern=NO_NUL, description="e.g. vcan0, can0, or a name"
+    )
     bitrate: int = Field(1_000_000, ge=10_000, le=1_000_000, description="bit/s")
 
 
@@ -282,13 +307,18 @@ class RealtimeSettings(Section):
 class DaemonSettings(Section):
     """The rig daemon (``ppcdm run``): recording, status socket, real-time set-up."""
 
-    record_dir: str = Field("recordings", min_length=1, description="where recordings go")
+    record_dir: str = Field(
+        "recordings", min_length=1, pattern=NO_NUL, description="where recordings go"
+    )
     record: bool = Field(True, description="record every tick (Arrow IPC stream)")
     can_log: bool = Field(True, description="log the raw CAN traffic (candump .log format)")
     rotate_mb: float = Field(64.0, gt=0, le=1e5, description="rotate a recording at this size")
     rotate_s: float = Field(3600.0, gt=0, le=1e6, description="rotate a recording at this age")
     status_socket: str = Field(
-        "ppcdm-status.sock", min_length=1, description="unix socket for `ppcdm status`"
+        "ppcdm-status.sock",
+        min_length=1,
+        pattern=NO_NUL,
+        description="unix socket for `ppcdm status`",
     )
     status_group: str | None = Field(None, description="group allowed to read the status")
     realtime: RealtimeSettings = Field(default_factory=RealtimeSettings)
@@ -300,7 +330,9 @@ class DaemonSettings(Section):
 class PlantSettings(Section):
     """The emulated rig inside the daemon's process (demo and tests only; absent on the rig)."""
 
-    scenario: str = Field("table4-5deg", min_length=1, description="scenario name or path")
+    scenario: str = Field(
+        "table4-5deg", min_length=1, pattern=NO_NUL, description="scenario name or path"
+    )
 
 
 class Rig(Section):
@@ -324,8 +356,60 @@ class Rig(Section):
         return self.payload.mass_kg * self.gravity_m_s2
 
 
+SUPERVISED_SENSORS = ("swing_angle", "load_cell", "ship_motion", "crane_encoder")
+MAX_UNIX_SOCKET_PATH_BYTES = 107  # sockaddr_un.sun_path is 108 bytes with its NUL
+MAX_IFNAME_BYTES = 15  # IFNAMSIZ is 16 with its NUL
+
+
+def run_problems(rig: Rig) -> list[str]:
+    """What in *rig* would keep ``ppcdm run`` from starting, one line per problem naming the key.
+
+    A rig file is validated for the daemon: ``load_rig`` refuses these. The offline tools
+    (``ppcdm sim``, sweeps) build their own backend and may use a ``Rig`` that fails here.
+    """
+    out: list[str] = []
+    hal = rig.hal
+    if rig.plant is None and hal.backend == "sim-direct":
+        out.append(
+            "hal.backend: value 'sim-direct' needs a plant section (plant.scenario: the emulated "
+            "rig the daemon runs in its own process); the rig's drives need 'can'"
+        )
+    elif rig.plant is None and hal.bus.interface == "virtual":
+        out.append(
+            "hal.bus.interface: value 'virtual' reaches only this process, and without a plant "
+            "section nothing in it answers; the rig's bus is 'socketcan' (e.g. channel can0)"
+        )
+    channel = os.fsencode(hal.bus.channel)
+    if (
+        hal.backend == "can"
+        and hal.bus.interface == "socketcan"
+        and len(channel) > MAX_IFNAME_BYTES
+    ):
+        out.append(
+            f"hal.bus.channel: value {short(hal.bus.channel)} is not allowed: a network "
+            f"interface name has at most {MAX_IFNAME_BYTES} bytes"
+        )
+    sock = os.fsencode(rig.daemon.status_socket)
+    if len(sock) > MAX_UNIX_SOCKET_PATH_BYTES:
+        out.append(
+            f"daemon.status_socket: value {short(rig.daemon.status_socket)} is not allowed: "
+            f"{len(sock)} bytes, a unix socket path has at most {MAX_UNIX_SOCKET_PATH_BYTES}"
+        )
+    stale = rig.controller.limits.stale_after_s
+    for name in SUPERVISED_SENSORS:
+        spec: SensorSpec = getattr(rig.sensors, name)
+        oldest = 1.0 / spec.rate_hz + spec.delay_s
+        if not oldest < stale:
+            out.append(
+                f"sensors.{name}: a sample every {1.0 / spec.rate_hz:g} s (rate_hz) arriving "
+                f"{spec.delay_s:g} s late (delay_s) is older than controller.limits."
+                f"stale_after_s ({stale:g} s) before the next: the supervisor would stop at once"
+            )
+    return out
+
+
 def load_rig(path: str | Path) -> Rig:
-    """Load and validate a rig file.
+    """Load and validate a rig file for the daemon: the schema, then :func:`run_problems`.
 
     A ``kind: overlay`` file (a base rig with a few keys changed, see ``ppcdm_ctrl.model.overlay``)
     is accepted too and validated merged.
@@ -337,9 +421,14 @@ def load_rig(path: str | Path) -> Rig:
     if kind == "overlay":
         from ppcdm_ctrl.model.overlay import resolve_overlay
 
-        return load_model(Rig, path, resolve_overlay(path, data))
-    if kind != "rig":
+        rig = load_model(Rig, path, resolve_overlay(path, data))
+    elif kind != "rig":
         raise ConfigError(
-            path, [f"kind: value {kind!r} is not allowed: a rig file needs 'rig' or 'overlay'"]
+            path, [f"kind: value {short(kind)} is not allowed: a rig file needs 'rig' or 'overlay'"]
         )
-    return load_model(Rig, path, data)
+    else:
+        rig = load_model(Rig, path, data)
+    problems = run_problems(rig)
+    if problems:
+        raise ConfigError(path, problems)
+    return rig

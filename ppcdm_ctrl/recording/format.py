@@ -59,6 +59,7 @@ CONTROLLER_MODULES = (
     "ppcdm_ctrl.model.geometry",
     "ppcdm_ctrl.model.params",
     "ppcdm_ctrl.model.rotation",
+    "ppcdm_ctrl.model.safe_yaml",
     "ppcdm_ctrl.control.supervisor",
 )
 

@@ -7,6 +7,7 @@ import csv
 import itertools
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -335,3 +336,72 @@ def test_out_unwritable_exits_non_zero(capsys: pytest.CaptureFixture[str], tmp_p
     rc, _, err = _cli(capsys, "sim", "free-swing", "--duration", "0.1", "--out", str(path))
     assert rc != EXIT_OK
     assert str(path) in err
+
+
+# --- check-config refuses what hangs, crashes or silently changes the rig ---------------------
+
+
+def _billion_laughs() -> str:
+    text = 'kind: rig\na: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]\n'
+    for prev, cur in zip("abcdefgh", "bcdefghi", strict=True):
+        text += f"{cur}: &{cur} [{', '.join([f'*{prev}'] * 9)}]\n"
+    return text + "name: *i\n"  # in a validated key: pydantic's error walked the 10**9 items
+
+
+def test_check_config_refuses_a_repeated_section(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    path = tmp_path / "rig.yaml"
+    path.write_text((REPO / "config" / "rig.yaml").read_text(encoding="utf-8") + "controller: {}\n")
+    rc, out, err = _cli(capsys, "check-config", str(path))
+    assert rc == EXIT_BAD_INPUT and out == ""
+    assert f"{path}: line " in err and "key 'controller' given twice" in err
+
+
+def test_check_config_refuses_a_rig_run_cannot_start(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """``kind: rig`` alone passed check-config; ``ppcdm run`` then died in the backend factory."""
+    path = tmp_path / "bare.yaml"
+    path.write_text("kind: rig\n")
+    rc, out, err = _cli(capsys, "check-config", str(path))
+    assert rc == EXIT_BAD_INPUT and out == ""
+    assert err.startswith(f"{path}: hal.backend: value 'sim-direct' needs a plant section")
+
+
+def test_check_config_loads_the_scenario_a_plant_names(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    demo = (REPO / "config" / "demo.yaml").read_text(encoding="utf-8")
+    assert "scenario: table4-5deg" in demo
+    path = tmp_path / "demo.yaml"
+    path.write_text(demo.replace("scenario: table4-5deg", "scenario: no-such-scenario"))
+    rc, out, err = _cli(capsys, "check-config", str(path))
+    assert rc == EXIT_BAD_INPUT and out == ""
+    assert err.startswith(f"{path}: plant.scenario: no-such-scenario: no such scenario")
+
+
+def test_check_config_refuses_a_fifo(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    fifo = tmp_path / "rig.yaml"
+    os.mkfifo(fifo)
+    rc, _, err = _cli(capsys, "check-config", str(fifo))  # used to block on open
+    assert rc == EXIT_BAD_INPUT
+    assert err.strip() == f"{fifo}: is a FIFO (named pipe), not a regular file: not read"
+
+
+def test_check_config_refuses_a_billion_laughs_as_a_real_process(tmp_path: Path) -> None:
+    """It hung; the timeout is a hang detector (the refusal takes milliseconds after start-up)."""
+    path = tmp_path / "lol.yaml"
+    path.write_text(_billion_laughs())
+    proc = subprocess.run(
+        [*_ppcdm_command(), "check-config", str(path), "/dev/zero"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == EXIT_BAD_INPUT
+    assert "Traceback" not in proc.stderr and proc.stdout == ""
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 2
+    assert lines[0].startswith(f"{path}: line ") and "with the aliases expanded" in lines[0]
+    assert lines[1] == "/dev/zero: is a character device, not a regular file: not read"

@@ -104,7 +104,7 @@ BAD_INPUTS: list[tuple[str, str, str, list[str]]] = [
         "yaml-tab-indent",
         "rig",
         "kind: rig\n\tcrane: 1\n",
-        ["YAML syntax error", "line 2", "'\\t'"],
+        ["YAML syntax error", "line 2", "tab character"],  # libyaml's words
     ),
     (
         "top-level-list",
@@ -300,8 +300,15 @@ def test_unknown_scenario_name_lists_the_standard_names() -> None:
         assert path.stem in msg
 
 
-def test_empty_rig_file_means_all_defaults(tmp_path: Path) -> None:
-    assert load_rig(_write(tmp_path, "empty", "")) == Rig()
+def test_empty_rig_file_is_refused_for_the_daemon(tmp_path: Path) -> None:
+    """All defaults is the offline software rig (sim-direct, no plant): ``ppcdm run`` cannot
+    start with it (it died with a TypeError in the backend factory), so load_rig refuses it."""
+    path = _write(tmp_path, "empty", "")
+    exc = _config_error("rig", path)
+    assert exc.problems == [
+        "hal.backend: value 'sim-direct' needs a plant section (plant.scenario: the emulated "
+        "rig the daemon runs in its own process); the rig's drives need 'can'"
+    ]
 
 
 def test_loaded_rig_is_frozen() -> None:
@@ -507,8 +514,14 @@ def _key_paths(d: dict, prefix: str = "") -> set[str]:
 def test_rig_yaml_documents_the_real_defaults() -> None:
     from_file = load_rig(RIG_FILE).model_dump()
     defaults = Rig().model_dump()
-    # Only the report label differs.
+    # Only the report label differs, and the HAL: the rig's drives on SocketCAN, where the
+    # defaults are the offline software rig's.
     assert from_file.pop("name") != defaults.pop("name")
+    assert from_file.pop("hal") == {
+        **defaults.pop("hal"),
+        "backend": "can",
+        "bus": {"interface": "socketcan", "channel": "can0", "bitrate": 1_000_000},
+    }
     assert from_file == defaults
 
 
