@@ -1,8 +1,9 @@
 """Reloading the tuning while the rig runs (SIGHUP or ``ppcdm reload``).
 
-The file is parsed and validated off the loop, in the reloader's own thread (SIGHUP) or in the
-asking client's thread (``ppcdm reload``, which waits for the verdict and so lets
-``systemctl reload`` fail when the reload is refused). A valid file that changes only the
+The file is parsed and validated off the loop, in a child process (so that no parse can hold
+the GIL for long: a hostile file cannot stall the loop), started from the reloader's own thread
+(SIGHUP) or from the asking client's thread (``ppcdm reload``, which waits for the verdict and
+so lets ``systemctl reload`` fail when the reload is refused). A valid file that changes only the
 reloadable tuning is handed to the tick as one pending pair (the new config and its recording
 metadata) and applied between two ticks; anything else is refused with the reason and the
 running config stays. Any exception is a refused reload, never a dead thread.
@@ -16,24 +17,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 from ppcdm_ctrl.model.config_loader import ConfigError
-from ppcdm_ctrl.model.params import Rig, load_rig
+from ppcdm_ctrl.model.isolated_load import load_rig_isolated
+from ppcdm_ctrl.model.params import Rig
+from ppcdm_ctrl.model.reload_rules import reload_problem
 from ppcdm_ctrl.recording.format import rig_metadata
 
 log = logging.getLogger("ppcdm")
-
-
-def tuning_only(old: Rig, new: Rig) -> str:
-    """'' when *new* differs from *old* only in reloadable tuning, else why not."""
-    a, b = old.model_dump(), new.model_dump()
-    for key in a:
-        if key != "controller" and a[key] != b[key]:
-            return f"{key}: only the controller tuning can be reloaded; restart for this change"
-    for key in ("law", "rate_hz", "limits"):
-        if a["controller"][key] != b["controller"][key]:
-            return f"controller.{key}: cannot change while running; restart for this change"
-    if a["controller"]["tension_loop"]["mode"] != b["controller"]["tension_loop"]["mode"]:
-        return "controller.tension_loop.mode: cannot change while running; restart for this"
-    return ""
 
 
 class Reloader:
@@ -75,8 +64,8 @@ class Reloader:
         """Validate the file now; (True, message) when it will be applied, else (False, why)."""
         self.on_start()
         try:
-            new = load_rig(self.config_path)
-            problem = tuning_only(self.current(), new)
+            new = load_rig_isolated(self.config_path)  # a child process: the GIL stays free
+            problem = reload_problem(self.current(), new)
             if problem:
                 raise ConfigError(self.config_path, [problem])
             pending = (new, rig_metadata(new))  # the metadata built here, not in the tick
