@@ -143,7 +143,10 @@ def _failure(status: int, err: bytes) -> str:
     last = clip(tail[-1], 200) if tail else "no message"
     if os.WIFSIGNALED(status):
         sig = os.WTERMSIG(status)
-        how = f"killed by {signal.Signals(sig).name}" if sig in signal.Signals else f"signal {sig}"
+        try:  # not `sig in signal.Signals`: an int there is a TypeError before Python 3.12
+            how = f"killed by {signal.Signals(sig).name}"
+        except ValueError:  # a real-time signal has no name
+            how = f"signal {sig}"
     else:
         how = f"exit status {os.WEXITSTATUS(status)}"
     return f"validating it in a child process failed ({how}): {last}"

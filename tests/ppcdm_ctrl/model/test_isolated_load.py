@@ -4,12 +4,13 @@ ConfigError naming the file. Each case starts a Python process (~1 s on a busy m
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 import pytest
 
 from ppcdm_ctrl.model.config_loader import ConfigError
-from ppcdm_ctrl.model.isolated_load import load_rig_isolated
+from ppcdm_ctrl.model.isolated_load import _failure, load_rig_isolated
 from ppcdm_ctrl.model.params import load_rig
 
 REPO = Path(__file__).resolve().parents[3]
@@ -54,6 +55,16 @@ def test_a_child_that_dies_is_a_config_error(tmp_path: Path) -> None:
     assert info.value.path == str(DEMO)
     (problem,) = info.value.problems
     assert problem.startswith("validating it in a child process failed (")
+
+
+def test_a_child_killed_by_a_signal_names_the_signal() -> None:
+    """A wait status of a signal's number alone: killed by it (SIGXCPU at the CPU limit, the
+    kernel's SIGKILL); a real-time signal has no name and is given by number."""
+    tail = b"Traceback (most recent call last):\n  ...\nMemoryError\n"
+    killed = _failure(signal.SIGKILL, tail)
+    assert killed == "validating it in a child process failed (killed by SIGKILL): MemoryError"
+    rt = signal.SIGRTMIN + 3
+    assert f"(signal {rt}): no message" in _failure(rt, b"")
 
 
 def test_a_child_past_its_time_is_killed_and_a_config_error() -> None:
