@@ -52,6 +52,7 @@ import queue
 import threading
 import time
 from pathlib import Path
+from typing import cast
 
 import can
 import canopen
@@ -260,8 +261,10 @@ class CanBackend(RigInterface):
         # udp_multicast's loopback echoes our frames marked as received (python-can cannot tell)
         self.cache.echoes_marked_rx = type(self._bus).__name__ == "UdpMulticastBus"
         net = canopen.Network(self._bus)
-        net.listeners[0] = StandardFrameListener(net)  # canopen's, without 29-bit frames
-        net.listeners.append(self.cache.monitor())
+        # canopen annotates the list by its first item; its Notifier takes any can.Listener
+        listeners = cast("list[can.Listener]", net.listeners)
+        listeners[0] = StandardFrameListener(net)  # canopen's, without 29-bit frames
+        listeners.append(self.cache.monitor())
         for cob_id, handler in self.cache.handlers().items():
             net.subscribe(cob_id, handler)
         net.connect()
@@ -278,6 +281,7 @@ class CanBackend(RigInterface):
 
     def _nmt(self, state: str) -> None:
         """Broadcast an NMT command (counted, so its echo is not taken for another master)."""
+        assert self.network is not None  # configure() connected it
         self.cache.count_sent(0x000)
         self.network.nmt.state = state
 
@@ -296,6 +300,7 @@ class CanBackend(RigInterface):
             self.heartbeat_send_errors += 1
             return True  # keep beating: a transient bus error must not stop the drives
 
+        assert self._bus is not None  # configure() opened it
         self._heartbeat = ThreadBasedCyclicSendTask(
             self._bus, threading.Lock(), msg, self.master_heartbeat_period_s, on_error=on_error
         )
@@ -461,7 +466,8 @@ class CanBackend(RigInterface):
             self._heartbeat.stop()
             self._heartbeat = None
         if self.network is not None:
-            self.network.notifier.stop()
+            if self.network.notifier is not None:  # connect() started it
+                self.network.notifier.stop()
             self.network = None
         if self._own_bus and self._bus is not None:
             self._bus.shutdown()
@@ -587,8 +593,8 @@ class CanBackend(RigInterface):
         return ""
 
     def _write_internal(self, now_s: float, command: DriveCommand) -> Status:
-        net = self.network
-        if net is None:
+        net, bus = self.network, self._bus
+        if net is None or bus is None:
             return Status.ERROR
         mode = p.MODE_CST if command.mode == DriveMode.TORQUE else p.MODE_CSV
         cw = p.CW_ENABLE_OPERATION if command.enable else p.CW_SWITCH_ON
@@ -599,7 +605,7 @@ class CanBackend(RigInterface):
                 if self._mode_sent[nid] != mode:
                     lay2 = self._rpdo2[nid]
                     self.cache.count_sent(lay2.cob_id)
-                    self._bus.send(
+                    bus.send(
                         can.Message(
                             arbitration_id=lay2.cob_id,
                             data=lay2.codec.pack(mode),
@@ -612,11 +618,11 @@ class CanBackend(RigInterface):
                 msg = self._rpdo_msgs[nid]
                 self._rpdo1[nid].codec.pack_into(msg.data, 0, cw, torque, vel)
                 sent[msg.arbitration_id] += 1
-                self._bus.send(msg)
+                bus.send(msg)
             self.cache.sync_index += 1
             self._sync_times[self.cache.sync_index % SYNC_HISTORY] = now_s
             sent[p.SYNC_COB_ID] += 1
-            self._bus.send(self._sync_msg)
+            bus.send(self._sync_msg)
         except can.CanError as exc:
             self.send_errors += 1
             self.last_error = str(exc) or type(exc).__name__

@@ -28,10 +28,17 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import can
 
 from hal.canopen import profile as p
+
+if TYPE_CHECKING:
+    import canopen
+
+FrameHandler = Callable[[int, bytearray, float], None]  # canopen's subscriber: id, data, time
 
 # EMCY error register (CiA 301 0x1001) bits that make a sensor node's emergency a hard fault
 # (the measurement itself cannot be trusted): current, voltage, temperature, device profile
@@ -70,7 +77,7 @@ class StandardFrameListener(can.Listener):
     and remote frames are not dispatched (the cache's monitor counts them).
     """
 
-    def __init__(self, network) -> None:
+    def __init__(self, network: canopen.Network) -> None:
         self.network = network
         self.errors = 0
 
@@ -155,9 +162,9 @@ class BusCache:
         self._codec_tpdo2 = p.drive_tpdo2(1).codec
 
     # --- subscription table ------------------------------------------------------------------
-    def handlers(self) -> dict[int, object]:
+    def handlers(self) -> dict[int, FrameHandler]:
         """COB-ID -> callback(can_id, data, timestamp) for canopen's Network.subscribe."""
-        table: dict[int, object] = {}
+        table: dict[int, FrameHandler] = {}
         for cob in self._tpdo1:
             table[cob] = self._on_drive_tpdo1
         for cob in self._tpdo2:

@@ -188,8 +188,12 @@ def _var(
     v.data_type = dtype
     v.access_type = access
     v.pdo_mappable = pdo
-    if isinstance(default, str) and "$NODEID" in default:
-        v.default_raw = default
+    if isinstance(default, str):  # a COB-ID relative to the node id, "$NODEID+0x180"
+        if "$NODEID" not in default:
+            where = f"{name} (0x{index:04X} sub {sub})"
+            raise ValueError(f"{where}: text default {default!r}; allowed: an int or $NODEID+...")
+        # canopen's EDS reader and writer keep the text in this attribute, undeclared on the class
+        v.default_raw = default  # type: ignore[attr-defined]
         v.relative = True
     elif default is not None:
         v.default = default
@@ -198,7 +202,9 @@ def _var(
     return v
 
 
-def _record(cls: type[ODRecord] | type[ODArray], name: str, index: int, subs: list) -> ODRecord:
+def _record(
+    cls: type[ODRecord] | type[ODArray], name: str, index: int, subs: list[ODVariable]
+) -> ODRecord | ODArray:
     r = cls(name, index)
     highest = max(v.subindex for v in subs)
     r.add_member(
@@ -355,8 +361,9 @@ def build_od(kind: str) -> ObjectDictionary:
     info.granularity = 8
     info.dynamic_channels_supported = False
     info.group_messaging = False
-    info.nr_of_RXPDO = len(rpdo_layouts(node_id))
-    info.nr_of_TXPDO = len(tpdo_layouts(node_id))
+    # canopen 2.4 annotates these two Optional[bool]; its EDS reader parses them as int (counts)
+    info.nr_of_RXPDO = len(rpdo_layouts(node_id))  # type: ignore[assignment]
+    info.nr_of_TXPDO = len(tpdo_layouts(node_id))  # type: ignore[assignment]
     info.LSS_supported = False
     info.allowed_baudrates = {500_000, 1_000_000}
     od.comments = (

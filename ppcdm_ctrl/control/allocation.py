@@ -313,8 +313,8 @@ def _invalid(A: Any, ez: Any, lim: AllocationLimits) -> AllocationResult:
     """Safe set for non-finite input: the pretension if the geometry is usable, else t_min."""
     r = _rows(A, ez)
     if r is None:
-        t = lim.t_min_n
-        tt = (t, t, t)
+        t_min = lim.t_min_n
+        tt = (t_min, t_min, t_min)
         nan = math.nan
         return _new_tuple(
             AllocationResult,

@@ -11,11 +11,14 @@ Plain floats: this runs every tick.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 from ppcdm_ctrl.model.geometry import ArmGeometry, crane_points
 
 Vec3 = tuple[float, float, float]
+Points = tuple[Vec3, Vec3, Vec3, Vec3]  # E, N1, N2, N3
+_ZERO_POINTS: Points = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
 
 @dataclass(slots=True)
@@ -31,6 +34,17 @@ class CableGeometry:
     length_rates_m_s: Vec3 = (0.0, 0.0, 0.0)  # + pays out
 
 
+def _vec3(p: Iterable[float]) -> Vec3:
+    """A point of ``crane_points`` (a 3-array) as plain floats."""
+    x, y, z = p
+    return (float(x), float(y), float(z))
+
+
+def _rate(p: Vec3, q: Vec3, dt_s: float) -> Vec3:
+    """The finite-difference rate from *q* to *p* over *dt_s*."""
+    return ((p[0] - q[0]) / dt_s, (p[1] - q[1]) / dt_s, (p[2] - q[2]) / dt_s)
+
+
 class CableModel:
     """Computes :class:`CableGeometry`; caches the crane points while the joints do not move."""
 
@@ -38,24 +52,27 @@ class CableModel:
         self.geometry = geometry
         self.base_z_m = base_z_m
         self._joints = (math.nan, math.nan)
-        self._points: tuple[Vec3, Vec3, Vec3, Vec3] = ((0.0,) * 3,) * 4  # type: ignore[assignment]
-        self._prev_points: tuple[Vec3, Vec3, Vec3, Vec3] | None = None
-        self._points_rate: tuple[Vec3, Vec3, Vec3, Vec3] = ((0.0,) * 3,) * 4  # type: ignore[assignment]
+        self._points: Points = _ZERO_POINTS
+        self._prev_points: Points | None = None
+        self._points_rate: Points = _ZERO_POINTS
         self.out = CableGeometry()
 
     def _update_points(self, slew_rad: float, luff_rad: float, dt_s: float) -> None:
         if (slew_rad, luff_rad) == self._joints:
-            self._points_rate = ((0.0, 0.0, 0.0),) * 4  # type: ignore[assignment]
+            self._points_rate = _ZERO_POINTS
             return
         e, n1, n2, n3 = crane_points(self.geometry, slew_rad, luff_rad, self.base_z_m)
-        pts = tuple(tuple(float(c) for c in p) for p in (e, n1, n2, n3))
+        pts: Points = (_vec3(e), _vec3(n1), _vec3(n2), _vec3(n3))
         if self._prev_points is not None and dt_s > 0.0:
-            self._points_rate = tuple(  # type: ignore[assignment]
-                tuple((a - b) / dt_s for a, b in zip(p, q, strict=True))
-                for p, q in zip(pts, self._points, strict=True)
+            old = self._points
+            self._points_rate = (
+                _rate(pts[0], old[0], dt_s),
+                _rate(pts[1], old[1], dt_s),
+                _rate(pts[2], old[2], dt_s),
+                _rate(pts[3], old[3], dt_s),
             )
         self._prev_points = self._points
-        self._points = pts  # type: ignore[assignment]
+        self._points = pts
         self._joints = (slew_rad, luff_rad)
 
     def update(

@@ -27,9 +27,13 @@ import enum
 import keyword
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from hal.types import DriveCommand, SensorSnapshot
 from ppcdm_ctrl.control.controller import TickRecord
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
 EVENT_START = 1  # controller.start(now) before this tick
 EVENT_STOP = 2  # controller.request_stop(now, cause) before this tick
@@ -176,7 +180,7 @@ def _check(columns: tuple[Column, ...], snapshot_type: type) -> None:
     if not (isinstance(snapshot_type, type) and issubclass(snapshot_type, SensorSnapshot)):
         raise SchemaError(f"tick schema: snapshot_type {snapshot_type!r} is no SensorSnapshot")
     seen: set[str] = set()
-    samples = {
+    samples: dict[Source, DataclassInstance] = {
         Source.SNAPSHOT: snapshot_type(),
         Source.COMMAND: DriveCommand(),
         Source.CONTROLLER: TickRecord(),

@@ -84,8 +84,8 @@ class Recorder:
         self.error: BaseException | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="ppcdm-recorder", daemon=True)
-        self._sink = None
-        self._writer = None
+        self._sink: pa.OSFile | None = None
+        self._writer: pa.ipc.RecordBatchStreamWriter | None = None
         self._opened_s = 0.0
         self._next_reason = "start"
         self._carry: _NewFile | None = None  # a marker whose row was dropped
@@ -143,6 +143,7 @@ class Recorder:
 
     def _close_file(self) -> None:
         if self._writer is not None:
+            assert self._sink is not None  # _open sets both
             self._writer.close()
             self._sink.close()
             self._writer = self._sink = None
@@ -150,6 +151,7 @@ class Recorder:
     def _write(self, rows: list[tuple]) -> None:
         if self._writer is None:
             self._open()
+        assert self._writer is not None and self._sink is not None  # _open sets both
         cols = list(zip(*rows, strict=True))
         arrays = [pa.array(c, t) for c, t in zip(cols, self._types, strict=True)]
         self._writer.write_batch(pa.record_batch(arrays, schema=self.schema))

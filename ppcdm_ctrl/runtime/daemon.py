@@ -30,12 +30,12 @@ import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from hal.base import RigInterface
 from hal.errors import HalError
 from hal.registry import backend_class, create_backend
-from hal.types import SensorSnapshot
+from hal.types import DriveCommand, SensorSnapshot
 from ppcdm_ctrl.control.controller import Controller
 from ppcdm_ctrl.control.supervisor import State, Supervisor, Transition
 from ppcdm_ctrl.model.config_loader import ConfigError
@@ -64,6 +64,11 @@ from ppcdm_ctrl.runtime.realtime import freeze_gc, setup_realtime, thaw_gc
 from ppcdm_ctrl.runtime.reload import Reloader
 from ppcdm_ctrl.runtime.sdnotify import SystemdNotifier
 from ppcdm_ctrl.runtime.transitions import TransitionReporter
+
+if TYPE_CHECKING:  # imported where used: pyarrow and python-can load only when recording
+    import can
+
+    from ppcdm_ctrl.recording.writer import Recorder
 
 log = logging.getLogger("ppcdm")
 __all__ = ["RECORD_COLUMNS", "Daemon", "main", "setup_logging"]
@@ -130,8 +135,8 @@ class Daemon:
         self.started_wall = time.monotonic()
         self.ready_sent = False
         self.exit_code = 0
-        self.recorder = None
-        self.can_logger = None
+        self.recorder: Recorder | None = None
+        self.can_logger: can.Listener | None = None
         self.backend: RigInterface | None = None
         self.controller: Controller | None = None
         self.loop: FixedRateLoop | None = None
@@ -331,7 +336,7 @@ class Daemon:
         assert ctl is not None and self.backend is not None
         sup = ctl.supervisor
         events = 0  # what happened before this tick (recorded: replay repeats it)
-        meta = None
+        meta: dict[str, str] | None = None
         first = math.isnan(self._t0)
         # not on the first tick: the run's first file carries the config the controller was
         # built with (a reload validated before the loop started applies one tick later)
@@ -452,6 +457,7 @@ class Daemon:
         return True
 
     def _cmd_arm(self, peer: Peer) -> tuple[bool, str]:
+        assert self.controller is not None and self.backend is not None  # handle_command checks
         sup = self.controller.supervisor
         if self.stop_signals:
             return False, "the daemon is shutting down"
@@ -475,6 +481,7 @@ class Daemon:
         return True, f"armed by {peer.user}: {sup.state.name}"
 
     def _cmd_stop(self, peer: Peer) -> tuple[bool, str]:
+        assert self.controller is not None and self.backend is not None  # handle_command checks
         sup = self.controller.supervisor
         state = sup.state
         if state == State.STOPPING:
@@ -489,6 +496,7 @@ class Daemon:
         return True, f"stopped ({sup.state.name}): drives disabled"
 
     def _cmd_reset(self, peer: Peer) -> tuple[bool, str]:
+        assert self.controller is not None and self.backend is not None  # handle_command checks
         sup = self.controller.supervisor
         state = sup.state
         if self.latch is None and state != State.SAFE:
@@ -520,26 +528,36 @@ class Daemon:
         """The loop's clock (controller time)."""
         return time.monotonic()
 
-    def _record(self, now, dt, snap, cmd, events, meta) -> None:
+    def _record(
+        self,
+        now: float,
+        dt: float,
+        snap: SensorSnapshot,
+        cmd: DriveCommand,
+        events: int,
+        meta: dict[str, str] | None,
+    ) -> None:
         """Hand this tick's row to the recorder: one tuple of the values already in memory (the
         snapshot is the one the tick read, the command the one it produced), built by the tick
         schema; the first tick under a reloaded config starts a new file carrying that config
         (*meta*)."""
-        loop = self.loop
+        loop, ctl, recorder = self.loop, self.controller, self.recorder
+        assert loop is not None and ctl is not None and recorder is not None  # the tick runs
         n = loop.ticks  # this tick's index (the loop counts it when it returns)
         if n:
             i = (n - 1) % len(loop._latency_s)
             latency, compute = float(loop._latency_s[i]), float(loop._compute_s[i])
         else:
             latency = compute = math.nan
-        row = build_row(now, dt, snap, cmd, self.controller.last, n, latency, compute, events)
+        row = build_row(now, dt, snap, cmd, ctl.last, n, latency, compute, events)
         if meta is None:
-            self.recorder.put(row)
+            recorder.put(row)
         else:
-            self.recorder.put_new_file(row, meta, "tuning")
+            recorder.put_new_file(row, meta, "tuning")
 
     def _shutdown(self, server: ControlServer) -> None:
         """Disable the drives (whatever happened), close everything, say why we stopped."""
+        assert self.controller is not None and self.loop is not None  # built before the loop
         sup = self.controller.supervisor
         if self.stop_signals > 1:
             log.warning(

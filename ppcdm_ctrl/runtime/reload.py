@@ -32,8 +32,8 @@ class Reloader:
         self,
         config_path: Path,
         current: Callable[[], Rig],
-        on_start: Callable[[], None] = lambda: None,
-        on_refused: Callable[[], None] = lambda: None,
+        on_start: Callable[[], object] = lambda: None,
+        on_refused: Callable[[], object] = lambda: None,
     ) -> None:
         self.config_path = config_path
         self.current = current
