@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import NotRequired, SupportsFloat, TypedDict
 
 import numpy as np
 
@@ -16,6 +17,37 @@ from sim_plant.observe import TRUTH_INDEX
 
 DEG = 180.0 / math.pi
 SLACK_TENSION_N = 1e-9  # a taut cable of the rig carries more than this
+
+
+class Metrics(TypedDict):
+    """What :func:`compute_metrics` returns: keys end in their unit; ranges are [min, max]."""
+
+    duration_s: float
+    theta_x_range_deg: list[float]
+    theta_y_range_deg: list[float]
+    theta_x_pp_deg: float
+    theta_y_pp_deg: float
+    theta_x_rms_deg: float
+    theta_y_rms_deg: float
+    x_deck_range_cm: list[float]
+    y_deck_range_cm: list[float]
+    swing_space_cm2: float
+    roll_range_deg: list[float]
+    pitch_range_deg: list[float]
+    lift_tension_range_n: list[float]
+    lift_tension_over_weight_max: float
+    lifting_cable_slack: bool
+    max_constraint_error_m: float
+    L1_range_m: list[float]
+    L1_rate_range_m_s: list[float]
+    L2_range_m: list[float]
+    L2_rate_range_m_s: list[float]
+    L3_range_m: list[float]
+    L3_rate_range_m_s: list[float]
+    # with the cables attached only
+    cable_tension_min_n: NotRequired[float]
+    cable_tension_max_n: NotRequired[float]
+    slack_events: NotRequired[int]
 
 
 def swing_space_cm2(x_m: np.ndarray, y_m: np.ndarray) -> float:
@@ -42,7 +74,7 @@ def _slack_events(tension: np.ndarray) -> int:
 
 def compute_metrics(
     record: np.ndarray, weight_n: float, cables_attached: bool, t_from_s: float = 0.0
-) -> dict[str, float | int | bool | list[float]]:
+) -> Metrics:
     """Metrics of one run from its truth record (rows in TRUTH_COLUMNS order).
 
     Keys end in their unit; ranges are [min, max] lists.
@@ -54,7 +86,9 @@ def compute_metrics(
     tx = rec[:, ix["theta_x_rad"]] * DEG
     ty = rec[:, ix["theta_y_rad"]] * DEG
     t_lift = rec[:, ix["T_lift_N"]]
-    out: dict[str, float | int | bool | list[float]] = {
+    lengths = rec[:, [ix["L1_m"], ix["L2_m"], ix["L3_m"]]]
+    rates = rec[:, [ix["L1_rate_m_s"], ix["L2_rate_m_s"], ix["L3_rate_m_s"]]]
+    out: Metrics = {
         "duration_s": float(rec[-1, ix["t_s"]] - rec[0, ix["t_s"]]),
         "theta_x_range_deg": _range(tx),
         "theta_y_range_deg": _range(ty),
@@ -71,10 +105,13 @@ def compute_metrics(
         "lift_tension_over_weight_max": float(np.max(t_lift) / weight_n),
         "lifting_cable_slack": bool(np.min(t_lift) < 0.0),
         "max_constraint_error_m": float(np.max(np.abs(rec[:, ix["constraint_m"]]))),
+        "L1_range_m": _range(lengths[:, 0]),
+        "L1_rate_range_m_s": _range(rates[:, 0]),
+        "L2_range_m": _range(lengths[:, 1]),
+        "L2_rate_range_m_s": _range(rates[:, 1]),
+        "L3_range_m": _range(lengths[:, 2]),
+        "L3_rate_range_m_s": _range(rates[:, 2]),
     }
-    for i in (1, 2, 3):
-        out[f"L{i}_range_m"] = _range(rec[:, ix[f"L{i}_m"]])
-        out[f"L{i}_rate_range_m_s"] = _range(rec[:, ix[f"L{i}_rate_m_s"]])
     if cables_attached:
         tensions = rec[:, [ix["T1_N"], ix["T2_N"], ix["T3_N"]]]
         out["cable_tension_min_n"] = float(np.min(tensions))
@@ -87,13 +124,21 @@ def add_reductions(
     baseline: Mapping[str, object], controlled: dict[str, object]
 ) -> dict[str, object]:
     """Add eta_theta_x, eta_theta_y and eta_space (fractions) of *controlled* against *baseline*."""
-    controlled["eta_theta_x"] = reduction(
-        float(baseline["theta_x_pp_deg"]), float(controlled["theta_x_pp_deg"])
-    )
-    controlled["eta_theta_y"] = reduction(
-        float(baseline["theta_y_pp_deg"]), float(controlled["theta_y_pp_deg"])
-    )
-    controlled["eta_space"] = reduction(
-        float(baseline["swing_space_cm2"]), float(controlled["swing_space_cm2"])
-    )
+    for eta, key in (
+        ("eta_theta_x", "theta_x_pp_deg"),
+        ("eta_theta_y", "theta_y_pp_deg"),
+        ("eta_space", "swing_space_cm2"),
+    ):
+        controlled[eta] = reduction(_number(baseline, key), _number(controlled, key))
     return controlled
+
+
+def _number(metrics: Mapping[str, object], key: str) -> float:
+    """*key* of *metrics* as a float.
+
+    :raises TypeError: the value is no number (names the key and the value).
+    """
+    value = metrics[key]
+    if not isinstance(value, SupportsFloat):
+        raise TypeError(f"metric {key!r}: {value!r} is no number")
+    return float(value)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -59,7 +59,7 @@ class RunResult:
     scenario: Scenario
     controller: str
     record: np.ndarray
-    metrics: dict[str, object]
+    metrics: Mapping[str, object]  # compute_metrics' figures, and what the caller adds
     extra: dict[str, object] = field(default_factory=dict)
 
     def column(self, name: str) -> np.ndarray:

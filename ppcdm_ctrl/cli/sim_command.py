@@ -14,6 +14,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import SupportsFloat
 
 from tqdm import tqdm
 
@@ -61,7 +62,8 @@ def _run(rig, scenario, controller: str, show_progress: bool):
         from ppcdm_ctrl.tools.offline import run_closed_loop
 
         run = run_closed_loop(rig, scenario, controller, progress)
-    metrics = compute_metrics(run.record, rig.weight_n, True, t_from_s=scenario.metrics_from_s)
+    figures = compute_metrics(run.record, rig.weight_n, True, t_from_s=scenario.metrics_from_s)
+    metrics: dict[str, object] = dict(figures)  # and the closed loop's own
     metrics["controller_counts"] = dict(run.controller.counts)
     metrics["supervisor_state_end"] = run.controller.supervisor.state.name
     metrics["transitions"] = [
@@ -100,6 +102,8 @@ def format_table(rows: dict[str, dict[str, object]]) -> str:
                 cells.append("-")
             elif isinstance(v, list):
                 cells.append(f"[{v[0]:.2f}, {v[1]:.2f}]")
+            elif not isinstance(v, SupportsFloat):
+                raise TypeError(f"metric {key!r} of run {n!r}: {v!r} is no number")
             elif key.startswith("eta_"):
                 cells.append(f"{100 * float(v):.2f}")
             elif isinstance(v, bool | int):

@@ -31,7 +31,7 @@ import math
 import threading
 import time
 
-from canopen.objectdictionary import ObjectDictionary
+from canopen.objectdictionary import ObjectDictionary, ODVariable
 from canopen.sdo import SdoAbortedError
 
 from hal.canopen import profile as p
@@ -306,16 +306,15 @@ class DriveNode(DeviceNode):
         self.actuate()
 
     def reset_application(self) -> None:
-        od = self.object_dictionary
         self.controlword = 0
         self.target_torque = 0
         self.target_velocity = 0
-        self.mode = od[p.MODES_OF_OPERATION].default
-        self.rated_torque_mnm = od[p.RATED_TORQUE].default
-        self.abort_option = od[p.ABORT_CONNECTION_OPTION].default
-        self.quick_stop_option = od[p.QUICK_STOP_OPTION].default
+        self.mode = self._default(p.MODES_OF_OPERATION)
+        self.rated_torque_mnm = self._default(p.RATED_TORQUE)
+        self.abort_option = self._default(p.ABORT_CONNECTION_OPTION)
+        self.quick_stop_option = self._default(p.QUICK_STOP_OPTION)
         self.quick_stop_decel_m_s2 = (
-            od[p.QUICK_STOP_DECELERATION].default * 1e-3 * self.drum_radius_m
+            self._default(p.QUICK_STOP_DECELERATION) * 1e-3 * self.drum_radius_m
         )
         if self.emergency_code:
             self.state = FAULT
@@ -324,6 +323,16 @@ class DriveNode(DeviceNode):
             self.state = SWITCH_ON_DISABLED
             self.error_code = 0
         self.actuate()
+
+    def _default(self, index: int) -> int:
+        """The default (power-on value) of the drive's variable *index* in its dictionary.
+
+        :raises ValueError: the dictionary has no variable with a default there.
+        """
+        var = self.object_dictionary[index]
+        if not isinstance(var, ODVariable) or var.default is None:
+            raise ValueError(f"drive {self.id}: object 0x{index:04X} has no default in its EDS")
+        return var.default
 
     def on_emergency(self, code: int) -> None:
         self._set_state(FAULT, f"emergency 0x{code:04X}")

@@ -88,7 +88,7 @@ class EmulatedRig:
             nodes = ", ".join(str(f.node) for f in bad)
             raise ValueError(f"device_faults name node(s) {nodes} not on the bus {p.ALL_IDS}")
         self._own_network = isinstance(network, can.BusABC)
-        if self._own_network:
+        if isinstance(network, can.BusABC):
             network = canopen.Network(network)
             network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
             network.connect()
@@ -312,6 +312,7 @@ class EmulatedRig:
         if f.kind == "bus_quiet":
             self._set_quiet(on)
             return
+        assert f.node is not None  # DeviceFault requires it for every kind but bus_quiet
         node = self.nodes[f.node]
         if f.kind == "silent":
             node.set_silenced(on)

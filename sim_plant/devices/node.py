@@ -39,13 +39,14 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import cast
 
 import can
 import canopen.network
 from can.broadcastmanager import ThreadBasedCyclicSendTask
 from canopen import LocalNode
 from canopen.nmt import COMMAND_TO_STATE
-from canopen.objectdictionary import ObjectDictionary
+from canopen.objectdictionary import ObjectDictionary, ODVariable
 from canopen.sdo import SdoAbortedError
 
 from hal.canopen import profile as p
@@ -133,7 +134,9 @@ class _Gate:
     def send_periodic(self, can_id: int, data: bytes, period: float, remote: bool = False):
         if self._node.muted:
             return _NullTask()
-        return _ThreadPeriodic(self._node.network.bus, can_id, data, period)
+        bus = self._node.network.bus
+        assert bus is not None  # a node's network has its bus (EmulatedRig builds it on one)
+        return _ThreadPeriodic(bus, can_id, data, period)
 
     def __getattr__(self, name: str):
         return getattr(self._node.network, name)
@@ -172,6 +175,7 @@ class DeviceNode(LocalNode):
     """
 
     image_keys: frozenset[Key] = frozenset()
+    id: int  # set by canopen's BaseNode (which allows None there), always a node id here
 
     def __init__(
         self,
@@ -225,7 +229,8 @@ class DeviceNode(LocalNode):
         if self.has_network():
             raise RuntimeError("Node is already associated with a network")
         self.network = network
-        gate = _Gate(self)
+        # the services' network: the gate overrides sending and forwards the rest to it
+        gate = cast(canopen.network.Network, _Gate(self))
         self.sdo.network = gate
         self.nmt.network = gate
         self.emcy.network = gate
@@ -622,8 +627,10 @@ class DeviceNode(LocalNode):
         keys = tuple((i, s) for i, s, _ in objects_t if i >= 0x1000)
         valid = not cob & NOT_VALID and bits % 8 == 0 and all(b % 8 == 0 for *_, b in objects_t)
         deadline_ms = 0
-        if com == 0x1400 and p.RPDO_EVENT_TIMER_SUB in self.object_dictionary[com + k]:
-            deadline_ms = self._value(com + k, p.RPDO_EVENT_TIMER_SUB, override)
+        if com == 0x1400:
+            entry = self.object_dictionary[com + k]  # a record (or array), never a variable
+            if not isinstance(entry, ODVariable) and p.RPDO_EVENT_TIMER_SUB in entry:
+                deadline_ms = self._value(com + k, p.RPDO_EVENT_TIMER_SUB, override)
         ch = PdoChannel(
             number=k + 1,
             cob_id=cob & 0x7FF,

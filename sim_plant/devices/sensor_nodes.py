@@ -16,6 +16,7 @@ from canopen.objectdictionary import ObjectDictionary
 from hal.canopen import profile as p
 from sim_plant.devices.node import STALE_PERIODS, DeviceNode, saturator
 from sim_plant.plant import Plant
+from sim_plant.sensors import Reading
 
 SENSOR_SOURCE = {  # node id -> the plant sensor it reports (values in the layout's order)
     p.INCLINOMETER_ID: "swing_angle",
@@ -51,7 +52,7 @@ class SensorNode(DeviceNode):
         self._scales = SENSOR_SCALE[node_id]
         self._saturate = tuple(saturator(b) for *_, b in layout.objects)
         self.stale_after_s = self.sensor.delay_s + STALE_PERIODS * self.sensor.period_s + 1e-9
-        self._last_reading = None
+        self._last_reading: Reading | None = None
         super().__init__(node_id, plant, lock, od)
         self.stale = set(self._keys)
 
