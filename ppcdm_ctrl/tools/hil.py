@@ -17,14 +17,17 @@ import threading
 import time
 import uuid
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import can
 import numpy as np
 
-from hal.registry import create_backend
 from ppcdm_ctrl.model.params import Rig
-from ppcdm_ctrl.runtime.clock import MonotonicClock, SimulatedClock
+from ppcdm_ctrl.runtime.clock import Clock, MonotonicClock, SimulatedClock
 from ppcdm_ctrl.tools.offline import ClosedLoopRun, ProgressHook, run_loop
+
+if TYPE_CHECKING:
+    from sim_plant.devices.emulated_rig import Clocking
 
 LOCKSTEP_TIMEOUT_S = 0.5
 FIRST_ANSWER_TIMEOUT_S = 60.0  # the first SYNC may wait for numba to load the physics kernels
@@ -88,7 +91,7 @@ def run_hil(
     rig: Rig,
     scenario,
     law: str,
-    clocking: str = "sync",
+    clocking: Clocking = "sync",
     progress: ProgressHook | None = None,
     on_tick: Callable[[int, float], None] | None = None,
     keep: dict | None = None,
@@ -99,18 +102,20 @@ def run_hil(
     *keep*, when given, receives the backend and the emulated rig (for fault injection and
     inspection in tests); everything is closed before returning.
     """
+    from hal.canopen.backend import CanBackend
     from sim_plant.devices.emulated_rig import EmulatedRig
 
     period = 1.0 / rig.controller.rate_hz
     rig_bus, ctl_bus, _ = virtual_pair(channel)
     counting = CountingBus(rig_bus)
     emu = EmulatedRig(rig_bus, rig, scenario, period, clocking=clocking)
-    backend = create_backend("can", rig, bus=ctl_bus)
+    backend = CanBackend.from_rig(rig, bus=ctl_bus)  # the registry's "can" backend
     if keep is not None:
         keep.update(backend=backend, emulated=emu)
     try:
         backend.configure()
         backend.activate()
+        clock: Clock
         if clocking == "sync":
             clock = LockstepClock(
                 counting,

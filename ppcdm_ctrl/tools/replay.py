@@ -180,9 +180,9 @@ def load_run(
         if b == a:
             raise RecordingError(f"run {run_id}: {fa} and {fb} are both file {a} of the run")
         if b != a + 1:
-            missing = ", ".join(str(k) for k in range(a + 1, b))
+            gap = ", ".join(str(k) for k in range(a + 1, b))
             raise RecordingError(
-                f"run {run_id}: file(s) {missing} of the run are missing, between {fa} and {fb}"
+                f"run {run_id}: file(s) {gap} of the run are missing, between {fa} and {fb}"
             )
     return RecordedRun(
         run_id=str(run_id),

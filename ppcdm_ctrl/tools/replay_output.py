@@ -70,6 +70,7 @@ def format_result(r: ReplayResult) -> str:
             f"{_version_line(r)}{warnings}"
         )
     fd = r.first
+    assert fd is not None  # a replay with differing ticks has its first difference
     state = fd.recorded[r.columns.index("state")]
     lines = [
         f"replay: DIFFERENT: {r.n_differing} of {r.n_ticks} ticks differ ({_comparison(r)}), "

@@ -9,17 +9,22 @@ aggregated over their runs.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, SupportsFloat
 
 import numpy as np
 
 from ppcdm_ctrl.tools.sweep_plan import RunTask
 from ppcdm_ctrl.tools.sweep_spec import Sweep
 
-AGGREGATES = {"mean": np.mean, "max": np.max, "min": np.min, "median": np.median}
+AGGREGATES: dict[str, Callable[[Sequence[float]], SupportsFloat]] = {
+    "mean": np.mean,
+    "max": np.max,
+    "min": np.min,
+    "median": np.median,
+}
 
 
 @dataclass

@@ -131,7 +131,7 @@ class Sweep(Section):
     def grid(self) -> dict[str, list[Scalar]]:
         """Every parameter's values, in file order."""
         return {
-            key: (list(v) if isinstance(v, list) else v.values())
+            key: list[Scalar](v if isinstance(v, list) else v.values())
             for key, v in self.parameters.items()
         }
 

@@ -22,6 +22,7 @@ import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -37,6 +38,9 @@ from ppcdm_ctrl.recording.format import (
 from ppcdm_ctrl.recording.schema import TICK_SCHEMA, TickSchema
 from ppcdm_ctrl.tools.analysis.run_metrics import compute_metrics
 from ppcdm_ctrl.tools.analysis.run_model import CABLES, DEG, RunData
+
+if TYPE_CHECKING:
+    from ppcdm_ctrl.model.geometry import ArmGeometry
 
 # schema metadata holding the rig config as JSON (the daemon writes ppcdm.rig)
 CONFIG_KEYS = (META_RIG, "ppcdm.config")
@@ -71,7 +75,7 @@ RECORDING_COLUMNS: dict[str, tuple[tuple[str, str], ...]] = TICK_SCHEMA.series()
 class RigFacts:
     """The rig values a recording needs for derived series, and where they came from."""
 
-    geometry: object  # ppcdm_ctrl.model.geometry.ArmGeometry
+    geometry: ArmGeometry
     slew_rad: float
     luff_rad: float
     hoist_m: float
