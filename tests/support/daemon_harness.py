@@ -18,9 +18,10 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import yaml
+from shipped_config import DEMO_FILE as DEMO
+from shipped_config import REPO
 
-REPO = Path(__file__).resolve().parents[2]
-DEMO = REPO / "config" / "demo.yaml"
+__all__ = ["DEMO", "REPO", "DaemonProcess", "Listener", "demo_config", "write_config"]
 #: systemd's variables, removed from the daemon's environment: a test run under systemd (or
 #: with them exported) must not notify the real manager or inherit its watchdog
 SCRUBBED_ENV = ("NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID", "JOURNAL_STREAM")
