@@ -13,6 +13,7 @@ MAX_ATTEMPTS runs in all).
 
 from __future__ import annotations
 
+import copy
 import os
 import re
 import signal
@@ -27,6 +28,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from loop_timing import LoopFigures, starved
+from shipped_config import REPO
 
 from ppcdm_ctrl.model.params import Rig, load_rig
 from ppcdm_ctrl.recording.writer import read_recording
@@ -35,14 +38,10 @@ from sim_plant.observe import TRUTH_INDEX
 from sim_plant.run import run_scenario
 from sim_plant.scenario import load_scenario
 
-ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = "table4-5deg"
 RUN_S = 6.0
 RATE_HZ = 50.0
 MAX_ATTEMPTS = 3
-# a failed run whose loop skipped this share of its cycles had a starved CPU (Attempt.starved)
-STARVED_SKIPPED_FRACTION = 0.05
-TIMING_CAUSES = ("stale", "heartbeat lost", "slack")
 
 pytestmark = pytest.mark.vcan
 
@@ -51,8 +50,9 @@ def _vcan_present() -> bool:
     return Path("/sys/class/net/vcan0").exists()
 
 
-def _config(tmp_path: Path) -> Path:
-    data = yaml.safe_load((ROOT / "config" / "rig.yaml").read_text())
+def _config(tmp_path: Path, data: dict) -> Path:
+    """*data* (config/rig.yaml as a dict) made this tier's config, written to *tmp_path*."""
+    data = copy.deepcopy(data)
     data["hal"] = {
         "backend": "can",
         "bus": {"interface": "socketcan", "channel": "vcan0", "bitrate": 1_000_000},
@@ -103,24 +103,23 @@ class Attempt:
         hit = re.search(r"transition [0-9.]+ s \w+ -> (?:HOLD|FAULT): (.*)", self.log)
         return hit.group(1) if hit else ""
 
-    def loop_figures(self) -> tuple[int, int] | None:
-        """(ticks, cycles skipped) from the daemon's closing loop line."""
-        hit = re.search(r"loop: (\d+) ticks, \d+ overruns \((\d+) cycles skipped\)", self.log)
-        return (int(hit.group(1)), int(hit.group(2))) if hit else None
+    def loop_figures(self) -> LoopFigures | None:
+        """The daemon's closing loop line, if it got that far."""
+        if "loop: " not in self.log:
+            return None
+        return LoopFigures.from_log(self.log, RATE_HZ)
 
     def starved(self) -> bool:
         """The run failed because the guest could not give the loop its CPU in time, as the
-        daemon measured it: the first fault has a timing cause (stale data, a lost heartbeat,
-        or a cable the late commands let go slack, as on a rig whose computer stalled) and at
-        least STARVED_SKIPPED_FRACTION of the control cycles were skipped. (The daemon's tick
+        daemon measured it (loop_timing.starved: the first fault has a timing cause - stale
+        data, a lost heartbeat, or a cable the late commands let go slack, as on a rig whose
+        computer stalled - and >= 5 % of the control cycles were skipped). (The daemon's tick
         time cannot tell a slow tick from a starved one here: on the guest's one CPU it
         includes the plant process's turn, p50 1.0 to 8.3 ms in passing runs, measured.)"""
         figures = self.loop_figures()
         if not self.failed() or figures is None:
             return False
-        ticks, skipped = figures
-        timing = any(word in self.first_fault() for word in TIMING_CAUSES)
-        return timing and skipped / max(ticks + skipped, 1) >= STARVED_SKIPPED_FRACTION
+        return starved(figures, self.first_fault())
 
     def summary(self) -> str:
         loop = re.search(r"loop: .*", self.log)
@@ -128,14 +127,14 @@ class Attempt:
         return f"{self.directory.name}: {cause}; {loop.group(0) if loop else 'no loop line'}"
 
 
-def _attempt(directory: Path, env: dict[str, str]) -> Attempt:
+def _attempt(directory: Path, env: dict[str, str], rig_yaml: dict) -> Attempt:
     """Start the plant on vcan0, run the daemon against it for RUN_S, stop the plant."""
     directory.mkdir()
     plant = subprocess.Popen(
         [sys.executable, "-m", "ppcdm_ctrl.cli", "plant", "--scenario", SCENARIO,
          "--bus", "socketcan:vcan0", "--clocking", "sync-wall", "--rate", str(RATE_HZ),
          "--record", str(directory / "truth.npy")],
-        cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True,
+        cwd=REPO, env=env, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(plant.stderr), daemon=True)
@@ -146,9 +145,10 @@ def _attempt(directory: Path, env: dict[str, str]) -> Attempt:
             assert plant.poll() is None, "".join(lines)
             assert time.monotonic() < deadline, "the plant did not start: " + "".join(lines)
             time.sleep(0.1)
+        config = _config(directory, rig_yaml)
         ctl = subprocess.run(
-            [sys.executable, "-m", "ppcdm_ctrl.cli", "run", "--config", str(_config(directory))],
-            cwd=ROOT, env=env, capture_output=True, text=True, timeout=300,
+            [sys.executable, "-m", "ppcdm_ctrl.cli", "run", "--config", str(config)],
+            cwd=REPO, env=env, capture_output=True, text=True, timeout=300,
         )  # fmt: skip
     finally:
         plant.send_signal(signal.SIGTERM)
@@ -157,7 +157,9 @@ def _attempt(directory: Path, env: dict[str, str]) -> Attempt:
     return Attempt(directory, ctl, plant.returncode, "".join(lines))
 
 
-def test_plant_and_controller_as_two_processes_on_vcan0(tmp_path: Path) -> None:
+def test_plant_and_controller_as_two_processes_on_vcan0(
+    tmp_path: Path, rig: Rig, rig_yaml: dict
+) -> None:
     """The run must complete ACTIVE without a fault. The guest shares a busy host's CPU, so a
     run that failed on a timing cause while the daemon measured starvation (Attempt.starved;
     printed and warned) is run again, at most MAX_ATTEMPTS runs in all; any other failure
@@ -166,7 +168,7 @@ def test_plant_and_controller_as_two_processes_on_vcan0(tmp_path: Path) -> None:
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
     attempts: list[Attempt] = []
     while True:
-        attempts.append(_attempt(tmp_path / f"attempt-{len(attempts) + 1}", env))
+        attempts.append(_attempt(tmp_path / f"attempt-{len(attempts) + 1}", env, rig_yaml))
         a = attempts[-1]
         print(a.summary())
         if not a.starved() or len(attempts) == MAX_ATTEMPTS:
@@ -185,7 +187,6 @@ def test_plant_and_controller_as_two_processes_on_vcan0(tmp_path: Path) -> None:
     assert "FAULT" not in log.split("drives enabled", 1)[1], log[-3000:]
 
     # the plant's truth: the swing is far below the open-loop run's over the same time
-    rig = Rig()
     record = np.load(truth_file)
     # the ACTIVE window from the daemon's log (the plant's clock follows the SYNCs)
     t_active = float(re.search(r"transition ([0-9.]+) s PRETENSION -> ACTIVE", log).group(1))

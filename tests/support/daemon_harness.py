@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import yaml
+from loop_timing import LoopFigures
 from shipped_config import DEMO_FILE as DEMO
 from shipped_config import REPO
 
@@ -152,6 +153,7 @@ class DaemonProcess:
         env: dict[str, str] | None = None,
         notify_socket: Path | None = None,
     ) -> None:
+        self.config = config
         full = {k: v for k, v in os.environ.items() if k not in SCRUBBED_ENV}
         full.update(env or {})
         self.listener: Listener | None = None
@@ -218,6 +220,12 @@ class DaemonProcess:
     def log(self) -> str:
         """The log so far, one string."""
         return "\n".join(self.lines)
+
+    def loop_figures(self) -> LoopFigures:
+        """The loop's figures from the daemon's closing log line (after it exited), at the
+        rate of its config file as it is now."""
+        rate_hz = yaml.safe_load(self.config.read_text())["controller"]["rate_hz"]
+        return LoopFigures.from_log(self.log(), rate_hz)
 
     def kill(self) -> None:
         """SIGKILL if still running, and wait for it; the listener stays open."""

@@ -65,6 +65,11 @@ class LoopFigures:
         """Share of the control cycles the loop skipped."""
         return self.skipped_cycles / max(self.ticks + self.skipped_cycles, 1)
 
+    def span_s(self) -> float:
+        """The time from the loop's first deadline to its last: every cycle of its grid, run
+        or skipped."""
+        return max(self.ticks + self.skipped_cycles - 1, 0) * self.period_s
+
     def max_tick_gap_s(self) -> float:
         """An upper bound on the time between two consecutive ticks' wake-ups: one period, plus
         every skipped cycle (they may all have been one stall), plus the worst wake-up

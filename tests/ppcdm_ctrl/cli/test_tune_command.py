@@ -16,11 +16,9 @@ from ppcdm_ctrl.tools.sweep_plan import plan
 from ppcdm_ctrl.tools.sweep_spec import load_sweep
 from ppcdm_ctrl.tools.sweep_worker import METRIC_COLUMNS, run_task
 
-REPO = Path(__file__).resolve().parents[3]
-RIG = REPO / "config" / "rig.yaml"
-SWEEP = f"""kind: sweep
+SWEEP = """kind: sweep
 name: tiny
-rig: {RIG}
+rig: {rig_file}
 law: hold
 parameters:
   controller.hold.stiffness_n_m: [300.0, 900.0]
@@ -32,12 +30,17 @@ constraints: {{cable_tension_max_n: {{max: 300.0}}}}
 """
 
 
+def _sweep(rig_file: Path) -> str:
+    """SWEEP on the shipped rig file."""
+    return SWEEP.format(rig_file=rig_file)
+
+
 @pytest.fixture(scope="module")
-def swept(tmp_path_factory):
+def swept(tmp_path_factory, rig_file):
     """One sweep of 4 runs on 2 local workers, shared by the tests below."""
     tmp = tmp_path_factory.mktemp("tune")
     path = tmp / "tiny.yaml"
-    path.write_text(SWEEP)
+    path.write_text(_sweep(rig_file))
     out = tmp / "out"
     rc = main(["tune", str(path), "--out", str(out), "--workers", "2"])
     return path, out, rc
@@ -62,14 +65,14 @@ def test_a_sweep_writes_every_result(swept, capsys):
     assert len(settings) == 5 and settings[1].startswith("1,")
 
 
-def test_the_best_setting_is_the_lowest_mean_swing_and_loads_as_an_overlay(swept):
+def test_the_best_setting_is_the_lowest_mean_swing_and_loads_as_an_overlay(swept, rig):
     _, out, _ = swept
     table = pq.read_table(out / "results.parquet").to_pylist()
     best_row = min(table, key=lambda r: r["swing_space_cm2"])
-    rig = load_rig(out / "best.yaml")
-    assert rig.controller.hold.stiffness_n_m == best_row["param:controller.hold.stiffness_n_m"]
-    assert rig.controller.hold.damping_n_s_m == best_row["param:controller.hold.damping_n_s_m"]
-    assert rig.crane == load_rig(RIG).crane
+    best = load_rig(out / "best.yaml")
+    assert best.controller.hold.stiffness_n_m == best_row["param:controller.hold.stiffness_n_m"]
+    assert best.controller.hold.damping_n_s_m == best_row["param:controller.hold.damping_n_s_m"]
+    assert best.crane == rig.crane
     assert main(["check-config", str(out / "best.yaml")]) == EXIT_OK
 
 
@@ -128,18 +131,18 @@ def test_a_cluster_by_its_scheduler_address(swept, tmp_path, capsys):
     assert a == b
 
 
-def test_bad_options_and_files(tmp_path, capsys):
+def test_bad_options_and_files(tmp_path, capsys, rig_file):
     assert main(["tune", str(tmp_path / "none.yaml")]) == EXIT_BAD_INPUT
     assert "none.yaml: file not found" in capsys.readouterr().err
     bad = tmp_path / "bad.yaml"
-    bad.write_text(SWEEP.replace("cable_tension_max_n: {max", "peak: {max"))
+    bad.write_text(_sweep(rig_file).replace("cable_tension_max_n: {max", "peak: {max"))
     assert main(["tune", str(bad)]) == EXIT_BAD_INPUT
     assert "constraints.peak: 'peak' is not a run figure" in capsys.readouterr().err
     assert main(["tune", str(bad), "--workers", "0"]) == EXIT_BAD_INPUT
     assert "--workers: value 0" in capsys.readouterr().err
 
 
-def test_a_run_the_plant_cannot_simulate_is_a_row_not_a_crash(tmp_path, capsys):
+def test_a_run_the_plant_cannot_simulate_is_a_row_not_a_crash(tmp_path, capsys, rig_file):
     """Hoisting 0.6 m in on a 0.6 m hoist cable fails in the plant, after a good run."""
     (tmp_path / "hoist-in.yaml").write_text(
         "kind: scenario\nname: hoist-in\nduration_s: 3.0\n"
@@ -148,7 +151,7 @@ def test_a_run_the_plant_cannot_simulate_is_a_row_not_a_crash(tmp_path, capsys):
     )
     path = tmp_path / "err.yaml"
     path.write_text(
-        f"kind: sweep\nname: err\nrig: {RIG}\nlaw: hold\n"
+        f"kind: sweep\nname: err\nrig: {rig_file}\nlaw: hold\n"
         "parameters: {payload.hoist_length_m: [1.2, 0.6]}\n"
         "scenarios: [hoist-in.yaml]\nduration_s: 3.0\n"
     )

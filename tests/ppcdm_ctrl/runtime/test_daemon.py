@@ -24,8 +24,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pytest
-import yaml
-from daemon_harness import REPO, DaemonProcess, demo_config, write_config
+from daemon_harness import REPO, DaemonProcess, write_config
 
 from ppcdm_ctrl.runtime.status import query
 
@@ -67,9 +66,14 @@ def transitions(lines: list[str]) -> list[tuple[float, str, str, str]]:
     return out
 
 
-def check_safe_stop(d: DaemonProcess, cause: str, ramp_s: float) -> None:
-    """The log of a safe stop: ACTIVE -> STOPPING (cause), the full ramp, STOPPING -> IDLE,
-    then the drives disabled after the loop ended."""
+def check_safe_stop(d: DaemonProcess, cause: str, cfg: dict) -> None:
+    """The log of a safe stop of a daemon run on *cfg*: ACTIVE -> STOPPING (cause), the full
+    ramp, STOPPING -> IDLE, then the drives disabled after the loop ended.
+
+    The ramp ends on the first tick at least ``stop_ramp_s`` after it began (the transition
+    times are the ticks' wake-up times, logged to 1 ms), so it lasts at most one tick gap
+    longer; the longest gap is bounded by the run's own loop figures (a busy machine skips
+    cycles), not by a fixed allowance."""
     log = d.log()
     tr = transitions(d.lines)
     pairs = [(a, b) for _, a, b, _ in tr]
@@ -79,7 +83,12 @@ def check_safe_stop(d: DaemonProcess, cause: str, ramp_s: float) -> None:
     assert tr[i_stop][3] == cause, tr
     assert not {"FAULT", "SAFE", "HOLD"} & {b for _, b in pairs}, tr
     ramp = tr[-1][0] - tr[i_stop][0]
-    assert ramp_s - 0.002 <= ramp <= ramp_s + 0.1, f"stop ramp {ramp:.3f} s, want {ramp_s} s"
+    ramp_s = cfg["controller"]["stop_ramp_s"]
+    loop = d.loop_figures()
+    high = ramp_s + loop.max_tick_gap_s() + 0.001
+    assert ramp_s - 0.001 <= ramp <= high, (
+        f"stop ramp {ramp:.3f} s, want {ramp_s} s .. {high:.3f} s; loop: {loop.describe()}"
+    )
     ended = line_index(d.lines, "loop ended in IDLE")
     assert line_index(d.lines, "drives disabled") > ended
     assert "CRITICAL" not in log and "Traceback" not in log
@@ -87,8 +96,9 @@ def check_safe_stop(d: DaemonProcess, cause: str, ramp_s: float) -> None:
 
 # --- SIGTERM / SIGINT ---------------------------------------------------------------------------
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
-def test_stop_signal_is_a_safe_stop_and_exit_0(tmp_path, start_daemon, sig):
-    d = start_daemon(demo_config(tmp_path, duration_s=LONG_S))
+def test_stop_signal_is_a_safe_stop_and_exit_0(demo_cfg, start_daemon, sig):
+    cfg = demo_cfg(duration_s=LONG_S)
+    d = start_daemon(cfg)
     d.wait_ready()
     time.sleep(0.5)
     t = time.monotonic()
@@ -97,7 +107,7 @@ def test_stop_signal_is_a_safe_stop_and_exit_0(tmp_path, start_daemon, sig):
     took = time.monotonic() - t
     assert rc == 0, d.log()
     assert took < 15.0  # the unit's TimeoutStopSec
-    check_safe_stop(d, f"{sig.name} received", ramp_s=1.0)
+    check_safe_stop(d, f"{sig.name} received", cfg)
     assert "stop signals received" not in d.log()
     stops = [m for m in d.listener.fields() if m[0] == "STOPPING=1"]
     assert stops[0] == ["STOPPING=1", f"STATUS=safe stop: {sig.name} received"]
@@ -108,8 +118,8 @@ def test_stop_signal_is_a_safe_stop_and_exit_0(tmp_path, start_daemon, sig):
     [(signal.SIGTERM, signal.SIGTERM), (signal.SIGINT, signal.SIGINT)],
     ids=["SIGTERM-SIGTERM", "SIGINT-SIGINT"],
 )
-def test_a_second_signal_during_the_stop_does_not_skip_the_ramp(tmp_path, start_daemon, sigs):
-    cfg = demo_config(tmp_path, duration_s=LONG_S)
+def test_a_second_signal_during_the_stop_does_not_skip_the_ramp(demo_cfg, start_daemon, sigs):
+    cfg = demo_cfg(duration_s=LONG_S)
     cfg["controller"]["stop_ramp_s"] = 1.5
     d = start_daemon(cfg)
     d.wait_ready()
@@ -120,7 +130,7 @@ def test_a_second_signal_during_the_stop_does_not_skip_the_ramp(tmp_path, start_
     d.proc.send_signal(sigs[1])
     rc = d.wait(30.0)
     assert rc == 0, d.log()
-    check_safe_stop(d, f"{sigs[0].name} received", ramp_s=1.5)
+    check_safe_stop(d, f"{sigs[0].name} received", cfg)
     assert "2 stop signals received; the safe stop was not cut short" in d.log()
 
 
@@ -134,8 +144,8 @@ def _wait_status(path: Path, pred, timeout_s: float = 5.0) -> dict:
         time.sleep(0.05)
 
 
-def test_sighup_applies_valid_tuning_and_refuses_the_rest(tmp_path, start_daemon):
-    base = demo_config(tmp_path, duration_s=LONG_S)
+def test_sighup_applies_valid_tuning_and_refuses_the_rest(tmp_path, demo_cfg, start_daemon):
+    base = demo_cfg(duration_s=LONG_S)
     cfg_path = tmp_path / "rig.yaml"
     sock = tmp_path / "status.sock"
     d = start_daemon(base)
@@ -155,7 +165,7 @@ def test_sighup_applies_valid_tuning_and_refuses_the_rest(tmp_path, start_daemon
     reload(good, "reload validated", 1)
     doc = _wait_status(sock, lambda s: s["reloads"]["applied"] == 1)
     assert doc["reloads"] == {"applied": 1, "refused": 0}
-    assert doc["state"] == "ACTIVE"
+    assert doc["state"] == "ACTIVE", (doc["transitions"], d.log()[-3000:])
 
     # 2. a gain out of its range: refused with the key path, the running config stays
     bad = copy.deepcopy(good)
@@ -164,7 +174,7 @@ def test_sighup_applies_valid_tuning_and_refuses_the_rest(tmp_path, start_daemon
     assert "controller.hold.stiffness_n_m" in line and "2000000" in line, line
     doc = _wait_status(sock, lambda s: s["reloads"]["refused"] == 1)
     assert doc["reloads"] == {"applied": 1, "refused": 1}
-    assert doc["state"] == "ACTIVE"
+    assert doc["state"] == "ACTIVE", (doc["transitions"], d.log()[-3000:])
 
     # 3. crane geometry is not tuning: refused, restart needed
     geo = copy.deepcopy(good)
@@ -189,13 +199,13 @@ def test_sighup_applies_valid_tuning_and_refuses_the_rest(tmp_path, start_daemon
     reload(lim, "reload validated", 2)
     doc = _wait_status(sock, lambda s: s["reloads"]["applied"] == 2)
     assert doc["reloads"] == {"applied": 2, "refused": 4}
-    assert doc["state"] == "ACTIVE"
+    assert doc["state"] == "ACTIVE", (doc["transitions"], d.log()[-3000:])
     assert doc["rate_hz"] == pytest.approx(200.0)
     assert doc["law"] == "hold"
 
     d.proc.send_signal(signal.SIGTERM)
     assert d.wait(30.0) == 0, d.log()
-    check_safe_stop(d, "SIGTERM received", ramp_s=1.0)
+    check_safe_stop(d, "SIGTERM received", base)
     # every SIGHUP: RELOADING=1 then READY=1 (tuning reloaded, or reload refused)
     rel = [m[0] for m in d.listener.fields() if m[0] in ("RELOADING=1", "READY=1")]
     assert rel == ["READY=1"] + ["RELOADING=1", "READY=1"] * 6, rel
@@ -233,11 +243,11 @@ def test_sighup_applies_valid_tuning_and_refuses_the_rest(tmp_path, start_daemon
     ids=["t_min-above-t_max", "t_pre-above-t_max", "t_pre-below-t_min"],
 )
 def test_a_reload_with_inconsistent_limits_is_refused_and_the_daemon_keeps_running(
-    tmp_path, start_daemon, limits
+    tmp_path, demo_cfg, start_daemon, limits
 ):
     """Each value is within its own range, the set is not: the reload must be refused in the
     helper thread, not 'validated' and then fail inside the tick."""
-    base = demo_config(tmp_path, duration_s=LONG_S)
+    base = demo_cfg(duration_s=LONG_S)
     d = start_daemon(base)
     d.wait_ready()
     bad = copy.deepcopy(base)
@@ -250,13 +260,13 @@ def test_a_reload_with_inconsistent_limits_is_refused_and_the_daemon_keeps_runni
     assert "reload validated" not in d.log()
     doc = query(tmp_path / "status.sock")
     assert doc["reloads"] == {"applied": 0, "refused": 1}
-    assert doc["state"] == "ACTIVE"
+    assert doc["state"] == "ACTIVE", (doc["transitions"], d.log()[-3000:])
     d.proc.send_signal(signal.SIGTERM)
     assert d.wait(30.0) == 0, d.log()
 
 
-def test_an_invalid_config_is_refused_before_the_drives_are_enabled(tmp_path):
-    cfg = demo_config(tmp_path, duration_s=1.0)
+def test_an_invalid_config_is_refused_before_the_drives_are_enabled(tmp_path, demo_cfg):
+    cfg = demo_cfg(duration_s=1.0)
     cfg["controller"]["hold"]["stiffness_n_m"] = -1.0
     path = write_config(tmp_path / "rig.yaml", cfg)
     r = subprocess.run(
@@ -270,8 +280,8 @@ def test_an_invalid_config_is_refused_before_the_drives_are_enabled(tmp_path):
     assert "drives enabled" not in r.stderr
 
 
-def test_a_start_that_fails_after_enabling_the_drives_disables_them(tmp_path):
-    cfg = demo_config(tmp_path, duration_s=1.0, status_group="no-such-group-ppcdm")
+def test_a_start_that_fails_after_enabling_the_drives_disables_them(tmp_path, demo_cfg):
+    cfg = demo_cfg(duration_s=1.0, status_group="no-such-group-ppcdm")
     path = write_config(tmp_path / "rig.yaml", cfg)
     r = subprocess.run(
         [sys.executable, "-m", "ppcdm_ctrl.cli", "run", "--config", str(path)],
@@ -323,7 +333,7 @@ def test_unit_file_passes_systemd_analyze_verify(tmp_path):
     assert "notfy" in _verify(broken).stderr
 
 
-def test_unit_file_settings():
+def test_unit_file_settings(rig_yaml):
     s = _unit_settings(UNIT.read_text())
     svc = s["Service"]
 
@@ -342,8 +352,7 @@ def test_unit_file_settings():
     stop = re.fullmatch(r"(\d+)s?", one("TimeoutStopSec"))
     assert stop and int(stop.group(1)) >= 5  # room for the stop ramp
     # real time: SCHED_FIFO at the configured priority and locked memory are allowed
-    rig = yaml.safe_load((REPO / "config" / "rig.yaml").read_text())
-    prio = rig.get("daemon", {}).get("realtime", {}).get("priority", 80)
+    prio = rig_yaml.get("daemon", {}).get("realtime", {}).get("priority", 80)
     assert int(one("LimitRTPRIO")) >= prio
     assert one("LimitMEMLOCK") == "infinity"
     if "RestrictRealtime" in svc:  # RestrictRealtime=yes would forbid SCHED_FIFO
@@ -410,7 +419,9 @@ class _FakeRig:
         )
 
 
-def test_each_tick_records_the_snapshot_it_read_the_command_it_wrote_and_the_events(tmp_path):
+def test_each_tick_records_the_snapshot_it_read_the_command_it_wrote_and_the_events(
+    tmp_path, demo_cfg
+):
     """The daemon's own tick on a simulated clock: every row holds what the backend read before
     the tick and the command written after it; the start, a tuning reload (with its config at
     the head of a new file) and the stop request are flagged; and the replay is identical."""
@@ -425,7 +436,7 @@ def test_each_tick_records_the_snapshot_it_read_the_command_it_wrote_and_the_eve
     from ppcdm_ctrl.tools import replay as rp
     from ppcdm_ctrl.tools.replay_output import format_result
 
-    cfg = demo_config(tmp_path, duration_s=2.0)
+    cfg = demo_cfg(duration_s=2.0)
     rig = Rig.model_validate(cfg)
     tuned = copy.deepcopy(cfg)
     tuned["controller"]["hold"]["stiffness_n_m"] = 750.0

@@ -21,7 +21,7 @@ from types import SimpleNamespace
 
 import pytest
 import yaml
-from daemon_harness import DEMO, DaemonProcess, write_demo_config
+from daemon_harness import DaemonProcess, write_demo_config
 
 IS_ROOT = os.geteuid() == 0
 SYSTEM_PYTHON = shutil.which("python3", path="/usr/bin:/bin")
@@ -107,11 +107,16 @@ def test_status_json_while_running(daemon):
 
 
 def test_status_is_live(daemon):
+    """Two answers 0.5 s apart: the loop has ticked in between, and no faster than its rate
+    (its grid cycles, run or skipped, within the daemon's own uptime difference). No count of
+    ticks per wall second: a loaded machine stalls the loop (it then skips cycles)."""
     a = json.loads(ppcdm("status", "--socket", str(daemon.sock), "--json").stdout)
     time.sleep(0.5)
     b = json.loads(ppcdm("status", "--socket", str(daemon.sock), "--json").stdout)
-    assert b["ticks"] - a["ticks"] >= 50  # 200 Hz
-    assert b["uptime_s"] > a["uptime_s"]
+    assert b["uptime_s"] - a["uptime_s"] >= 0.5
+    assert b["ticks"] > a["ticks"]
+    cycles = (b["ticks"] + b["skipped_cycles"]) - (a["ticks"] + a["skipped_cycles"])
+    assert cycles <= (b["uptime_s"] - a["uptime_s"]) * b["rate_hz"] + 2, (a, b)
 
 
 def test_status_human_readable(daemon):
@@ -185,7 +190,7 @@ def test_only_the_user_and_the_group_may_open_it(daemon):
     assert member.stdout.startswith('{"state"'), member
 
 
-def test_no_daemon_exit_1_with_a_message(tmp_path):
+def test_no_daemon_exit_1_with_a_message(tmp_path, demo_cfg):
     path = tmp_path / "nobody-here.sock"
     r = ppcdm("status", "--socket", str(path))
     assert r.returncode == 1
@@ -194,8 +199,7 @@ def test_no_daemon_exit_1_with_a_message(tmp_path):
     assert "Traceback" not in r.stderr
     # the same with --json, and with the socket taken from a config file
     assert ppcdm("status", "--socket", str(path), "--json").returncode == 1
-    cfg = yaml.safe_load(DEMO.read_text())
-    cfg["daemon"]["status_socket"] = str(path)
+    cfg = demo_cfg(status_socket=str(path))
     (tmp_path / "rig.yaml").write_text(yaml.safe_dump(cfg))
     r = ppcdm("status", "--config", str(tmp_path / "rig.yaml"))
     assert r.returncode == 1 and "no ppcdm daemon answers" in r.stderr

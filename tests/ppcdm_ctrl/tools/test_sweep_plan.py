@@ -5,26 +5,25 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from shipped_config import RIG_FILE, SWEEPS
 
 from ppcdm_ctrl.cli.tune_command import check_metric_names
 from ppcdm_ctrl.model.config_loader import ConfigError
 from ppcdm_ctrl.tools.sweep_plan import plan
 from ppcdm_ctrl.tools.sweep_spec import load_sweep
 
-REPO = Path(__file__).resolve().parents[3]
-RIG = REPO / "config" / "rig.yaml"
-
 
 def write(tmp_path: Path, body: str, name: str = "sweep.yaml") -> Path:
+    """A sweep file on the shipped rig: *body* after its ``kind`` and ``rig`` lines."""
     path = tmp_path / name
-    path.write_text(f"kind: sweep\nrig: {RIG}\n{body}", encoding="utf-8")
+    path.write_text(f"kind: sweep\nrig: {RIG_FILE}\n{body}", encoding="utf-8")
     return path
 
 
-def test_the_shipped_sweep_has_200_validated_runs():
-    path = REPO / "config" / "sweeps" / "hold-gains.yaml"
+def test_the_shipped_sweep_has_200_validated_runs(rig_file):
+    path = SWEEPS / "hold-gains.yaml"
     sweep, rig_path = load_sweep(path)
-    assert rig_path == RIG
+    assert rig_path == rig_file
     tasks = plan(sweep, path, rig_path)
     assert len(tasks) == 200
     assert len({t.run_id for t in tasks}) == 200

@@ -3,17 +3,15 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pyarrow.parquet as pq
 import pytest
+from shipped_config import SWEEPS
 
 from ppcdm_ctrl.cli.main import EXIT_OK, main
 from ppcdm_ctrl.model.params import load_rig
 from ppcdm_ctrl.tools.sweep_executor import local_cluster
 
-REPO = Path(__file__).resolve().parents[3]
-SWEEP = REPO / "config" / "sweeps" / "hold-gains.yaml"
+SWEEP = SWEEPS / "hold-gains.yaml"
 
 
 @pytest.mark.slow
@@ -55,14 +53,14 @@ def test_the_200_run_sweep_on_a_two_worker_cluster(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_ctrl_c_keeps_finished_runs_and_the_next_start_resumes(tmp_path):
+def test_ctrl_c_keeps_finished_runs_and_the_next_start_resumes(tmp_path, rig_file):
     import signal
     import subprocess
     import sys
     import time
 
     sweep = tmp_path / "sweep.yaml"
-    text = SWEEP.read_text().replace("rig: ../rig.yaml", f"rig: {REPO / 'config' / 'rig.yaml'}")
+    text = SWEEP.read_text().replace("rig: ../rig.yaml", f"rig: {rig_file}")
     sweep.write_text(text.replace("duration_s: 20.0", "duration_s: 4.0"))
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "ppcdm_ctrl.cli", "tune", str(sweep), "--out", str(out)]
