@@ -29,6 +29,16 @@ COL = {name: i for i, name in enumerate(COLUMNS)}
 # applied_forces writes a work vector whose layout may grow; give it ample room.
 WORK_SIZE = 64
 
+# The figures the README quotes, each measured by printing the quantity the test computes
+# (the test's code with a print beside its assert, .venv/bin/python -m pytest -s), bounded at
+# about 3x the measured value: a change to the integrator or the constraint handling shows,
+# while the platform's round-off (numba/LLVM) has room.
+PERIOD_REL_TOL = 1e-10  # T against the exact elliptic period: measured <= 3.1e-11
+ENERGY_REL_TOL = 3e-10  # energy drift over 60 s (RK4 at 1 ms): measured 1.2e-10
+LZ_REL_TOL = 3e-12  # vertical angular momentum over 60 s: measured 9.1e-13
+CONSTRAINT_TOL_M = 1e-11  # | |M-E| - H | over 60 s: measured 2.6e-12 m (4x: round-off level)
+FORMULATIONS_TOL_RAD = 2e-11  # plant vs spherical-angle integration: measured 6.0e-12 rad
+
 
 def _scenario(**fields) -> Scenario:
     return Scenario.model_validate({"name": "test", **fields})
@@ -79,9 +89,10 @@ def test_small_angle_period(hoist_m: float, axis: str) -> None:
     period = _period_from_zero_crossings(_col(rec, "t_s"), _col(rec, f"{axis}_rad"))
     expected = 2.0 * math.pi * math.sqrt(hoist_m / G)
     assert abs(period / expected - 1.0) < 0.005
-    # the 1° finite-amplitude correction is 1 + θ0²/16 = 1 + 1.9e-5; the plant resolves it
+    # the 1° finite-amplitude correction is 1 + θ0²/16 = 1 + 1.9e-5; the plant resolves it:
+    # measured |T / T_exact - 1| = 1.5e-11 (H 1 m) and 3.1e-11 (H 0.5 m); bound 3x the larger
     exact = 4.0 * math.sqrt(hoist_m / G) * ellipk(math.sin(math.radians(0.5)) ** 2)
-    assert abs(period / exact - 1.0) < 1e-6
+    assert abs(period / exact - 1.0) < PERIOD_REL_TOL
 
 
 def test_large_amplitude_period_is_the_elliptic_one() -> None:
@@ -90,7 +101,7 @@ def test_large_amplitude_period_is_the_elliptic_one() -> None:
     rec, _ = _run(Plant(Rig(), sc, cables_attached=False), 10000)
     period = _period_from_zero_crossings(_col(rec, "t_s"), _col(rec, "theta_y_rad"))
     exact = 4.0 * math.sqrt(1.0 / G) * ellipk(math.sin(math.radians(15.0)) ** 2)
-    assert abs(period / exact - 1.0) < 1e-6
+    assert abs(period / exact - 1.0) < PERIOD_REL_TOL  # measured 4.1e-12
     assert period / (2.0 * math.pi * math.sqrt(1.0 / G)) > 1.015
     # the swing stays planar
     assert np.max(np.abs(_col(rec, "theta_x_rad"))) < 1e-12
@@ -100,7 +111,7 @@ def test_3d_swing_conserves_energy_angular_momentum_and_length() -> None:
     """Fixed pivot, no damping, 60 s of a 3-D swing with an initial velocity at 1 ms.
 
     Energy ½m|v|² + m g z and the angular momentum about the vertical through the pivot are
-    conserved; | |M−E| − H | stays below 1e-6 m.
+    conserved; | |M−E| − H | stays below CONSTRAINT_TOL_M.
     """
     sc = _scenario(duration_s=60.0, initial={"theta_x_deg": 20.0, "theta_y_deg": 10.0})
     plant = Plant(Rig(), sc, cables_attached=False)
@@ -117,12 +128,12 @@ def test_3d_swing_conserves_energy_angular_momentum_and_length() -> None:
     energy = 0.5 * MASS * np.sum(v * v, axis=1) + MASS * G * x[:, 2]
     # relative to the swing energy above the lowest point (stricter than relative to E(0))
     swing_energy = energy[0] - MASS * G * (pivot[2] - 1.0)
-    assert np.max(np.abs(energy - energy[0])) / swing_energy < 1e-6
+    assert np.max(np.abs(energy - energy[0])) / swing_energy < ENERGY_REL_TOL
     rel = x - pivot
     lz = MASS * (rel[:, 0] * v[:, 1] - rel[:, 1] * v[:, 0])
     assert abs(lz[0]) > 1.0
-    assert np.max(np.abs(lz - lz[0])) / abs(lz[0]) < 1e-6
-    assert np.max(np.abs(_col(rec, "constraint_m")[1:])) < 1e-6
+    assert np.max(np.abs(lz - lz[0])) / abs(lz[0]) < LZ_REL_TOL
+    assert np.max(np.abs(_col(rec, "constraint_m")[1:])) < CONSTRAINT_TOL_M
     # a genuinely 3-D swing
     assert np.ptp(_col(rec, "theta_x_rad")) > math.radians(30)
     assert np.ptp(_col(rec, "theta_y_rad")) > math.radians(20)
@@ -214,8 +225,8 @@ def test_moving_pivot_agrees_with_spherical_angle_formulation() -> None:
     a_plant = np.arcsin(u[:, 0])
     b_plant = np.arctan2(u[:, 1], -u[:, 2])
     assert np.ptp(a_plant) > 0.2 and np.ptp(b_plant) > 0.2  # a real swing, not a hanging mass
-    assert np.max(np.abs(a_plant - angles[:, 0])) < 1e-6
-    assert np.max(np.abs(b_plant - angles[:, 1])) < 1e-6
+    assert np.max(np.abs(a_plant - angles[:, 0])) < FORMULATIONS_TOL_RAD
+    assert np.max(np.abs(b_plant - angles[:, 1])) < FORMULATIONS_TOL_RAD
 
 
 # ----------------------------------------------------------------- lifting-cable tension
