@@ -5,7 +5,7 @@ configuration, the loop-timing rules) is importable from every test module, and 
 below hand out the shipped configuration so that no test module loads config/rig.yaml or
 config/demo.yaml on its own:
 
-* ``repo``, ``rig_file``: the repository and config/rig.yaml;
+* ``rig_file``: config/rig.yaml;
 * ``rig``: config/rig.yaml validated, loaded once per session (frozen, so shared safely);
 * ``rig_yaml``: config/rig.yaml as a fresh dict, for a test that writes a variant of it;
 * ``demo_cfg``: a factory ``demo_cfg(**daemon)`` of config/demo.yaml dicts with the
@@ -27,16 +27,10 @@ import yaml
 sys.path.insert(0, str(Path(__file__).resolve().parent / "support"))
 
 from daemon_harness import demo_config
-from shipped_config import REPO, RIG_FILE, make_scenario, shipped_rig
+from shipped_config import RIG_FILE, make_scenario, shipped_rig
 
 from hal.types import SensorSnapshot
 from ppcdm_ctrl.model.params import Rig
-
-
-@pytest.fixture(scope="session")
-def repo() -> Path:
-    """The repository's root."""
-    return REPO
 
 
 @pytest.fixture(scope="session")
