@@ -7,6 +7,7 @@ checks every run must pass whatever carried it (the supervisor's record explains
 from __future__ import annotations
 
 import itertools
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -129,10 +130,13 @@ def describe(run: ClosedLoopRun) -> str:
     )
 
 
-def first_fault_cause(run: ClosedLoopRun) -> str:
-    """The cause of the first transition into HOLD, FAULT or SAFE; '' if there was none."""
+def first_fault_cause(run: ClosedLoopRun, until_s: float = math.inf) -> str:
+    """The cause of the first transition into HOLD, FAULT or SAFE up to *until_s* after the
+    first tick; '' if there was none."""
     bad = (State.HOLD, State.FAULT, State.SAFE)
-    return next((t.cause for t in run.transitions if t.target in bad), "")
+    t0 = run.ticks[0, 0]
+    hits = (t.cause for t in run.transitions if t.target in bad and t.t_s - t0 <= until_s)
+    return next(hits, "")
 
 
 def check_record(run: ClosedLoopRun) -> None:

@@ -154,12 +154,13 @@ def _check_levels(m: dict, base: dict, name: str, law: str, backend: str) -> Non
         assert level.bound < base[key]  # the bound itself is a reduction
 
 
-def _check_commands(rig, h: BackendRun) -> None:
-    """Tension targets > 0 and <= t_max, within [t_min, t_max] while ACTIVE; through the bus
-    also what the loop wrote: torque mode, drum torques in [0, r t_max]."""
+def _check_commands(rig, h: BackendRun, upto: int | None = None) -> None:
+    """Ticks [0, upto): tension targets > 0 and <= t_max, within [t_min, t_max] while ACTIVE;
+    through the bus also what the loop wrote: torque mode, drum torques in [0, r t_max]."""
     lim = rig.controller.limits
-    targets = h.run.ticks[:, TARGET_COLS]
-    active = states(h.run) == int(State.ACTIVE)
+    sl = slice(0, upto)
+    targets = h.run.ticks[sl][:, TARGET_COLS]
+    active = states(h.run)[sl] == int(State.ACTIVE)
     print(
         f"  targets {targets.min():.2f}..{targets.max():.2f} N (ACTIVE "
         f"{targets[active].min():.2f}..{targets[active].max():.2f}, bounds "
@@ -170,9 +171,9 @@ def _check_commands(rig, h: BackendRun) -> None:
     assert targets[active].min() >= lim.t_min_n - 1e-9
     if h.torques is not None:
         tau_max = rig.winch.drum_radius_m * lim.t_max_n  # pulls t_max on a cable
-        tau = h.torques
+        tau = h.torques[sl]
         print(f"  commanded torque {tau.min():.3f}..{tau.max():.3f} N m (0..{tau_max:.2f})")
-        assert set(h.modes) == {DriveMode.TORQUE}
+        assert set(h.modes[sl]) == {DriveMode.TORQUE}
         assert tau.min() >= 0.0
         assert tau.max() <= tau_max
 
@@ -291,18 +292,24 @@ def test_through_the_bus_matches_the_direct_backend(runs: Runs, law: str, name: 
 
 # --- wall-clock pacing through the bus ----------------------------------------------------------
 
-# Hold on table4-5deg, 5 s, physics in its own thread on the wall clock: measured theta p-p
-# 0.10 / 0.26 deg, swing space 0.06 cm^2 (the lockstep figures: pacing does not change them on
-# an idle machine). The bound is 5x that, a wider margin than lockstep's because a busy machine
-# delays ticks (the loop skips them) without starving the run; a starved run is skipped by the
-# vcan tier's rule (loop_timing.skip_if_starved), never on one late cycle.
-REALTIME_BOUNDS = {"theta_x_pp_deg": 0.5, "theta_y_pp_deg": 1.3, "swing_space_cm2": 0.3}
+# Hold on table4-5deg, 5 s, physics in its own thread on the wall clock. Measured (this test's
+# print, ``-m hil -s -k realtime``) at load average 16-17 on 2 CPUs, two runs with 11 and 12 %
+# of the cycles skipped: theta p-p 0.153-0.176 / 0.255-0.327 deg, swing space 0.093-0.137 cm^2
+# (lockstep: 0.097 / 0.25 deg, 0.058 cm^2). The bound is 3x the worse loaded figure: skipped
+# cycles degrade the hold without failing it. A run that failed on a timing cause with >= 5 %
+# of its cycles skipped is skipped by the vcan tier's rule (loop_timing.skip_if_starved),
+# never on one late cycle.
+REALTIME_BOUNDS = {"theta_x_pp_deg": 0.55, "theta_y_pp_deg": 1.0, "swing_space_cm2": 0.42}
 
 
 @pytest.mark.hil
 def test_realtime_run_reaches_active_and_holds_the_swing(runs: Runs) -> None:
     """The physics in its own thread on the wall clock, the loop on the monotonic clock (as on
-    the rig): ACTIVE after the pretension ramp, and the swing at hold's level."""
+    the rig): ACTIVE after the pretension ramp, and the swing at hold's level.
+
+    The physics stops after REALTIME_S of wall time, the loop after its fixed number of ticks:
+    a loop that skipped cycles runs past the physics' end on frozen data (and rightly goes to
+    HOLD on a frozen angle), so the run is judged up to REALTIME_S from its first tick."""
     rig, law = runs.rig, "hold"
     h = run_backend("can", rig, make_scenario("table4-5deg", REALTIME_S), law, "realtime")
     run = h.run
@@ -312,15 +319,17 @@ def test_realtime_run_reaches_active_and_holds_the_swing(runs: Runs) -> None:
         f"{h.stats['emulated']}; {describe(run)}"
     )
     assert h.wall_s >= REALTIME_S  # paced by the wall clock, not faster
-    skip_if_starved(figures, first_fault_cause(run), describe(run))
-    assert [t.target for t in run.transitions] == [State.PRETENSION, State.ACTIVE], describe(run)
     t0 = run.ticks[0, 0]
-    t_active = run.transitions[1].t_s - t0
+    skip_if_starved(figures, first_fault_cause(run, REALTIME_S), describe(run))
+    in_time = [t for t in run.transitions if t.t_s - t0 <= REALTIME_S]
+    assert [t.target for t in in_time] == [State.PRETENSION, State.ACTIVE], describe(run)
+    t_active = in_time[1].t_s - t0
     tick_s = 1.0 / rig.controller.rate_hz
     # the pretension ramp, a few ticks for the first samples to arrive, and what the loop skipped
     bound = rig.controller.pretension_ramp_s + 5 * tick_s + figures.skipped_cycles * tick_s
     assert t_active <= bound, (t_active, bound)
-    st = states(run)
+    n_in = int(np.searchsorted(run.ticks[:, 0] - t0, REALTIME_S, side="right"))
+    st = states(run)[:n_in]
     k_active = int(np.argmax(st == int(State.ACTIVE)))
     assert set(st[k_active:]) == {int(State.ACTIVE)}
     m = metrics(rig, run)
@@ -335,7 +344,7 @@ def test_realtime_run_reaches_active_and_holds_the_swing(runs: Runs) -> None:
     assert rec[-1, 0] == pytest.approx(REALTIME_S)
     assert tensions.min() > 0.0
     assert tensions.max() <= rig.controller.limits.t_max_n
-    _check_commands(rig, h)
+    _check_commands(rig, h, upto=n_in)
     assert h.stats["read_errors"] == h.stats["write_errors"] == 0
     check_record(run)
 
