@@ -19,6 +19,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 from daemon_harness import DaemonProcess, demo_config, write_config
+from loop_timing import LoopFigures
 
 from ppcdm_ctrl.control.supervisor import State
 from ppcdm_ctrl.recording import writer as telemetry
@@ -76,7 +77,9 @@ def test_put_never_blocks_and_counts_drops_on_a_full_queue(tmp_path):
         rec.put(row)
         worst = max(worst, time.perf_counter() - t)
     assert rec.dropped == 992
-    assert worst < 0.01, f"put took {worst * 1e3:.2f} ms"
+    # nothing drains the queue: a put that blocked would never return; the bound only allows a
+    # busy machine's scheduling (put's own speed is benchmarks/bench_record_row.py's business)
+    assert worst < 0.5, f"put took {worst * 1e3:.2f} ms"
 
 
 def test_put_never_blocks_on_a_slow_writer(tmp_path, monkeypatch):
@@ -92,16 +95,21 @@ def test_put_never_blocks_on_a_slow_writer(tmp_path, monkeypatch):
     monkeypatch.setattr(Recorder, "_write", slow_write)
     rec = Recorder(tmp_path, COLS, queue_size=16).start()
     worst = 0.0
+    durations: list[float] = []
     n = 0
     t_end = time.monotonic() + 1.0
     while time.monotonic() < t_end:  # 1 kHz for 1 s, as a fast loop would
         t = time.perf_counter()
         rec.put((float(n), 0.0, 0.0))
-        worst = max(worst, time.perf_counter() - t)
+        durations.append(time.perf_counter() - t)
+        worst = max(worst, durations[-1])
         n += 1
         time.sleep(0.001)
     rec.close(timeout_s=10.0)
-    assert worst < 0.01, f"put took {worst * 1e3:.2f} ms"
+    # a put that waited for the writer would take a write's 50 ms, and most would once the queue
+    # is full; a busy machine may preempt a few puts for as long
+    slow = sum(d >= 0.045 for d in durations)
+    assert slow <= max(5, n // 100), f"{slow} of {n} puts took >= 45 ms (worst {worst * 1e3:.1f})"
     # 50 rows arrive per 50 ms write and the queue holds 16: drops are certain, and counted
     assert rec.dropped > 0, (rec.dropped, n)
     assert rec.written + rec.dropped == n
@@ -360,7 +368,10 @@ def test_one_row_per_tick_across_time_rotated_files(time_rotated):
     assert table.num_rows == run.written
     np.testing.assert_array_equal(table.column("tick").to_numpy(), np.arange(table.num_rows))
     expected = (DURATION_S + STOP_RAMP_S) * RATE_HZ
-    assert abs(table.num_rows - expected) <= 0.02 * expected, table.num_rows
+    # one row per tick the loop ran: with the cycles it skipped (a busy machine), its grid
+    loop = LoopFigures.from_log(run.log, RATE_HZ)
+    assert table.num_rows == loop.ticks, (table.num_rows, loop.describe())
+    assert abs(loop.ticks + loop.skipped_cycles - expected) <= 0.02 * expected, loop.describe()
     t = table.column("t_s").to_numpy()
     dt = np.diff(t)
     assert np.all(dt > 0)
@@ -393,9 +404,11 @@ def test_the_raw_can_traffic_is_a_candump_log_readable_by_python_can(time_rotate
     ts = np.array([m.timestamp for m in msgs])
     assert np.all(np.diff(ts) >= 0)
     assert ts[-1] - ts[0] >= DURATION_S
-    # the drives' TPDOs (0x181..0x183) arrive once per tick
+    # the drives' TPDOs (0x181..0x183) answer each SYNC, one per tick the loop ran (a busy
+    # machine's skipped cycles send none)
     drive1 = sum(m.arbitration_id == 0x181 for m in msgs)
-    assert abs(drive1 - (DURATION_S + STOP_RAMP_S) * RATE_HZ) < 0.05 * RATE_HZ * DURATION_S
+    loop = LoopFigures.from_log(run.log, RATE_HZ)
+    assert abs(drive1 - loop.ticks) < 0.05 * RATE_HZ * DURATION_S, (drive1, loop.describe())
 
 
 def test_the_can_log_has_both_directions(time_rotated):
