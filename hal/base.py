@@ -36,6 +36,11 @@ class RigInterface(abc.ABC):
         """Whether the backend's receive machinery is alive (threads, bus)."""
         return True
 
+    def health(self) -> dict:
+        """What an operator wants to see of the backend (for the status document): plain JSON
+        data, read without locking from any thread; empty by default."""
+        return {}
+
     def read(self, now_s: float, snapshot: SensorSnapshot) -> Status:
         """Fill *snapshot* with the newest values at controller time *now_s*; never blocks."""
         self.ticks += 1

@@ -79,6 +79,7 @@ DEVICE_TYPE_KIND = {"winch_drive": "drive"}
 SENSOR_FAULT_TEXT = {nid: f"node {nid} ({NODE_KINDS[nid]}) " for nid in p.SENSOR_IDS}
 DEG = math.pi / 180.0
 SYNC_HISTORY = 1024
+NMT_STATE_NAMES = {0: "BOOTUP", 4: "STOPPED", 5: "OPERATIONAL", 127: "PRE-OPERATIONAL"}
 SDO_RESPONSE_QUEUE = 16  # expedited / segmented transfers need one response at a time
 
 
@@ -477,6 +478,41 @@ class CanBackend(RigInterface):
         if hb is None or hb.thread is None or not hb.thread.is_alive():
             return False
         return net.notifier.exception is None and not net.notifier.stopped
+
+    def health(self) -> dict:
+        """Per node: kind, NMT state from its heartbeat, heartbeat age, EMCY or fault text;
+        and the bus's frame counters (for ``ppcdm status``)."""
+        c = self.cache
+        wall = time.monotonic()
+        nodes = {}
+        for nid in p.ALL_IDS:
+            age = wall - c.heartbeat_wall_s[nid]
+            slot = c.drives.get(nid)
+            emcy = f"0x{slot.emcy_code:04X}" if slot is not None and slot.emcy_code else ""
+            nodes[str(nid)] = {
+                "kind": NODE_KINDS[nid],
+                "nmt": NMT_STATE_NAMES.get(c.heartbeat_state[nid], "never heard"),
+                "heartbeat_age_ms": None if math.isnan(age) else round(1000 * age, 1),
+                "emcy": emcy or c.sensor_emcy.get(nid, ""),
+                "fault": c.nmt_fault[nid],
+            }
+        return {
+            "nodes": nodes,
+            "frames": {
+                "received": c.frames_received,
+                "malformed": c.malformed,
+                "implausible": c.implausible,
+                "unknown": c.unknown,
+                "error_frames": c.error_frames,
+                "extended": c.extended_frames,
+                "foreign_on_our_ids": c.foreign_frames,
+                "callback_errors": c.callback_errors,
+                "sdo_responses_dropped": self.sdo_responses_dropped,
+            },
+            "another_master": c.foreign_master,
+            "send_errors": self.send_errors,
+            "heartbeat_send_errors": self.heartbeat_send_errors,
+        }
 
     @property
     def sdo_responses_dropped(self) -> int:

@@ -646,6 +646,8 @@ class Daemon:
                 "hal_read_errors": backend.read_errors if backend is not None else 0,
                 "hal_write_errors": backend.write_errors if backend is not None else 0,
                 "recording": "on" if self.recorder is not None else "off",
+                "recorder_dropped": self.recorder.dropped if self.recorder else 0,
+                "bus": backend.health() if backend is not None else {},
             },
             "tension_n": list(s.tension_n),
             "lift_tension_n": s.lift_tension_n,

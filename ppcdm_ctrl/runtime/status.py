@@ -56,6 +56,22 @@ def format_status(doc: dict) -> str:
     sw = doc.get("swing_deg", [])
     lines.append("swing        " + "  ".join(f"{v:+.2f} deg" for v in sw))
     lines.append(f"recording    {doc.get('recorded')} rows, {doc.get('dropped')} dropped")
+    bus = health.get("bus") or {}
+    for nid, node in (bus.get("nodes") or {}).items():
+        age = node.get("heartbeat_age_ms")
+        extra = "; ".join(x for x in (node.get("emcy"), node.get("fault")) if x)
+        lines.append(
+            f"node {nid:>3}     {node.get('kind', '?'):<14} {node.get('nmt', '?'):<16} "
+            f"heartbeat {'-' if age is None else f'{age:.0f} ms'} ago"
+            + (f"   {extra}" if extra else "")
+        )
+    if bus.get("frames"):
+        f = bus["frames"]
+        lines.append(
+            "frames       " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in f.items())
+        )
+    if bus.get("another_master"):
+        lines.append(f"bus          {bus['another_master']}")
     if doc.get("active_faults"):
         lines.append("faults       " + "; ".join(doc["active_faults"]))
     lines.append("transitions:")
