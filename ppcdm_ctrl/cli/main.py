@@ -206,7 +206,7 @@ def cmd_operator(args: argparse.Namespace) -> int:
     from ppcdm_ctrl.runtime.control_socket import request
 
     rig = None if args.socket else load_rig(args.config)
-    path = args.socket or rig.daemon.status_socket
+    path = args.socket if rig is None else rig.daemon.status_socket
     try:
         answer = request(path, args.command)
     except OSError as exc:

@@ -56,7 +56,10 @@ def run_closed_loop(
 
     The controller starts (IDLE -> PRETENSION) at ``start_delay_s`` and runs to the end.
     """
+    from sim_plant.backend import DirectPlantBackend
+
     backend = create_backend("sim-direct", rig, scenario=scenario)
+    assert isinstance(backend, DirectPlantBackend)  # what the registry names "sim-direct"
     backend.configure()
     backend.activate()
 
