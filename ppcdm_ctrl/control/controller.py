@@ -103,8 +103,9 @@ class Controller:
         self._last_swing_z = (math.nan, math.nan)
         self._last_accepted_t = math.nan
         self._ramp_start_s = math.nan
-        self._ramp_from = (0.0, 0.0, 0.0)
-        self._last_target = (lim.t_pre_n,) * 3
+        # three tensions (N); tuple[float, ...]: the shaping builds them from generators
+        self._ramp_from: tuple[float, ...] = (0.0, 0.0, 0.0)
+        self._last_target: tuple[float, ...] = (lim.t_pre_n,) * 3
         self._assist_n = 0.0
         self._tension_integral = [0.0, 0.0, 0.0]
         self._active_since = math.nan
@@ -343,7 +344,9 @@ class Controller:
 
     def _shape_target(self, now_s, state, res: AllocationResult | None, snap):
         """Pretension ramp on start, stop ramp on stop; otherwise the allocator's tensions."""
-        target = res.tensions_n if res is not None else (self.cfg.limits.t_pre_n,) * 3
+        target: tuple[float, ...] = (
+            res.tensions_n if res is not None else (self.cfg.limits.t_pre_n,) * 3
+        )
         ramp = None
         if state == State.PRETENSION:
             ramp = self.cfg.pretension_ramp_s
@@ -364,6 +367,7 @@ class Controller:
             if math.isnan(self._ramp_start_s):
                 self._ramp_start_s = now_s
                 self._ramp_from = self._last_target
+            assert res is not None  # only a PRETENSION that waits for sensors has no allocation
             target = res.pretension_n
         else:
             self._ramp_start_s = math.nan

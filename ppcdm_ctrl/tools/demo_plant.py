@@ -66,6 +66,7 @@ class DemoPlant:
                 self._plant_bus.shutdown()
 
     def _summarise(self, sup: Supervisor, t0: float) -> None:
+        assert self.emulated is not None  # close() summarises only a plant it started
         rec = self.emulated.record()
         active = [t.t_s - t0 for t in sup.transitions if t.target == State.ACTIVE]
         left = [t.t_s - t0 for t in sup.transitions if t.source == State.ACTIVE]

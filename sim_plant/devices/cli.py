@@ -23,6 +23,7 @@ import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NotRequired, TypedDict
 
 from ppcdm_ctrl.model.config_loader import ConfigError
 
@@ -74,7 +75,15 @@ def _rate(text: str) -> float:
     return value
 
 
-def parse_bus(spec: str) -> dict[str, str | int]:
+class BusArgs(TypedDict):
+    """python-can ``Bus`` keyword arguments for the plant's bus."""
+
+    interface: str
+    channel: str
+    port: NotRequired[int]  # udp_multicast only
+
+
+def parse_bus(spec: str) -> BusArgs:
     """``virtual[:CHANNEL]``, ``socketcan:IFACE`` or ``udp_multicast:GROUP:PORT`` -> python-can
     ``Bus`` arguments.
 
