@@ -103,7 +103,11 @@ class CableModel:
         )
         H, Hd = hoist_m, hoist_rate_m_s
         s = (ex + H * u[0], ey + H * u[1], ez + H * u[2])
-        sd = tuple(e_rate[i] + Hd * u[i] + H * u_dot[i] for i in range(3))
+        sd = (
+            e_rate[0] + Hd * u[0] + H * u_dot[0],
+            e_rate[1] + Hd * u[1] + H * u_dot[1],
+            e_rate[2] + Hd * u[2] + H * u_dot[2],
+        )
         # inertial vertical of a ship-frame vector: row 2 of Q = R_y(pitch) R_x(roll)
         sp, cp = math.sin(pitch_rad), math.cos(pitch_rad)
         sr, cr = math.sin(roll_rad), math.cos(roll_rad)
@@ -123,10 +127,10 @@ class CableModel:
             )
         out = self.out
         out.payload_m = s
-        out.payload_rate_m_s = sd  # type: ignore[assignment]
+        out.payload_rate_m_s = sd
         out.hold_point_m = (ex, ey, ez - H)
-        out.a_matrix = (tuple(ax), tuple(ay))  # type: ignore[assignment]
-        out.ez_inertial = tuple(vz)  # type: ignore[assignment]
-        out.lengths_m = tuple(lengths)  # type: ignore[assignment]
-        out.length_rates_m_s = tuple(rates)  # type: ignore[assignment]
+        out.a_matrix = ((ax[0], ax[1], ax[2]), (ay[0], ay[1], ay[2]))
+        out.ez_inertial = (vz[0], vz[1], vz[2])
+        out.lengths_m = (lengths[0], lengths[1], lengths[2])
+        out.length_rates_m_s = (rates[0], rates[1], rates[2])
         return out

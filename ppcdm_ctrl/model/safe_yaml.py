@@ -213,6 +213,7 @@ except ImportError:  # pragma: no cover - PyYAML built without libyaml
     from yaml.reader import Reader
     from yaml.scanner import Scanner
 
+    # the same name as the libyaml loader above: one of the two is defined, by what PyYAML has
     class _Loader(_BoundedComposer, Reader, Scanner, Parser, _StrictConstructor, Resolver):  # type: ignore[no-redef]
         """PyYAML's pure-Python parser, bounded composer, strict safe constructor."""
 

@@ -47,6 +47,7 @@ class CountingBus:
             with self._lock:
                 self.sent += 1
 
+        # on the bus object itself: the emulated rig holds the bus, not this wrapper
         bus.send = send  # type: ignore[method-assign]
 
 
