@@ -188,15 +188,13 @@ def _var(
     v.data_type = dtype
     v.access_type = access
     v.pdo_mappable = pdo
-    if isinstance(default, str):  # a COB-ID relative to the node id, "$NODEID+0x180"
-        if "$NODEID" not in default:
-            where = f"{name} (0x{index:04X} sub {sub})"
-            raise ValueError(f"{where}: text default {default!r}; allowed: an int or $NODEID+...")
+    if isinstance(default, str) and "$NODEID" in default:  # a COB-ID relative to the node id
         # canopen's EDS reader and writer keep the text in this attribute, undeclared on the class
         v.default_raw = default  # type: ignore[attr-defined]
         v.relative = True
     elif default is not None:
-        v.default = default
+        # canopen annotates default as Optional[int]; a VISIBLE_STRING's default is its text
+        v.default = default  # type: ignore[assignment]
     v.unit = unit
     v.factor = factor
     return v
