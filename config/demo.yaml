@@ -38,7 +38,8 @@ winch:
   velocity_loop_integral_rad_s: 60.0
 sensors:
   swing_angle:   {noise_std: 0.05, resolution: 0.01, rate_hz: 200.0, delay_s: 0.002}   # deg
-  load_cell:     {noise_std: 0.3,  resolution: 0.05, rate_hz: 500.0, delay_s: 0.001}   # N
+  load_cell:     {noise_std: 0.3,  resolution: 0.05, rate_hz: 500.0, delay_s: 0.001,
+                  range_n: 500.0, lift_range_n: 1000.0}   # N; beyond +-range: FAULT
   ship_motion:   {noise_std: 0.02, resolution: 0.01, rate_hz: 100.0, delay_s: 0.005}   # deg
   crane_encoder: {noise_std: 0.0,  resolution: 0.0,  rate_hz: 200.0, delay_s: 0.0}     # m, deg
   winch_encoder_rate_hz: 200.0
@@ -69,6 +70,8 @@ controller:
     max_cable_speed_m_s: 1.5
     max_cable_accel_m_s2: 30.0
     max_swing_deg: 30.0
+    max_ship_angle_deg: 30.0   # roll/pitch beyond: implausible ship data (HOLD)
+    max_ship_rate_deg_s: 30.0  # their rates beyond: implausible (HOLD)
     stale_after_s: 0.05
     freeze_after_s: 0.5
     slack_margin_n: 2.0

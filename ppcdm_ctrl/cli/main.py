@@ -78,7 +78,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _controllers() -> list[str]:
-    from ppcdm_ctrl.control.law_names import LAW_NAMES
+    from ppcdm_ctrl.model.params import LAW_NAMES
 
     return ["none", *LAW_NAMES]
 

@@ -1,4 +1,21 @@
-"""One control tick: snapshot, estimate, law, allocate, tension loop, supervise, command.
+"""One control tick: estimate, judge, then the command for the state judged.
+
+The order of a tick (:meth:`Controller.tick`), so the command is always built for the state the
+supervisor decided and the supervisor is asked once:
+
+1. the controller folds the new swing sample into the estimate (every tick, in every state);
+2. the supervisor judges, once: the snapshot against its limits and plausibility bounds, the HAL
+   read status of this tick, the write status of the last tick and the controller's outcome of
+   the last tick (a ramp that finished, a command it refused to send). Its decision is the
+   state of this tick;
+3. the controller builds the command for that state: nothing (IDLE), constant pretension torque
+   (FAULT, SAFE), the cables as they are (PRETENSION while sensors are missing), or derivatives,
+   cable geometry, the law's demand (ACTIVE only), allocation, target shaping and the tension
+   loop. What it produced for the supervisor goes into its :class:`Outcome`, judged next tick:
+   a finished ramp (PRETENSION -> ACTIVE, STOPPING -> IDLE), or a product that is not finite
+   (force, geometry, command). Such a command is never sent: the tick sends the safe command
+   (constant pretension torque) instead and the supervisor goes FAULT at the next tick, then
+   SAFE - the only tick whose command is not its state's, and it is the safe one.
 
 Pure computation on values already received: no I/O, no logging, no waiting. ``dt`` comes from
 the loop's timestamps (clamped). Everything the tick decides is kept in :attr:`Controller.last`
@@ -10,23 +27,23 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from hal.types import DriveCommand, DriveMode, SensorSnapshot
-from ppcdm_ctrl.control.allocation import (
-    AllocationLimits,
-    AllocationResult,
-    allocate_bracketing,
-    allocate_min_norm,
-    pretension_tensions,
-)
-from ppcdm_ctrl.control.antiswing import acat_force, deck_feedforward, finite2, hold_force
-from ppcdm_ctrl.control.cable_geometry import CableModel
+from hal.types import DriveCommand, DriveMode, SensorSnapshot, Status
+from ppcdm_ctrl.control.allocation import AllocationLimits
+from ppcdm_ctrl.control.assist import TensionAssist
+from ppcdm_ctrl.control.cable_geometry import CableGeometry, CableModel
+from ppcdm_ctrl.control.derivative import Derivative
 from ppcdm_ctrl.control.estimator import EstimatorConfig, SwingEstimator
-from ppcdm_ctrl.control.supervisor import State, Supervisor
+from ppcdm_ctrl.control.laws.base import LawInputs, Vec2, finite2
+from ppcdm_ctrl.control.laws.table import law_by_name
+from ppcdm_ctrl.control.supervisor import Outcome, SensorRanges, State, Supervisor
+from ppcdm_ctrl.control.target_shaping import TargetShaper
+from ppcdm_ctrl.control.tension_loop import ZERO3, TensionLoop
 from ppcdm_ctrl.model.geometry import ArmGeometry
+from ppcdm_ctrl.model.params import Controller as ControllerParams
 from ppcdm_ctrl.model.params import Rig
 
-DERIVATIVE_TIME_CONSTANT_S = 0.03  # low-pass of differentiated encoder / gyro signals
 MAX_DT_S = 0.05
+PASSIVE = (State.IDLE, State.FAULT, State.SAFE)
 
 
 @dataclass(slots=True)
@@ -48,21 +65,20 @@ class TickRecord:
     assist_n: float = 0.0
 
 
-class _Derivative:
-    """First-order low-passed derivative of a sampled signal (for H', roll'', pitch'')."""
+def _alloc_limits(cfg: ControllerParams, weight_n: float) -> AllocationLimits:
+    lim = cfg.limits
+    return AllocationLimits(
+        t_min_n=lim.t_min_n,
+        t_max_n=lim.t_max_n - lim.headroom_n,
+        lift_max_n=lim.lift_fraction * weight_n,
+        t_pre_n=lim.t_pre_n,
+        pretension=lim.pretension,
+    )
 
-    def __init__(self, tau_s: float) -> None:
-        self.tau = tau_s
-        self.prev = math.nan
-        self.value = 0.0
 
-    def update(self, x: float, dt: float) -> float:
-        if math.isfinite(self.prev) and dt > 0.0 and math.isfinite(x):
-            raw = (x - self.prev) / dt
-            a = dt / (self.tau + dt)
-            self.value += a * (raw - self.value)
-        self.prev = x
-        return self.value
+def _estimator_noise(cfg: ControllerParams) -> tuple[float, float, float]:
+    e = cfg.estimator
+    return math.radians(e.sigma_meas_deg), e.q_accel_deg2_s3 * (math.pi / 180) ** 2, e.gate_sigma
 
 
 class Controller:
@@ -72,43 +88,29 @@ class Controller:
         c = rig.controller
         self.rig = rig
         self.law = law or c.law
-        if self.law not in ("acat", "hold"):
-            raise ValueError(f"unknown law {self.law!r}; known: acat, hold")
+        self._law = law_by_name(self.law)
         self.cfg = c
-        self.mass = rig.payload.mass_kg
-        self.g = rig.gravity_m_s2
-        self.drum_radius_m = rig.winch.drum_radius_m
-        lim = c.limits
-        self.alloc_limits = AllocationLimits(
-            t_min_n=lim.t_min_n,
-            t_max_n=lim.t_max_n - lim.headroom_n,
-            lift_max_n=lim.lift_fraction * rig.weight_n,
-            t_pre_n=lim.t_pre_n,
-            pretension=lim.pretension,
-        )
+        self.alloc_limits = _alloc_limits(c, rig.weight_n)
+        sigma, q, gate = _estimator_noise(c)
         self.estimator = SwingEstimator(
             EstimatorConfig(
-                sigma_meas_rad=math.radians(c.estimator.sigma_meas_deg),
-                q_accel_rad2_s3=c.estimator.q_accel_deg2_s3 * (math.pi / 180) ** 2,
-                gate_sigma=c.estimator.gate_sigma,
-                max_dt_s=MAX_DT_S,
+                sigma_meas_rad=sigma, q_accel_rad2_s3=q, gate_sigma=gate, max_dt_s=MAX_DT_S
             )
         )
         self.cables = CableModel(ArmGeometry.from_params(rig.crane), base_z_m)
-        self.supervisor = Supervisor(lim)
-        self._hoist_rate = _Derivative(DERIVATIVE_TIME_CONSTANT_S)
-        self._roll_acc = _Derivative(DERIVATIVE_TIME_CONSTANT_S)
-        self._pitch_acc = _Derivative(DERIVATIVE_TIME_CONSTANT_S)
+        self.supervisor = Supervisor(c.limits, SensorRanges.from_rig(rig))
+        self.shaper = TargetShaper(c)
+        self.loop = TensionLoop(c, rig.winch)
+        self.assist = TensionAssist(c, rig.weight_n)
+        self.outcome = Outcome()
+        self._law_in = LawInputs(rig.payload.mass_kg, rig.gravity_m_s2, c)
+        self._hoist_rate = Derivative()
+        self._roll_acc = Derivative()
+        self._pitch_acc = Derivative()
         self._last_swing_t = math.nan
         self._last_swing_z = (math.nan, math.nan)
         self._last_accepted_t = math.nan
-        self._ramp_start_s = math.nan
-        self._ramp_from = (0.0, 0.0, 0.0)
-        self._last_target = (lim.t_pre_n,) * 3
-        self._assist_n = 0.0
-        self._tension_integral = [0.0, 0.0, 0.0]
         self._active_since = math.nan
-        self._length_acc = [_Derivative(DERIVATIVE_TIME_CONSTANT_S) for _ in range(3)]
         self.command = DriveCommand()
         self.last = TickRecord()
         self.counts = {
@@ -118,29 +120,19 @@ class Controller:
             "invalid_geometry": 0,
             "estimator_restarts": 0,
         }
+        self.hal_errors = {"read": 0, "write": 0}  # ticks given a non-OK HAL status
 
     # --- operator requests (between ticks) --------------------------------------------------
-    def apply_tuning(self, cfg) -> None:
+    def apply_tuning(self, cfg: ControllerParams) -> None:
         """Swap in new controller tuning (a validated ``params.Controller``) between two ticks.
 
         Gains, estimator noise, limits and loop settings take effect at the next tick; the
         state (estimate, integrals, supervisor state) carries on.
         """
-        lim = cfg.limits
-        self.estimator.set_noise(
-            math.radians(cfg.estimator.sigma_meas_deg),
-            cfg.estimator.q_accel_deg2_s3 * (math.pi / 180) ** 2,
-            cfg.estimator.gate_sigma,
-        )
-        self.alloc_limits = AllocationLimits(
-            t_min_n=lim.t_min_n,
-            t_max_n=lim.t_max_n - lim.headroom_n,
-            lift_max_n=lim.lift_fraction * self.rig.weight_n,
-            t_pre_n=lim.t_pre_n,
-            pretension=lim.pretension,
-        )
-        self.supervisor.limits = lim
-        self.cfg = cfg
+        self.estimator.set_noise(*_estimator_noise(cfg))
+        self.alloc_limits = _alloc_limits(cfg, self.rig.weight_n)
+        self.supervisor.limits = cfg.limits
+        self.cfg = self.shaper.cfg = self.loop.cfg = self.assist.cfg = self._law_in.cfg = cfg
 
     def start(self, now_s: float) -> None:
         self.supervisor.start(now_s)
@@ -149,123 +141,65 @@ class Controller:
         self.supervisor.request_stop(now_s, cause)
 
     # --- the tick ---------------------------------------------------------------------------
-    def tick(self, now_s: float, dt_s: float, snap: SensorSnapshot) -> DriveCommand:
-        """Compute this tick's drive command from the snapshot."""
+    def tick(
+        self,
+        now_s: float,
+        dt_s: float,
+        snap: SensorSnapshot,
+        read_status: Status = Status.OK,
+        write_status: Status = Status.OK,
+    ) -> DriveCommand:
+        """This tick's drive command from the snapshot.
+
+        *read_status* is what the HAL's ``read()`` returned for *snap*, *write_status* what its
+        ``write()`` returned for the last tick's command.
+        """
         dt = dt_s if 0.0 < dt_s <= MAX_DT_S else (MAX_DT_S if dt_s > MAX_DT_S else 1e-6)
-        sup = self.supervisor
-        state = sup.check(now_s, snap)
+        if read_status != Status.OK:
+            self.hal_errors["read"] += 1
+        if write_status != Status.OK:
+            self.hal_errors["write"] += 1
         est = self._estimate(snap, dt)
-        cmd = self.command
-        rec = self.last
-        rec.t_s = now_s
-        if state in (State.IDLE, State.FAULT, State.SAFE):
+        sup, out = self.supervisor, self.outcome
+        state = sup.judge(now_s, snap, read_status, write_status, out)
+        out.clear()
+        cmd, rec = self.command, self.last
+        rec.t_s, rec.state = now_s, int(state)
+        if state in PASSIVE:
             self._passive(state, cmd)
-            rec.state = int(sup.state)
             return cmd
         if state == State.PRETENSION and sup.waiting:
             # start-up, not every sensor has spoken: no geometry yet, keep the cables as they are
-            target = self._shape_target(now_s, state, None, snap)
-            self._tension_loop(target, (0.0, 0.0, 0.0), snap.tension_n, dt, cmd, False)
-            rec.state = int(sup.state)
-            rec.target_tension_n = target
+            rec.target_tension_n = self.shaper.as_measured(snap.tension_n)
+            self.loop.run(rec.target_tension_n, ZERO3, snap.tension_n, dt, cmd, False)
             return cmd
-        hoist_rate = self._hoist_rate.update(snap.hoist_m, dt)
-        roll_acc = self._roll_acc.update(snap.roll_rate_rad_s, dt)
-        pitch_acc = self._pitch_acc.update(snap.pitch_rate_rad_s, dt)
-        roll = snap.roll_rad if math.isfinite(snap.roll_rad) else 0.0
-        pitch = snap.pitch_rad if math.isfinite(snap.pitch_rad) else 0.0
-        geo = self.cables.update(
-            est.theta_x_rad,
-            est.theta_y_rad,
-            est.rate_x_rad_s,
-            est.rate_y_rad_s,
-            snap.hoist_m,
-            hoist_rate,
-            snap.slew_rad,
-            snap.luff_rad,
-            roll,
-            pitch,
-            dt,
-        )
-        # the law's demand (only in ACTIVE)
-        force = (0.0, 0.0)
-        if state != State.ACTIVE:
-            self._active_since = math.nan
-        else:
-            if self.law == "acat":
-                a = self.cfg.acat
-                force = acat_force(
-                    self.mass, self.g, a.k_x_s, a.k_y_s, est.rate_x_rad_s, est.rate_y_rad_s
-                )
-            else:
-                h = self.cfg.hold
-                s, p0 = geo.payload_m, geo.hold_point_m
-                ff = (0.0, 0.0)
-                if h.feedforward:
-                    ff = deck_feedforward(
-                        self.mass,
-                        self.g,
-                        p0,
-                        roll,
-                        _finite_or_zero(snap.roll_rate_rad_s),
-                        roll_acc,
-                        pitch,
-                        _finite_or_zero(snap.pitch_rate_rad_s),
-                        pitch_acc,
-                    )
-                v = geo.payload_rate_m_s
-                force = hold_force(
-                    h.stiffness_n_m,
-                    h.damping_n_s_m,
-                    (s[0] - p0[0], s[1] - p0[1]),
-                    (v[0], v[1]),
-                    ff,
-                )
-            if math.isnan(self._active_since):
-                self._active_since = now_s
-            if self.cfg.engage_ramp_s > 0.0:
-                w = min(1.0, (now_s - self._active_since) / self.cfg.engage_ramp_s)
-                force = (w * force[0], w * force[1])
-            if not finite2(force):
-                self.counts["nonfinite"] += 1
-                sup.fault(now_s, "non-finite force from the anti-swing law")
-                self._passive(sup.check(now_s, snap), cmd)
-                rec.state = int(sup.state)
-                return cmd
-        limits = self._limits_with_assist(snap, dt, state, geo)
-        if self.law == "acat":
-            res = allocate_bracketing(geo.a_matrix, geo.ez_inertial, force, limits)
-        else:
-            res = allocate_min_norm(geo.a_matrix, geo.ez_inertial, force, limits)
+        geo = self._geometry(est, snap, dt)
+        force = self._demand(now_s, state, geo)
+        if not finite2(force):
+            return self._refuse("non-finite force from the anti-swing law", "nonfinite")
+        limits = self._limits(state, snap, dt, geo)
+        res = self._law.allocate(geo.a_matrix, geo.ez_inertial, force, limits)
         if res.invalid_input:
-            self.counts["invalid_geometry"] += 1
-            sup.fault(now_s, "non-finite cable geometry (allocation input)")
-            self._passive(sup.check(now_s, snap), cmd)
-            rec.state = int(sup.state)
-            return cmd
+            return self._refuse("non-finite cable geometry (allocation input)", "invalid_geometry")
         if state == State.HOLD:
             # the swing estimate is not trusted, so neither is the geometry built on it: hold
             # the plain pretension on every cable (as SAFE does, but under tension control)
             t_pre = self.cfg.limits.t_pre_n
             res = res._replace(tensions_n=(t_pre, t_pre, t_pre), pretension_n=(t_pre,) * 3)
-        target = self._shape_target(now_s, state, res, snap)
+        target = self.shaper.shape(now_s, state, res, snap.tension_n)
+        out.finished = self.shaper.finished
         # in HOLD the swing estimate is not trusted: no kinematic feed-forward from it
-        trusted = state != State.HOLD
-        self._tension_loop(target, geo.length_rates_m_s, snap.tension_n, dt, cmd, trusted)
-        if not all(math.isfinite(v) for v in cmd.cable_speed_m_s):
-            self.counts["nonfinite"] += 1
-            sup.fault(now_s, "non-finite cable speed command")
-            self._passive(sup.check(now_s, snap), cmd)
-        rec.state = int(sup.state)
+        self.loop.run(target, geo.length_rates_m_s, snap.tension_n, dt, cmd, state != State.HOLD)
+        if not _finite_command(cmd):
+            self._refuse("non-finite drive command", "nonfinite")
         rec.theta_x_rad, rec.theta_y_rad = est.theta_x_rad, est.theta_y_rad
         rec.rate_x_rad_s, rec.rate_y_rad_s = est.rate_x_rad_s, est.rate_y_rad_s
         rec.force_demand_n = force
-        rec.gamma = res.gamma
-        rec.saturated = res.saturated
+        rec.gamma, rec.saturated = res.gamma, res.saturated
         rec.target_tension_n = target
         rec.measured_tension_n[:] = snap.tension_n
         rec.cable_speed_m_s[:] = cmd.cable_speed_m_s
-        rec.assist_n = self._assist_n
+        rec.assist_n = self.assist.value_n
         if res.saturated:
             self.counts["saturated"] += 1
         if res.infeasible:
@@ -293,6 +227,60 @@ class Controller:
             return self.estimator.estimate
         return self.estimator.step(dt, z[0], z[1])
 
+    def _geometry(self, est, snap: SensorSnapshot, dt: float) -> CableGeometry:
+        """Derivatives of the hoist and ship rates, and the cable model for the estimate; fills
+        the law's inputs on the way."""
+        x = self._law_in
+        x.estimate = est
+        hoist_rate = self._hoist_rate.update(snap.hoist_m, dt)
+        x.roll_acc_rad_s2 = self._roll_acc.update(snap.roll_rate_rad_s, dt)
+        x.pitch_acc_rad_s2 = self._pitch_acc.update(snap.pitch_rate_rad_s, dt)
+        x.roll_rad = snap.roll_rad if math.isfinite(snap.roll_rad) else 0.0
+        x.pitch_rad = snap.pitch_rad if math.isfinite(snap.pitch_rad) else 0.0
+        x.roll_rate_rad_s, x.pitch_rate_rad_s = snap.roll_rate_rad_s, snap.pitch_rate_rad_s
+        x.geometry = self.cables.update(
+            est.theta_x_rad,
+            est.theta_y_rad,
+            est.rate_x_rad_s,
+            est.rate_y_rad_s,
+            snap.hoist_m,
+            hoist_rate,
+            snap.slew_rad,
+            snap.luff_rad,
+            x.roll_rad,
+            x.pitch_rad,
+            dt,
+        )
+        return x.geometry
+
+    def _demand(self, now_s: float, state: State, geo: CableGeometry) -> Vec2:
+        """The law's demand in ACTIVE, faded in over ``engage_ramp_s``; none in other states."""
+        if state != State.ACTIVE:
+            self._active_since = math.nan
+            return (0.0, 0.0)
+        force = self._law.force(self._law_in)
+        if math.isnan(self._active_since):
+            self._active_since = now_s
+        if self.cfg.engage_ramp_s > 0.0:
+            w = min(1.0, (now_s - self._active_since) / self.cfg.engage_ramp_s)
+            force = (w * force[0], w * force[1])
+        return force
+
+    def _limits(self, state: State, snap: SensorSnapshot, dt: float, geo) -> AllocationLimits:
+        """The allocation limits, with the tension assist's pretension in ACTIVE and HOLD."""
+        if state not in (State.ACTIVE, State.HOLD):
+            self.assist.reset()
+            return self.alloc_limits
+        return self.assist.limits(self.alloc_limits, snap.lift_tension_n, dt, geo)
+
+    def _refuse(self, cause: str, count: str) -> DriveCommand:
+        """A product that is not finite: send the safe command, report it for the next tick."""
+        self.counts[count] += 1
+        self.outcome.refused = cause
+        self.outcome.finished = None
+        self._passive(State.FAULT, self.command)
+        return self.command
+
     def _passive(self, state: State, cmd: DriveCommand) -> None:
         """Drive command in IDLE (disabled) and FAULT/SAFE (constant pretension torque)."""
         speeds = cmd.cable_speed_m_s
@@ -303,148 +291,11 @@ class Controller:
             return
         cmd.enable = True
         cmd.mode = DriveMode.TORQUE
-        tau = self.drum_radius_m * self.cfg.limits.t_pre_n
+        tau = self.rig.winch.drum_radius_m * self.cfg.limits.t_pre_n
         cmd.torque_n_m[0] = cmd.torque_n_m[1] = cmd.torque_n_m[2] = tau
-        self._assist_n = 0.0
-
-    def _limits_with_assist(self, snap, dt, state, geo) -> AllocationLimits:
-        """Raise the pretension along the null space so the lifting cable stays <= the goal.
-
-        Tension assist (paper Figs. 16-17): an integral on the lifting-cable load cell gives the
-        extra vertical pull wanted; the pretension is scaled so that its vertical pull grows by
-        that much. It adds no horizontal force (balanced mode) and is capped at half the lift
-        limit, the allocator's own cap on the pretension.
-        """
-        a = self.cfg.assist
-        base = self.alloc_limits
-        if not a.enabled or state not in (State.ACTIVE, State.HOLD):
-            self._assist_n = 0.0
-            return base
-        t_lift = snap.lift_tension_n
-        if math.isfinite(t_lift):
-            goal = a.target_fraction * self.rig.weight_n
-            self._assist_n += a.gain_per_s * dt * (t_lift - goal)
-        self._assist_n = min(max(self._assist_n, 0.0), 0.5 * base.lift_max_n)
-        if self._assist_n <= 0.0:
-            return base
-        pre = pretension_tensions(geo.a_matrix, geo.ez_inertial, base)
-        ez = geo.ez_inertial
-        lift = sum(e * t for e, t in zip(ez, pre.tensions_n, strict=True))
-        if not lift > 0.0:
-            return base
-        t_pre = min(base.t_pre_n * (1.0 + self._assist_n / lift), 0.5 * base.t_max_n)
-        return AllocationLimits(
-            t_min_n=base.t_min_n,
-            t_max_n=base.t_max_n,
-            lift_max_n=base.lift_max_n,
-            t_pre_n=t_pre,
-            pretension=base.pretension,
-        )
-
-    def _shape_target(self, now_s, state, res: AllocationResult | None, snap):
-        """Pretension ramp on start, stop ramp on stop; otherwise the allocator's tensions."""
-        target = res.tensions_n if res is not None else (self.cfg.limits.t_pre_n,) * 3
-        ramp = None
-        if state == State.PRETENSION:
-            ramp = self.cfg.pretension_ramp_s
-            if self.supervisor.waiting:  # sensors not all there yet: keep the cables as they are
-                self._ramp_start_s = math.nan
-                lim = self.cfg.limits
-                return tuple(
-                    min(max(t, lim.t_min_n), lim.t_max_n) if math.isfinite(t) else lim.t_min_n
-                    for t in snap.tension_n
-                )
-            if math.isnan(self._ramp_start_s):
-                self._ramp_start_s = now_s
-                self._ramp_from = tuple(
-                    t if math.isfinite(t) else self.cfg.limits.t_min_n for t in snap.tension_n
-                )
-        elif state == State.STOPPING:
-            ramp = self.cfg.stop_ramp_s
-            if math.isnan(self._ramp_start_s):
-                self._ramp_start_s = now_s
-                self._ramp_from = self._last_target
-            target = res.pretension_n
-        else:
-            self._ramp_start_s = math.nan
-            # slew-limit the targets so a jump in demand does not ring the cables
-            step = self.cfg.max_tension_rate_n_s * (1.0 / self.cfg.rate_hz)
-            target = tuple(
-                min(max(t, p - step), p + step)
-                for t, p in zip(target, self._last_target, strict=True)
-            )
-        if ramp is not None:
-            w = min(1.0, (now_s - self._ramp_start_s) / ramp)
-            target = tuple(
-                (1.0 - w) * a + w * b for a, b in zip(self._ramp_from, target, strict=True)
-            )
-            if w >= 1.0:
-                self._ramp_start_s = math.nan
-                if state == State.PRETENSION:
-                    self.supervisor.pretensioned(now_s)
-                else:
-                    self.supervisor.stopped(now_s)
-        self._last_target = target
-        return target
-
-    def _tension_loop(
-        self, target, length_rates, measured, dt, cmd: DriveCommand, trusted: bool = True
-    ) -> None:
-        """Drive commands that make the cables carry *target* while following the payload.
-
-        With *trusted* False (HOLD) the cable length rates from the estimate are not used.
-        """
-        tl = self.cfg.tension_loop
-        use_ff = tl.feedforward and trusted
-        if tl.mode == "velocity":
-            rates = length_rates if trusted else (0.0, 0.0, 0.0)
-            self._velocity_loop(target, rates, measured, dt, cmd)
-            return
-        w = self.rig.winch
-        r = w.drum_radius_m
-        m_eq = w.inertia_kg_m2 / (r * r)
-        visc = w.viscous_friction_n_m_s / (r * r)
-        coul = w.coulomb_friction_n_m / r
-        i_lim = tl.integral_limit_n
-        torques = cmd.torque_n_m
-        speeds = cmd.cable_speed_m_s
-        for i in range(3):
-            rate = length_rates[i] if use_ff else 0.0
-            acc = self._length_acc[i].update(rate, dt) if use_ff else 0.0
-            t_meas = measured[i]
-            err = target[i] - t_meas if math.isfinite(t_meas) else 0.0
-            integ = self._tension_integral[i] + tl.integral_per_s * err * dt
-            integ = min(max(integ, -i_lim), i_lim)
-            self._tension_integral[i] = integ
-            force = target[i] + tl.proportional * err + integ
-            if tl.inertia_feedforward:
-                force -= m_eq * acc
-            if tl.friction_feedforward:
-                force -= visc * rate + coul * math.tanh(rate / (r * 0.05))
-            # a tension-controlled winch only ever pulls, and never beyond the tension limit
-            t_cap = self.cfg.limits.t_max_n
-            torques[i] = r * (0.0 if force < 0.0 else (t_cap if force > t_cap else force))
-            speeds[i] = rate
-        cmd.enable = True
-        cmd.mode = DriveMode.TORQUE
-
-    def _velocity_loop(self, target, length_rates, measured, dt, cmd: DriveCommand) -> None:
-        """Cable speeds: kinematic feed-forward + admittance on the tension error, limited."""
-        tl = self.cfg.tension_loop
-        lim = self.cfg.limits
-        vmax, dv = lim.max_cable_speed_m_s, lim.max_cable_accel_m_s2 * dt
-        speeds = cmd.cable_speed_m_s
-        for i in range(3):
-            ff = length_rates[i] if tl.feedforward else 0.0
-            t_meas = measured[i]
-            err = t_meas - target[i] if math.isfinite(t_meas) else 0.0
-            v = ff + tl.gain_m_s_per_n * err
-            prev = speeds[i]
-            v = min(max(v, prev - dv), prev + dv)
-            speeds[i] = min(max(v, -vmax), vmax)
-        cmd.enable = True
-        cmd.mode = DriveMode.VELOCITY
+        self.assist.reset()
 
 
-def _finite_or_zero(x: float) -> float:
-    return x if math.isfinite(x) else 0.0
+def _finite_command(cmd: DriveCommand) -> bool:
+    t, v = cmd.torque_n_m, cmd.cable_speed_m_s
+    return all(math.isfinite(x) for x in (t[0], t[1], t[2], v[0], v[1], v[2]))

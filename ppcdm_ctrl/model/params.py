@@ -16,6 +16,11 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ppcdm_ctrl.model.config_loader import ConfigError, load_model, read_yaml
 
+# The anti-swing laws, by name: the one place the names are written. Each is the module
+# ppcdm_ctrl.control.laws.<name> (the control layer, above this one, builds its table of laws
+# from this list), with its gains in the section of the same name under ``controller``.
+LAW_NAMES: tuple[str, ...] = ("acat", "hold")
+
 
 class Section(BaseModel):
     """Base of every config section: unknown keys are errors and values are strictly typed."""
@@ -101,12 +106,26 @@ class SensorSpec(Section):
     delay_s: float = Field(0.0, ge=0, le=1.0, description="transport delay to the controller")
 
 
+class LoadCellSpec(SensorSpec):
+    """The four load cells (three anti-swing cables, the lifting cable) and their ranges."""
+
+    range_n: float = Field(
+        500.0, gt=0, le=1e7, description="anti-swing cells: a reading beyond +-this is implausible"
+    )
+    lift_range_n: float = Field(
+        1000.0,
+        gt=0,
+        le=1e8,
+        description="lifting-cable cell: a reading beyond +-this is implausible",
+    )
+
+
 def _angle_sensor() -> SensorSpec:
     return SensorSpec(noise_std=0.05, resolution=0.01, rate_hz=200.0, delay_s=0.002)
 
 
-def _load_cell() -> SensorSpec:
-    return SensorSpec(noise_std=0.3, resolution=0.05, rate_hz=500.0, delay_s=0.001)
+def _load_cell() -> LoadCellSpec:
+    return LoadCellSpec(noise_std=0.3, resolution=0.05, rate_hz=500.0, delay_s=0.001)
 
 
 def _ship_motion() -> SensorSpec:
@@ -121,7 +140,7 @@ class Sensors(Section):
     """The rig's sensors. Angle channels in degrees, load cells in newtons, hoist in metres."""
 
     swing_angle: SensorSpec = Field(default_factory=_angle_sensor, description="2-axis, deg")
-    load_cell: SensorSpec = Field(default_factory=_load_cell, description="4 load cells, N")
+    load_cell: LoadCellSpec = Field(default_factory=_load_cell, description="4 load cells, N")
     ship_motion: SensorSpec = Field(default_factory=_ship_motion, description="roll/pitch, deg")
     crane_encoder: SensorSpec = Field(
         default_factory=_crane_encoder, description="hoist (m), slew and luff (deg)"
@@ -171,6 +190,12 @@ class Limits(Section):
         30.0, gt=0, le=1000, description="winch speed command slew limit"
     )
     max_swing_deg: float = Field(30.0, gt=0, le=80, description="swing beyond this: HOLD")
+    max_ship_angle_deg: float = Field(
+        30.0, gt=0, le=90, description="roll or pitch beyond this: implausible ship data, HOLD"
+    )
+    max_ship_rate_deg_s: float = Field(
+        30.0, gt=0, le=1000, description="roll or pitch rate beyond this: implausible, HOLD"
+    )
     stale_after_s: float = Field(0.05, gt=0, le=5, description="a sensor older than this: stale")
     freeze_after_s: float = Field(
         0.5, gt=0, le=60, description="bit-identical angle samples this long: frozen sensor"
@@ -232,7 +257,7 @@ class Controller(Section):
     """The ACAT controller: loop rate, estimator, laws, limits and loops."""
 
     rate_hz: float = Field(200.0, ge=10, le=2000, description="control loop rate")
-    law: Literal["acat", "hold"] = Field("hold", description="anti-swing law in ACTIVE")
+    law: Literal[LAW_NAMES] = Field("hold", description="anti-swing law in ACTIVE")  # type: ignore[valid-type]
     pretension_ramp_s: float = Field(0.1, gt=0, le=60, description="IDLE -> ACTIVE ramp time")
     engage_ramp_s: float = Field(
         0.1, ge=0, le=60, description="the law's demand fades in over this on entering ACTIVE"
@@ -322,6 +347,39 @@ class Rig(Section):
     @property
     def weight_n(self) -> float:
         return self.payload.mass_kg * self.gravity_m_s2
+
+    @model_validator(mode="after")
+    def _load_cells_cover_the_limits(self) -> Rig:
+        cell, lim = self.sensors.load_cell, self.controller.limits
+        top = lim.t_max_n + lim.overload_margin_n
+        if not cell.range_n >= top:
+            raise ValueError(
+                f"sensors.load_cell.range_n {cell.range_n} must be >= controller.limits.t_max_n + "
+                f"overload_margin_n ({top}): an overload must read as one, not as a broken cell"
+            )
+        if not cell.lift_range_n >= self.weight_n:
+            raise ValueError(
+                f"sensors.load_cell.lift_range_n {cell.lift_range_n} must be >= the payload "
+                f"weight ({self.weight_n:g} N) the lifting cable carries"
+            )
+        return self
+
+
+def field_range(section: type[BaseModel], key: str) -> tuple[float, float]:
+    """The [low, high] the schema allows for *key* of *section* (its ge/gt and le/lt bounds).
+
+    For judging live readings against the ranges the config already declares (the crane's slew
+    and luff, the hoist length), so those ranges are written once.
+    """
+    low, high = -math.inf, math.inf
+    for m in section.model_fields[key].metadata:
+        for attr in ("ge", "gt"):
+            if getattr(m, attr, None) is not None:
+                low = float(getattr(m, attr))
+        for attr in ("le", "lt"):
+            if getattr(m, attr, None) is not None:
+                high = float(getattr(m, attr))
+    return low, high
 
 
 def load_rig(path: str | Path) -> Rig:

@@ -51,15 +51,22 @@ REQUIRED_META = (META_RUN_ID, META_RIG, META_BASE_Z, META_FILE_SEQ, META_FIRST_R
 CONTROLLER_MODULES = (
     "hal.types",
     "ppcdm_ctrl.control.allocation",
-    "ppcdm_ctrl.control.antiswing",
+    "ppcdm_ctrl.control.assist",
     "ppcdm_ctrl.control.cable_geometry",
     "ppcdm_ctrl.model.config_loader",
     "ppcdm_ctrl.control.controller",
+    "ppcdm_ctrl.control.derivative",
     "ppcdm_ctrl.control.estimator",
+    "ppcdm_ctrl.control.laws.acat",
+    "ppcdm_ctrl.control.laws.base",
+    "ppcdm_ctrl.control.laws.hold",
+    "ppcdm_ctrl.control.laws.table",
     "ppcdm_ctrl.model.geometry",
     "ppcdm_ctrl.model.params",
     "ppcdm_ctrl.model.rotation",
     "ppcdm_ctrl.control.supervisor",
+    "ppcdm_ctrl.control.target_shaping",
+    "ppcdm_ctrl.control.tension_loop",
 )
 
 # what rebuilds a tick: its time, dt, events and the snapshot it read

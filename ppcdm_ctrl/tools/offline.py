@@ -16,7 +16,7 @@ import numpy as np
 
 from hal.base import RigInterface
 from hal.registry import create_backend
-from hal.types import SensorSnapshot
+from hal.types import SensorSnapshot, Status
 from ppcdm_ctrl.control.controller import Controller
 from ppcdm_ctrl.model.params import Rig
 from ppcdm_ctrl.runtime.clock import SimulatedClock
@@ -87,7 +87,7 @@ def run_loop(
     n_ticks = int(scenario.duration_s * rig.controller.rate_hz + 1e-9) + 1
     ticks = np.zeros((n_ticks, len(TICK_COLUMNS)))
     snap = SensorSnapshot()
-    state = {"i": 0, "started": False}
+    state = {"i": 0, "started": False, "write_status": Status.OK}
     report_every = max(1, n_ticks // 200)
     perf = time.perf_counter
 
@@ -96,12 +96,12 @@ def run_loop(
         i = state["i"]
         if on_tick is not None:
             on_tick(i, now)
-        backend.read(now, snap)
+        read_status = backend.read(now, snap)
         if not state["started"] and now >= start_delay_s - 1e-12:
             controller.start(now)
             state["started"] = True
-        cmd = controller.tick(now, dt, snap)
-        backend.write(now, cmd)
+        cmd = controller.tick(now, dt, snap, read_status, state["write_status"])
+        state["write_status"] = backend.write(now, cmd)
         rec = controller.last
         row = ticks[i]
         row[0] = now

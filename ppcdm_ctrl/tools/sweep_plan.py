@@ -16,10 +16,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ppcdm_ctrl.control.law_names import LAW_NAMES
 from ppcdm_ctrl.model.config_loader import ConfigError, load_model, read_yaml
 from ppcdm_ctrl.model.overlay import resolve_overlay, set_paths
-from ppcdm_ctrl.model.params import Rig
+from ppcdm_ctrl.model.params import LAW_NAMES, Rig
 from ppcdm_ctrl.recording.source_digest import source_digest
 from ppcdm_ctrl.tools.sweep_spec import Sweep, scenario_source
 

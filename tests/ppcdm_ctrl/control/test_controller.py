@@ -1,20 +1,25 @@
 """One control tick (ppcdm_ctrl/control/controller.py) on hand-built snapshots, the laws
-(ppcdm_ctrl/control/antiswing.py) against independent computations, and the controller's cable model
+(ppcdm_ctrl/control/laws/) against independent computations, and the controller's cable model
 (ppcdm_ctrl/control/cable_geometry.py) against the plant's truth."""
 
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from hal.types import DriveCommand, DriveMode, SensorSnapshot
-from ppcdm_ctrl.control.antiswing import acat_force, deck_feedforward, finite2, hold_force
+from hal.types import DriveCommand, DriveMode, SensorSnapshot, Status
+from ppcdm_ctrl.control.allocation import allocate_min_norm
 from ppcdm_ctrl.control.cable_geometry import CableModel
 from ppcdm_ctrl.control.controller import Controller
 from ppcdm_ctrl.control.estimator import EstimateView
+from ppcdm_ctrl.control.laws.acat import acat_force
+from ppcdm_ctrl.control.laws.base import Law, finite2
+from ppcdm_ctrl.control.laws.hold import deck_feedforward, hold_force
+from ppcdm_ctrl.control.laws.table import LAWS
 from ppcdm_ctrl.control.supervisor import State
 from ppcdm_ctrl.model.geometry import ArmGeometry, crane_points
 from ppcdm_ctrl.model.params import Rig, load_rig
@@ -30,7 +35,6 @@ M = RIG.payload.mass_kg
 G = RIG.gravity_m_s2
 H0 = RIG.payload.hoist_length_m
 R_DRUM = RIG.winch.drum_radius_m
-LAWS = ("acat", "hold")
 ARM = ArmGeometry.from_params(RIG.crane)
 JITTER_RAD = 1e-6  # clean snapshots differ a little from tick to tick (no frozen sensor)
 
@@ -135,8 +139,13 @@ def test_idle_disables_the_drives(law: str) -> None:
 
 
 def test_unknown_law_is_refused() -> None:
-    with pytest.raises(ValueError, match="unknown law 'pid'; known: acat, hold"):
+    with pytest.raises(
+        ValueError,
+        match=re.escape("controller.law: value 'pid' is not allowed: use one of acat, hold"),
+    ):
         Controller(RIG, "pid")
+    with pytest.raises(ValueError, match="value 'pid' is not allowed"):
+        Controller(_rig_with(law="pid"))
 
 
 @pytest.mark.parametrize("law", LAWS)
@@ -153,8 +162,9 @@ def test_pretension_ramp_then_active_with_finite_torques(law: str) -> None:
         cmd = d.tick()
         n_ramp += 1
         assert cmd.enable and cmd.mode == DriveMode.TORQUE and _finite(cmd)
-    # the ramp takes pretension_ramp_s (plus the tick that sees it done)
-    assert n_ramp == pytest.approx(C.pretension_ramp_s / DT, abs=2)
+    # the ramp takes pretension_ramp_s, plus the tick that reaches its end (still PRETENSION: its
+    # command is the ramp's last step) and the first ACTIVE tick, judged from that outcome
+    assert n_ramp == pytest.approx(C.pretension_ramp_s / DT + 2, abs=1)
     assert d.state == State.ACTIVE
     assert d.ctl.supervisor.transitions[-1].cause == "pretension reached"
     for t in d.ctl.last.target_tension_n:
@@ -258,18 +268,25 @@ def test_non_finite_estimate_in_active_faults_with_finite_torques(law: str, monk
     d.tick()
     monkeypatch.setattr(d.ctl.estimator, "step", lambda dt, zx, zy: NAN_VIEW)
     cmd = d.tick()
-    # the tick that finds the NaN reports FAULT and judges again at once: SAFE in this tick
-    assert d.state == State.SAFE
-    fault, safe = list(d.ctl.supervisor.transitions)[-2:]
-    assert (fault.source, fault.target) == (State.ACTIVE, State.FAULT)
-    assert fault.cause == "non-finite force from the anti-swing law"
-    assert (safe.source, safe.target) == (State.FAULT, State.SAFE)
-    assert fault.t_s == safe.t_s == d.t
+    # the tick that finds the NaN sends the safe command at once and reports it; the supervisor
+    # judges it at the next tick (FAULT, one tick), then SAFE - every command the safe one
+    t_found = d.t
+    assert d.state == State.ACTIVE
+    assert d.ctl.outcome.refused == "non-finite force from the anti-swing law"
     assert d.ctl.counts["nonfinite"] == 1
+    _assert_passive_torque(cmd)
+    cmd = d.tick()
+    assert d.state == State.FAULT
     _assert_passive_torque(cmd)
     cmd = d.tick()
     assert d.state == State.SAFE
     _assert_passive_torque(cmd)
+    fault, safe = list(d.ctl.supervisor.transitions)[-2:]
+    assert (fault.source, fault.target) == (State.ACTIVE, State.FAULT)
+    assert fault.cause == "non-finite force from the anti-swing law"
+    assert fault.t_s == pytest.approx(t_found + DT)
+    assert (safe.source, safe.target) == (State.FAULT, State.SAFE)
+    assert safe.t_s == pytest.approx(t_found + 2 * DT)
 
 
 @pytest.mark.parametrize("law", LAWS)
@@ -308,6 +325,138 @@ def test_non_finite_crane_encoder_stops_the_law_without_feedforward() -> None:
     for _ in range(5):
         d.tick(hoist_m=math.nan)
     assert d.state in (State.HOLD, State.FAULT, State.SAFE)
+
+
+# --- the order of a tick: one judgement, the command built for its state ---------------------
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_every_tick_records_the_state_its_command_was_built_for(law: str) -> None:
+    """Through start, ramp, ACTIVE, HOLD, recovery and stop, the state after each tick is the
+    one its command was built for (a finished ramp changes the state at the next tick)."""
+    d = Driver(law)
+    d.ctl.start(0.0)
+    seen = []
+
+    def tick(**bad) -> DriveCommand:
+        cmd = d.tick(**bad)
+        assert d.ctl.last.state == d.state
+        seen.append(d.state)
+        return cmd
+
+    for _ in range(40):
+        cmd = tick()
+    assert d.state == State.ACTIVE
+    for _ in range(5):
+        tick(swing_t_s=math.nan)
+    assert d.state == State.HOLD
+    for _ in range(round(1.2 / DT)):
+        tick()
+    assert d.state == State.ACTIVE
+    d.ctl.request_stop(d.t)
+    while True:
+        cmd = tick()
+        if d.state != State.STOPPING:
+            break
+        assert cmd.enable and cmd.mode == DriveMode.TORQUE  # the ramp's commands, to its end
+    assert d.state == State.IDLE
+    assert cmd.enable is False  # the tick that is IDLE disables the drives
+    ramp_end = seen.index(State.ACTIVE) - 1
+    assert seen[ramp_end] == State.PRETENSION
+    # the ramp's last PRETENSION tick commands the whole pretension set
+    assert seen.count(State.PRETENSION) == round(C.pretension_ramp_s / DT) + 2
+
+
+def test_the_supervisor_is_asked_once_per_tick(monkeypatch) -> None:
+    d = Driver("hold")
+    calls = []
+    judge = d.ctl.supervisor.judge
+
+    def counting(*args, **kwargs):
+        calls.append(d.t)
+        return judge(*args, **kwargs)
+
+    monkeypatch.setattr(d.ctl.supervisor, "judge", counting)
+    d.to_active()
+    for _ in range(10):
+        d.tick()
+    d.tick(tension_n=[20.0, 500.0, 20.0])  # overload: FAULT
+    d.tick()  # SAFE
+    assert len(calls) == d.k
+    assert d.state == State.SAFE
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_a_failed_hal_read_faults_with_the_safe_command(law: str) -> None:
+    d = Driver(law)
+    d.to_active()
+    d.k += 1
+    cmd = d.ctl.tick(d.t, DT, d.feed.snap(d.t), read_status=Status.ERROR)
+    assert d.state == State.FAULT
+    assert d.ctl.supervisor.cause == "HAL read failed (ERROR)"
+    _assert_passive_torque(cmd)
+    assert d.ctl.hal_errors == {"read": 1, "write": 0}
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_a_failed_hal_write_is_judged_at_the_next_tick(law: str) -> None:
+    d = Driver(law)
+    d.to_active()
+    d.k += 1
+    cmd = d.ctl.tick(d.t, DT, d.feed.snap(d.t), write_status=Status.ERROR)
+    assert d.state == State.FAULT
+    assert "HAL write failed" in d.ctl.supervisor.cause
+    _assert_passive_torque(cmd)
+    assert d.ctl.hal_errors == {"read": 0, "write": 1}
+
+
+def test_hal_errors_are_counted_in_every_state() -> None:
+    d = Driver("hold")
+    for k in range(1, 4):
+        d.ctl.tick(k * DT, DT, d.feed.snap(k * DT), Status.ERROR, Status.ERROR)
+    assert d.state == State.IDLE  # IDLE judges nothing, but the errors are counted
+    assert d.ctl.hal_errors == {"read": 3, "write": 3}
+
+
+def test_a_saturated_ship_rate_does_not_reach_the_hold_law() -> None:
+    """+-327.67 deg/s is the ship sensor's INTEGER16 full scale: before the bound, the hold law
+    took it as true and pulled cable 2 to 379 N before the overload check fired."""
+    d = Driver("hold")
+    d.to_active()
+    for _ in range(round(0.5 / DT)):
+        d.tick()
+    before = d.ctl.last.target_tension_n
+    peak = 0.0
+    for _ in range(round(0.5 / DT)):
+        d.tick(roll_rate_rad_s=math.radians(327.67))
+        assert d.state == State.HOLD
+        assert d.ctl.last.force_demand_n == (0.0, 0.0)
+        peak = max(peak, *d.ctl.last.target_tension_n)
+    assert "ship motion sensor implausible: roll rate 327.7" in d.ctl.supervisor.cause
+    assert peak <= max(*before, LIM.t_pre_n) + 1e-9  # only towards the pretension
+    assert d.ctl.last.target_tension_n == pytest.approx((LIM.t_pre_n,) * 3)
+
+
+def test_an_implausible_load_cell_faults() -> None:
+    d = Driver("acat")
+    d.to_active()
+    cmd = d.tick(tension_n=[20.0, 20.0, -RIG.sensors.load_cell.range_n - 1.0])
+    assert d.state == State.FAULT
+    assert d.ctl.supervisor.cause.startswith("load cell 3 implausible")
+    _assert_passive_torque(cmd)
+
+
+def test_the_controller_takes_the_law_from_the_table(monkeypatch) -> None:
+    """The controller takes the law from LAWS by name: a law that asks for nothing gives no
+    demand."""
+    still = Law(force=lambda x: (0.0, 0.0), allocate=allocate_min_norm)
+    monkeypatch.setitem(LAWS, "still", still)
+    d = Driver("still", Feed(lambda t: (0.05 * math.sin(3.0 * t), 0.0)))
+    d.to_active()
+    for _ in range(50):
+        d.tick()
+        assert d.ctl.last.force_demand_n == (0.0, 0.0)
+    assert d.state == State.ACTIVE
 
 
 def test_pretension_targets_stay_within_the_tension_limit() -> None:
@@ -360,8 +509,7 @@ def test_controller_acat_demand_opposes_the_true_swing_rate() -> None:
 def test_engage_ramp_fades_the_demand_in() -> None:
     amp, w = math.radians(3.0), 2 * math.pi / 2.0
     d = Driver("acat", Feed(lambda t: (amp * math.sin(w * t + 1.0), 0.0)))
-    d.to_active()  # the pretension ramp's last tick switches to ACTIVE
-    d.tick()  # the law's first tick: weight 0
+    d.to_active()  # its last tick is the law's first: weight 0
     t_engage = d.t
     assert d.ctl.last.force_demand_n == (0.0, 0.0) or C.engage_ramp_s == 0.0
     for _ in range(round(C.engage_ramp_s / DT) + 2):

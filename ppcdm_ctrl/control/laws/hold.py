@@ -1,33 +1,19 @@
-"""Anti-swing laws: the horizontal (deck-plane) force the cables should put on the payload.
+"""Position hold (beyond the paper): keep the payload still relative to the deck.
 
-Pure functions of the estimate, no I/O. Forces in newtons along x_S and y_S.
-
-* ACAT (paper eqs. 42-43, 52, as MODEL.md §6 reads them): F = -m g [k_x theta_x', k_y theta_y'],
-  magnitude k m g |theta'| on each axis, always opposing the swing rate. It is a damper on the
-  swing rate relative to the deck, so it leaves a residual swing of the order of the deck tilt.
-* Position hold (beyond the paper): hold the payload still relative to the deck, straight below
-  the boom tip along the deck normal. Stiffness and damping on the deck-plane displacement d and
-  its rate, plus a feed-forward of what the deck's motion asks of a payload that moves with it:
-  F_ff = m [Q^T Q'' s + g Q^T e_z] (deck-plane part) - gravity's component along the tilted deck
-  and the acceleration of the ship-fixed hold point.
+The hold point is straight below the boom tip along the deck normal. Stiffness and damping on
+the deck-plane displacement d and its rate, plus a feed-forward of what the deck's motion asks
+of a payload that moves with it: F_ff = m [Q^T Q'' s + g Q^T e_z] (deck-plane part) - gravity's
+component along the tilted deck and the acceleration of the ship-fixed hold point. The demand
+is allocated by least change from the pretension (min-norm).
 """
 
 from __future__ import annotations
 
 import math
 
+from ppcdm_ctrl.control.allocation import allocate_min_norm
+from ppcdm_ctrl.control.laws.base import Law, LawInputs, Vec2, Vec3
 from ppcdm_ctrl.model.rotation import deck_rotation_scalar
-
-Vec2 = tuple[float, float]
-Vec3 = tuple[float, float, float]
-
-
-def acat_force(
-    mass_kg: float, g_m_s2: float, k_x_s: float, k_y_s: float, rate_x: float, rate_y: float
-) -> Vec2:
-    """ACAT demand (N): -k m g theta' per axis."""
-    w = mass_kg * g_m_s2
-    return (-k_x_s * w * rate_x, -k_y_s * w * rate_y)
 
 
 def deck_feedforward(
@@ -72,6 +58,31 @@ def hold_force(
     )
 
 
-def finite2(v: Vec2) -> bool:
-    """Both components finite (PX4_ISFINITE)."""
-    return math.isfinite(v[0]) and math.isfinite(v[1])
+def force(x: LawInputs) -> Vec2:
+    """The hold demand from the cable model's payload position and rate and the deck motion."""
+    h, geo = x.cfg.hold, x.geometry
+    s, p0 = geo.payload_m, geo.hold_point_m
+    ff = (0.0, 0.0)
+    if h.feedforward:
+        ff = deck_feedforward(
+            x.mass_kg,
+            x.g_m_s2,
+            p0,
+            x.roll_rad,
+            _finite_or_zero(x.roll_rate_rad_s),
+            x.roll_acc_rad_s2,
+            x.pitch_rad,
+            _finite_or_zero(x.pitch_rate_rad_s),
+            x.pitch_acc_rad_s2,
+        )
+    v = geo.payload_rate_m_s
+    return hold_force(
+        h.stiffness_n_m, h.damping_n_s_m, (s[0] - p0[0], s[1] - p0[1]), (v[0], v[1]), ff
+    )
+
+
+def _finite_or_zero(x: float) -> float:
+    return x if math.isfinite(x) else 0.0
+
+
+LAW = Law(force=force, allocate=allocate_min_norm)

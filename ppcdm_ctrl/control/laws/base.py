@@ -1,0 +1,51 @@
+"""What every anti-swing law is: a demand from the tick's inputs, and the allocator it wants.
+
+A law is a :class:`Law`: ``force(inputs)`` gives the horizontal (deck-plane) force, in newtons
+along x_S and y_S, that the cables should put on the payload; ``allocate`` turns it into cable
+tensions. Laws are pure functions of :class:`LawInputs`, which the controller fills in place
+every tick (no allocation on the hot path).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+from ppcdm_ctrl.control.allocation import AllocationLimits, AllocationResult
+from ppcdm_ctrl.control.cable_geometry import CableGeometry
+from ppcdm_ctrl.control.estimator import EstimateView
+from ppcdm_ctrl.model.params import Controller
+
+Vec2 = tuple[float, float]
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(slots=True)
+class LawInputs:
+    """Everything a law may use this tick (ship angles already made finite, rates may be NaN)."""
+
+    mass_kg: float
+    g_m_s2: float
+    cfg: Controller  # the controller tuning in force (gains of every law)
+    estimate: EstimateView | None = None
+    geometry: CableGeometry | None = None
+    roll_rad: float = 0.0
+    roll_rate_rad_s: float = math.nan
+    roll_acc_rad_s2: float = 0.0
+    pitch_rad: float = 0.0
+    pitch_rate_rad_s: float = math.nan
+    pitch_acc_rad_s2: float = 0.0
+
+
+class Law(NamedTuple):
+    """One anti-swing law: its demand and the allocation that suits it."""
+
+    force: Callable[[LawInputs], Vec2]
+    allocate: Callable[[Any, Any, Vec2, AllocationLimits], AllocationResult]
+
+
+def finite2(v: Vec2) -> bool:
+    """Both components finite (PX4_ISFINITE)."""
+    return math.isfinite(v[0]) and math.isfinite(v[1])

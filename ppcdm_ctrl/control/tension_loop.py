@@ -1,0 +1,82 @@
+"""The tension loop: drive commands that make the cables carry their targets.
+
+``torque`` mode (cyclic synchronous torque): the motor torque is the target tension times the
+drum radius, plus a PI correction on the load cells and inertia / friction feed-forward from the
+cable length rates. ``velocity`` mode (cyclic synchronous velocity): the length-rate
+feed-forward plus an admittance on the tension error, speed- and slew-limited. With
+``trusted`` False (HOLD: the swing estimate, hence the length rates, is not trusted) no
+kinematic feed-forward is used.
+"""
+
+from __future__ import annotations
+
+import math
+
+from hal.types import DriveCommand, DriveMode
+from ppcdm_ctrl.control.derivative import Derivative
+from ppcdm_ctrl.model.params import Controller, Winch
+
+ZERO3 = (0.0, 0.0, 0.0)
+
+
+class TensionLoop:
+    """Per-cable tension control; keeps its integrals and L'' filters between ticks."""
+
+    def __init__(self, cfg: Controller, winch: Winch) -> None:
+        self.cfg = cfg
+        r = winch.drum_radius_m
+        self._r = r
+        self._m_eq = winch.inertia_kg_m2 / (r * r)
+        self._visc = winch.viscous_friction_n_m_s / (r * r)
+        self._coul = winch.coulomb_friction_n_m / r
+        self._integral = [0.0, 0.0, 0.0]
+        self._length_acc = [Derivative() for _ in range(3)]
+
+    def run(self, target, length_rates, measured, dt: float, cmd: DriveCommand, trusted: bool):
+        """Fill *cmd* so the cables carry *target* while following the payload."""
+        tl = self.cfg.tension_loop
+        if tl.mode == "velocity":
+            self._velocity(target, length_rates if trusted else ZERO3, measured, dt, cmd)
+        else:
+            self._torque(target, length_rates, measured, dt, cmd, tl.feedforward and trusted)
+
+    def _torque(self, target, length_rates, measured, dt, cmd: DriveCommand, use_ff: bool):
+        tl = self.cfg.tension_loop
+        r, m_eq, visc, coul = self._r, self._m_eq, self._visc, self._coul
+        i_lim = tl.integral_limit_n
+        t_cap = self.cfg.limits.t_max_n
+        torques, speeds = cmd.torque_n_m, cmd.cable_speed_m_s
+        for i in range(3):
+            rate = length_rates[i] if use_ff else 0.0
+            acc = self._length_acc[i].update(rate, dt) if use_ff else 0.0
+            t_meas = measured[i]
+            err = target[i] - t_meas if math.isfinite(t_meas) else 0.0
+            integ = self._integral[i] + tl.integral_per_s * err * dt
+            integ = min(max(integ, -i_lim), i_lim)
+            self._integral[i] = integ
+            force = target[i] + tl.proportional * err + integ
+            if tl.inertia_feedforward:
+                force -= m_eq * acc
+            if tl.friction_feedforward:
+                force -= visc * rate + coul * math.tanh(rate / (r * 0.05))
+            # a tension-controlled winch only ever pulls, and never beyond the tension limit
+            torques[i] = r * (0.0 if force < 0.0 else (t_cap if force > t_cap else force))
+            speeds[i] = rate
+        cmd.enable = True
+        cmd.mode = DriveMode.TORQUE
+
+    def _velocity(self, target, length_rates, measured, dt, cmd: DriveCommand) -> None:
+        tl = self.cfg.tension_loop
+        lim = self.cfg.limits
+        vmax, dv = lim.max_cable_speed_m_s, lim.max_cable_accel_m_s2 * dt
+        speeds = cmd.cable_speed_m_s
+        for i in range(3):
+            ff = length_rates[i] if tl.feedforward else 0.0
+            t_meas = measured[i]
+            err = t_meas - target[i] if math.isfinite(t_meas) else 0.0
+            v = ff + tl.gain_m_s_per_n * err
+            prev = speeds[i]
+            v = min(max(v, prev - dv), prev + dv)
+            speeds[i] = min(max(v, -vmax), vmax)
+        cmd.enable = True
+        cmd.mode = DriveMode.VELOCITY
