@@ -49,14 +49,20 @@ FORMAT_2_COLUMNS = (
 
 
 def test_the_schema_keeps_the_columns_of_earlier_recordings_in_their_order():
-    assert list(TICK_SCHEMA.names) == FORMAT_2_COLUMNS == RECORD_COLUMNS
-    assert RECORD_STRING_COLUMNS == ("drive_fault",)
+    # format 2's columns first, in their order; columns added since only after them, each
+    # with the default a recording without it stands for (so older recordings still replay)
+    assert list(TICK_SCHEMA.names[: len(FORMAT_2_COLUMNS)]) == FORMAT_2_COLUMNS
+    assert list(TICK_SCHEMA.names) == RECORD_COLUMNS
+    added = list(TICK_SCHEMA.names[len(FORMAT_2_COLUMNS) :])
+    assert added == ["sensor_fault", "sensor_fault_hard"]
+    assert set(TICK_SCHEMA.defaults) == set(added)
+    assert RECORD_STRING_COLUMNS == ("drive_fault", "sensor_fault")
     # the replay's column sets, as they were
     assert set(rf.INPUT_COLUMNS) == set(
         "t_s tick dt_s event_flags swing_t_s theta_x_meas_rad theta_y_meas_rad load_t_s "
         "T1_meas_n T2_meas_n T3_meas_n T_lift_meas_n ship_t_s roll_rad pitch_rad "
         "roll_rate_rad_s pitch_rate_rad_s crane_t_s hoist_m slew_rad luff_rad winch_t_s "
-        "drum1_rad drum2_rad drum3_rad drives_ok drive_fault".split()
+        "drum1_rad drum2_rad drum3_rad drives_ok drive_fault sensor_fault sensor_fault_hard".split()
     )
     assert set(rf.COMPARED_COLUMNS) == set(
         "enable mode torque1_n_m torque2_n_m torque3_n_m v1_cmd_m_s v2_cmd_m_s v3_cmd_m_s "
@@ -127,8 +133,8 @@ def _filled() -> tuple[SensorSnapshot, DriveCommand, TickRecord]:
 def test_the_row_builder_reads_each_column_from_its_source():
     snap, cmd, rec = _filled()
     row = build_row(2.0, 0.005, snap, cmd, rec, 7, 1e-4, 2e-4, EVENT_START | EVENT_TUNING)
-    assert type(row) is tuple and len(row) == len(FORMAT_2_COLUMNS)
-    value = dict(zip(FORMAT_2_COLUMNS, row, strict=True))
+    assert type(row) is tuple and len(row) == len(TICK_SCHEMA.names)
+    value = dict(zip(TICK_SCHEMA.names, row, strict=True))
     assert value["t_s"] == 2.0 and value["dt_s"] == 0.005 and value["tick"] == 7.0
     assert value["event_flags"] == 5.0 and value["state"] == 3.0
     assert (value["latency_s"], value["compute_s"]) == (1e-4, 2e-4)
@@ -141,7 +147,8 @@ def test_the_row_builder_reads_each_column_from_its_source():
     assert value["hoist_m"] == 2.5 and value["winch_t_s"] == 1.03125
     assert value["drives_ok"] == value["enable"] == 1.0 and value["mode"] == 10.0
     assert value["drive_fault"] == "node 3: under-voltage" and value["assist_n"] == 6.0
-    assert all(type(v) is float for k, v in value.items() if k != "drive_fault"), value
+    assert value["sensor_fault"] == "" and value["sensor_fault_hard"] == 0.0
+    assert all(type(v) is float for k, v in value.items() if "fault" not in k or "hard" in k), value
     # a subset, in the order asked
     part = TICK_SCHEMA.row_builder(["mode", "t_s"])(2.0, 0.0, snap, cmd, rec, 0, 0.0, 0.0, 0)
     assert part == (10.0, 2.0)
@@ -239,7 +246,7 @@ def test_a_channel_added_to_the_schema_is_recorded_replayed_and_reported(
     # the recorder's file: the new column after the others, with its unit
     (f,) = sorted(tmp_path.glob("*.arrows"))
     table = read_recording(f)
-    assert table.column_names == [*FORMAT_2_COLUMNS, "wind_speed_m_s"]
+    assert table.column_names == [*TICK_SCHEMA.names, "wind_speed_m_s"]
     assert table.column("wind_speed_m_s").to_pylist() == wind
     assert '"wind_speed_m_s":"m/s"' in schema_metadata(read_schema(f))[rf.META_UNITS]
 

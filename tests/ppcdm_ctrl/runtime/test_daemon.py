@@ -26,6 +26,7 @@ import pyarrow as pa
 import pytest
 from daemon_harness import REPO, DaemonProcess, write_config
 
+from hal.types import Status
 from ppcdm_ctrl.runtime.status import query
 
 UNIT = REPO / "systemd" / "ppcdm.service"
@@ -390,7 +391,7 @@ class _FakeRig:
     def healthy(self) -> bool:
         return True
 
-    def read(self, now, snap) -> None:
+    def read(self, now, snap) -> Status:
         import math
 
         k = len(self.reads)
@@ -421,11 +422,13 @@ class _FakeRig:
                 "drives_ok": 1.0,
             }
         )
+        return Status.OK
 
-    def write(self, now, cmd) -> None:
+    def write(self, now, cmd) -> Status:
         self.writes.append(
             (1.0 if cmd.enable else 0.0, float(cmd.mode), *cmd.torque_n_m, *cmd.cable_speed_m_s)
         )
+        return Status.OK
 
 
 def test_each_tick_records_the_snapshot_it_read_the_command_it_wrote_and_the_events(
