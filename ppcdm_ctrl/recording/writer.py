@@ -22,6 +22,7 @@ marker's reason), so a reader can put a run's files in order and see what is mis
 from __future__ import annotations
 
 import contextlib
+import os
 import queue
 import threading
 import time
@@ -131,7 +132,7 @@ class Recorder:
     def _open(self) -> None:
         stamp = time.strftime("%Y%m%d-%H%M%S")
         seq = len(self.files)
-        path = self.directory / f"{self.prefix}-{stamp}-{seq}.arrows"
+        path = _reserve(self.directory, f"{self.prefix}-{stamp}-{seq}")
         meta = dict(self.metadata)
         meta[META_FILE_SEQ] = str(seq)
         meta[META_FIRST_ROW] = str(self.written)
@@ -272,3 +273,18 @@ def can_log_writer(base: str | Path, max_bytes: int, max_age_s: float):
             self._opened_s = time.monotonic()
 
     return _SizeAndAgeRotatingLogger()
+
+
+def _reserve(directory: Path, stem: str) -> Path:
+    """A new file ``stem.arrows`` in *directory*, created exclusively, never over an existing
+    one (another run's file of the same second: a restart, a second daemon elsewhere): then
+    ``stem-1.arrows``, ``stem-2.arrows``, ... The files' order is in their metadata
+    (``ppcdm.file_seq``), not in their names."""
+    for k in range(1000):
+        path = directory / (f"{stem}.arrows" if k == 0 else f"{stem}-{k}.arrows")
+        try:
+            os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+        except FileExistsError:
+            continue
+        return path
+    raise FileExistsError(f"{directory}: no free name for {stem}.arrows")

@@ -493,3 +493,18 @@ def test_kill_9_leaves_every_file_readable_up_to_its_last_flush(tmp_path):
         timeout=30,
     )
     assert r.returncode == 1 and "no ppcdm daemon answers" in r.stderr, r
+
+
+def test_a_recording_is_never_opened_over_an_existing_file(tmp_path):
+    """Two runs starting in the same second (a quick restart, a second daemon on the same
+    directory) each keep their own file: the second name gets a suffix, nothing is truncated."""
+    a = Recorder(tmp_path, COLS).start()
+    b = Recorder(tmp_path, COLS).start()
+    for row in _rows(10):
+        a.put(row)
+        b.put(row)
+    a.close()
+    b.close()
+    assert len(set(a.files + b.files)) == 2, (a.files, b.files)
+    for f in a.files + b.files:
+        assert read_recording(f).num_rows == 10
