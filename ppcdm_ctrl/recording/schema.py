@@ -78,6 +78,9 @@ class Column:
     :param series_how: how the report names its origin (default: ``measured`` for the snapshot,
         ``recorded`` otherwise).
     :param offline: kept by the offline closed loop's telemetry (``tools.offline``).
+    :param default: for a column added after recordings existed: the value (as recorded: a
+        float, or text for a string column) that a recording without it stands for; such a
+        column is not required to replay.
     """
 
     name: str
@@ -90,6 +93,7 @@ class Column:
     series: str = ""
     series_how: str = ""
     offline: bool = False
+    default: float | str | None = None
 
     @property
     def how(self) -> str:
@@ -128,7 +132,10 @@ class TickSchema:
         self.compared_names = tuple(
             x.name for x in c if x.source in (Source.COMMAND, Source.CONTROLLER)
         )
-        self.required_names = tuple(x.name for x in c if x.source is not Source.LOOP)
+        self.required_names = tuple(
+            x.name for x in c if x.source is not Source.LOOP and x.default is None
+        )
+        self.defaults = {x.name: x.default for x in c if x.default is not None}
         self.offline_names = tuple(x.name for x in c if x.offline)
         self.units = {x.name: x.unit for x in c}
 
@@ -360,6 +367,9 @@ COLUMNS: tuple[Column, ...] = (
     Column("mode", C, "mode", "enum", encode="float"),
     Column("assist_n", R, "assist_n", "N", offline=True),
     Column("drive_fault", S, "drive_fault", "text", dtype=STRING),
+    # added with the sensor nodes' own fault reports (EMCY, NMT); older recordings had none
+    Column("sensor_fault", S, "sensor_fault", "text", dtype=STRING, default=""),
+    Column("sensor_fault_hard", S, "sensor_fault_hard", "bool", encode="bool", default=0.0),
 )
 # fmt: on
 del T, S, C, R, L

@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, Protocol
 from hal.base import RigInterface
 from hal.errors import HalError
 from hal.registry import backend_class, create_backend
-from hal.types import DriveCommand, SensorSnapshot
+from hal.types import DriveCommand, SensorSnapshot, Status
 from ppcdm_ctrl.control.controller import Controller
 from ppcdm_ctrl.control.supervisor import State, Supervisor, Transition
 from ppcdm_ctrl.model.config_loader import ConfigError
@@ -158,6 +158,7 @@ class Daemon:
         self._disarm = threading.Event()  # the tick asks the HAL worker to disable the drives
         self._fault_reset_granted = False  # an operator reset allows one drive fault reset
         self._command_lock = threading.Lock()  # one operator command at a time
+        self._write_status = Status.OK  # the last write's, judged by the next tick
 
     # --- signals ----------------------------------------------------------------------------
     def _on_stop_signal(self, signum: int, frame: object) -> None:
@@ -352,10 +353,10 @@ class Daemon:
             self._t0 = now
         events |= self._operator_events(now)
         snap = self.snap
-        self.backend.read(now, snap)
-        cmd = ctl.tick(now, dt, snap)
+        read_status = self.backend.read(now, snap)
+        cmd = ctl.tick(now, dt, snap, read_status, self._write_status)
         if not self._hal_busy:
-            self.backend.write(now, cmd)
+            self._write_status = self.backend.write(now, cmd)
         state = sup.state
         if (
             self.armed
@@ -661,8 +662,8 @@ class Daemon:
             "health": {
                 "loop": "running",
                 "bus_healthy": backend.healthy() if backend is not None else False,
-                "hal_read_errors": backend.read_errors if backend is not None else 0,
-                "hal_write_errors": backend.write_errors if backend is not None else 0,
+                "hal_read_errors": ctl.hal_errors["read"],
+                "hal_write_errors": ctl.hal_errors["write"],
                 "recording": "on" if self.recorder is not None else "off",
                 "recorder_dropped": self.recorder.dropped if self.recorder else 0,
                 "bus": backend.health() if backend is not None else {},
@@ -686,7 +687,7 @@ def persisting_fault(sup: Supervisor, snap: SensorSnapshot, now_s: float) -> str
     reset of SAFE is refused while its cause persists. A drive's own fault state (its FAULT,
     its emergency) does not count: only the fault reset on the arm after the reset can clear
     it, and that arm fails if the drive's cause persists."""
-    cause = sup._hard_fault(now_s, snap, sup.limits)
+    cause = sup._hard_fault(now_s, snap, Status.OK, Status.OK, sup.limits)
     return "" if cause.startswith(DRIVE_STATE_FAULT) else cause
 
 

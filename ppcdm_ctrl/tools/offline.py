@@ -17,7 +17,7 @@ import numpy as np
 
 from hal.base import RigInterface
 from hal.registry import create_backend
-from hal.types import SensorSnapshot
+from hal.types import SensorSnapshot, Status
 from ppcdm_ctrl.control.controller import Controller
 from ppcdm_ctrl.model.params import Rig
 from ppcdm_ctrl.recording.schema import TICK_SCHEMA
@@ -91,24 +91,27 @@ def run_loop(
     n_ticks = int(scenario.duration_s * rig.controller.rate_hz + 1e-9) + 1
     ticks = np.zeros((n_ticks, len(TICK_COLUMNS)))
     snap = SensorSnapshot()
-    state = {"i": 0, "started": False}
+    n_run = 0  # ticks run so far
+    started = False
+    write_status = Status.OK  # the last write's outcome, for the next tick to judge
     report_every = max(1, n_ticks // 200)
     perf = time.perf_counter
     nan = math.nan
 
     def tick(now: float, dt: float) -> bool:
+        nonlocal n_run, started, write_status
         t0 = perf()
-        i = state["i"]
+        i = n_run
         if on_tick is not None:
             on_tick(i, now)
-        backend.read(now, snap)
-        if not state["started"] and now >= start_delay_s - 1e-12:
+        read_status = backend.read(now, snap)
+        if not started and now >= start_delay_s - 1e-12:
             controller.start(now)
-            state["started"] = True
-        cmd = controller.tick(now, dt, snap)
-        backend.write(now, cmd)
+            started = True
+        cmd = controller.tick(now, dt, snap, read_status, write_status)
+        write_status = backend.write(now, cmd)
         ticks[i] = _telemetry_row(now, dt, snap, cmd, controller.last, i, nan, perf() - t0, 0)
-        state["i"] = i + 1
+        n_run = i + 1
         if progress is not None and i % report_every == 0:
             progress(i, n_ticks)
         return i + 1 < n_ticks
@@ -122,7 +125,7 @@ def run_loop(
         progress(n_ticks, n_ticks)
     return ClosedLoopRun(
         record=record,
-        ticks=ticks[: state["i"]],
+        ticks=ticks[:n_run],
         controller=controller,
         loop=loop,
         wall_s=wall,

@@ -397,7 +397,13 @@ def replay(
                     f"({f}: rows the recorder dropped, or a first file that is not the run's "
                     "start); cannot replay across them"
                 )
-            col = {c: chunk.column(c).to_pylist() for c in schema.input_names}
+            have_cols = set(chunk.column_names)
+            col: dict[str, list[Any]] = {  # numbers or text, as the column holds them
+                c: chunk.column(c).to_pylist()
+                if c in have_cols
+                else [schema.defaults[c]] * m  # a column added after this recording
+                for c in schema.input_names
+            }
             t, dt, ev = col["t_s"], col["dt_s"], [int(e) for e in col["event_flags"]]
             if row0 == 0:
                 t0 = t[0]

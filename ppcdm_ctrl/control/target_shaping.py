@@ -1,0 +1,98 @@
+"""The tension targets over time: pretension ramp on start, stop ramp, slew limit in between.
+
+Between the allocator (what the cables should carry) and the tension loop (what the drives do),
+the targets are shaped: PRETENSION ramps from what the cables carry to the pretension set,
+STOPPING ramps from the last target down to the pretension, ACTIVE and HOLD slew-limit every
+target so a jump in demand does not ring the cables. The shaper only reports that a ramp has
+finished (:attr:`TargetShaper.finished`); the supervisor makes the transition at the next tick.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from ppcdm_ctrl.control.allocation import AllocationResult
+from ppcdm_ctrl.control.supervisor import State
+from ppcdm_ctrl.model.params import Controller
+
+Vec3 = tuple[float, float, float]
+
+
+class TargetShaper:
+    """Shapes the allocator's tensions into this tick's targets; remembers the last one."""
+
+    def __init__(self, cfg: Controller) -> None:
+        self.cfg = cfg
+        self._ramp_start_s = math.nan
+        self._ramp_from: Vec3 = (0.0, 0.0, 0.0)
+        self.last: Vec3 = (cfg.limits.t_pre_n,) * 3
+        self.finished: State | None = None  # the state whose ramp ended this tick
+
+    def as_measured(self, measured: Sequence[float]) -> Vec3:
+        """Start-up, not every sensor has spoken: keep the cables as they are (within limits)."""
+        self._ramp_start_s = math.nan
+        self.finished = None
+        lo, hi = self.cfg.limits.t_min_n, self.cfg.limits.t_max_n
+        return (
+            _clamped(measured[0], lo, hi),
+            _clamped(measured[1], lo, hi),
+            _clamped(measured[2], lo, hi),
+        )
+
+    def shape(
+        self, now_s: float, state: State, res: AllocationResult, measured: Sequence[float]
+    ) -> Vec3:
+        """Pretension ramp in PRETENSION, stop ramp in STOPPING, else the slew-limited tensions."""
+        cfg = self.cfg
+        self.finished = None
+        target = res.tensions_n
+        ramp = None
+        if state == State.PRETENSION:
+            ramp = cfg.pretension_ramp_s
+            if math.isnan(self._ramp_start_s):
+                self._ramp_start_s = now_s
+                lo = cfg.limits.t_min_n
+                self._ramp_from = (
+                    _finite_or(measured[0], lo),
+                    _finite_or(measured[1], lo),
+                    _finite_or(measured[2], lo),
+                )
+        elif state == State.STOPPING:
+            ramp = cfg.stop_ramp_s
+            if math.isnan(self._ramp_start_s):
+                self._ramp_start_s = now_s
+                self._ramp_from = self.last
+            target = res.pretension_n
+        else:
+            self._ramp_start_s = math.nan
+            step = cfg.max_tension_rate_n_s * (1.0 / cfg.rate_hz)
+            t, p = target, self.last
+            target = (
+                min(max(t[0], p[0] - step), p[0] + step),
+                min(max(t[1], p[1] - step), p[1] + step),
+                min(max(t[2], p[2] - step), p[2] + step),
+            )
+        if ramp is not None:
+            w = min(1.0, (now_s - self._ramp_start_s) / ramp)
+            a, b = self._ramp_from, target
+            target = (
+                (1.0 - w) * a[0] + w * b[0],
+                (1.0 - w) * a[1] + w * b[1],
+                (1.0 - w) * a[2] + w * b[2],
+            )
+            if w >= 1.0:
+                self._ramp_start_s = math.nan
+                self.finished = state
+        self.last = target
+        return target
+
+
+def _finite_or(t: float, default: float) -> float:
+    """*t*, or *default* when it is not finite (a cable not measured)."""
+    return t if math.isfinite(t) else default
+
+
+def _clamped(t: float, lo: float, hi: float) -> float:
+    """*t* within [lo, hi]; *lo* when it is not finite."""
+    return min(max(t, lo), hi) if math.isfinite(t) else lo
