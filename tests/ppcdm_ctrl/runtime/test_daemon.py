@@ -71,10 +71,12 @@ def check_safe_stop(d: DaemonProcess, cause: str, cfg: dict) -> None:
     """The log of a safe stop of a daemon run on *cfg*: ACTIVE -> STOPPING (cause), the full
     ramp, STOPPING -> IDLE, then the drives disabled after the loop ended.
 
-    The ramp ends on the first tick at least ``stop_ramp_s`` after it began (the transition
-    times are the ticks' wake-up times, logged to 1 ms), so it lasts at most one tick gap
-    longer; the longest gap is bounded by the run's own loop figures (a busy machine skips
-    cycles), not by a fixed allowance."""
+    The ramp's last step is on the first tick at least ``stop_ramp_s`` after it began, and the
+    supervisor judges the finished ramp on the tick after it (one judgement per tick: the
+    controller's outcome of a tick is judged by the next one), so STOPPING -> IDLE comes at most
+    two tick gaps later (the transition times are the ticks' wake-up times, logged to 1 ms);
+    the longest gap is bounded by the run's own loop figures (a busy machine skips cycles), not
+    by a fixed allowance."""
     log = d.log()
     tr = transitions(d.lines)
     pairs = [(a, b) for _, a, b, _ in tr]
@@ -86,7 +88,7 @@ def check_safe_stop(d: DaemonProcess, cause: str, cfg: dict) -> None:
     ramp = tr[-1][0] - tr[i_stop][0]
     ramp_s = cfg["controller"]["stop_ramp_s"]
     loop = d.loop_figures()
-    high = ramp_s + loop.max_tick_gap_s() + 0.001
+    high = ramp_s + 2 * loop.max_tick_gap_s() + 0.001
     assert ramp_s - 0.001 <= ramp <= high, (
         f"stop ramp {ramp:.3f} s, want {ramp_s} s .. {high:.3f} s; loop: {loop.describe()}"
     )
