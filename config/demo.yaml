@@ -1,9 +1,13 @@
-# Demo: the daemon against the emulated rig on python-can's virtual bus, in one process.
+# Demo: the daemon against the emulated rig, which runs in a child process (`ppcdm plant`) on
+# python-can's udp_multicast bus: CAN frames in UDP datagrams on an interface-local IPv6 group
+# (nothing leaves the host) and a port picked for each run (port: 0), so parallel runs do not
+# hear each other. The rig's physics has its own interpreter, so the control loop never waits
+# for its GIL. For the rig in the daemon's own process: interface: virtual, channel: ppcdm-demo.
 # Differs from rig.yaml only in hal (CAN backend), daemon (duration, record dir) and plant.
 # Lengths in m, angles in deg, forces in N.
 # Every key, its unit, range and meaning: ppcdm_ctrl/model/params.py. Validate: ppcdm check-config FILE
 kind: rig
-name: demo - the scale-model rig emulated on the virtual bus
+name: demo - the scale-model rig emulated in a process beside the daemon
 gravity_m_s2: 9.81
 crane:
   base_height_m: 0.42     # L_base, crane base G -> boom foot F
@@ -89,7 +93,7 @@ controller:
     gain_per_s: 5.0
 hal:
   backend: can                 # CANopen drives and sensors on the bus below
-  bus: {interface: virtual, channel: ppcdm-demo, bitrate: 1000000}
+  bus: {interface: udp_multicast, channel: "ff11::7070:6364", bitrate: 1000000, port: 0}
   node_timeout_s: 2.0
   heartbeat_timeout_s: 0.35  # a drive silent this long is lost (it beats every 100 ms)
 daemon:
@@ -102,5 +106,5 @@ daemon:
   status_group: null
   realtime: {enabled: true, priority: 80, cpu: null}
   duration_s: 10.0                   # the demo stops safely after 10 s
-plant:                                 # the emulated rig, in this process (the rig has none)
+plant:                                 # the emulated rig beside the daemon (the rig has none)
   scenario: table4-5deg

@@ -87,7 +87,7 @@ controller:
     gain_per_s: 5.0
 hal:
   backend: sim-direct          # or: can (CANopen drives and sensors on the bus below)
-  bus: {interface: virtual, channel: ppcdm, bitrate: 1000000}
+  bus: {interface: virtual, channel: ppcdm, bitrate: 1000000, port: 43113}  # port: udp_multicast only
   node_timeout_s: 2.0
   heartbeat_timeout_s: 0.35  # a drive silent this long is lost (it beats every 100 ms)
 daemon:

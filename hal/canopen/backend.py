@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import logging
 import math
+import os
+import socket
 import time
 from pathlib import Path
 
@@ -39,10 +41,11 @@ NODE_KINDS = {
 DEVICE_TYPE_KIND = {"winch_drive": "drive"}
 DEG = math.pi / 180.0
 SYNC_HISTORY = 1024
+UDP_RECEIVE_BUFFER_BYTES = 4 * 2**20
 
 
-def open_bus(interface: str, channel: str, bitrate: int) -> can.BusABC:
-    """A python-can bus from config.
+def open_bus(interface: str, channel: str, bitrate: int, port: int = 0) -> can.BusABC:
+    """A python-can bus from config (*port*: ``udp_multicast`` only).
 
     :raises HalConfigurationError: when the interface cannot be opened (e.g. no vcan0).
     """
@@ -51,11 +54,29 @@ def open_bus(interface: str, channel: str, bitrate: int) -> can.BusABC:
         # cache does not count them (BusCache.monitor)
         if interface == "virtual":
             return can.Bus(interface="virtual", channel=channel, receive_own_messages=True)
+        if interface == "udp_multicast":
+            return open_udp_multicast(channel, port)
         return can.Bus(
             interface=interface, channel=channel, bitrate=bitrate, receive_own_messages=True
         )
     except (can.CanError, OSError, ValueError) as exc:
         raise HalConfigurationError(f"cannot open CAN bus {interface}:{channel}: {exc}") from exc
+
+
+def open_udp_multicast(group: str, port: int) -> can.BusABC:
+    """python-can's CAN-over-UDP bus on *group* (interface-local: ``BusSettings``) and *port*,
+    with a receive buffer for about a second of the rig's traffic.
+
+    Own frames come back through the host's multicast loop (python-can refuses
+    ``receive_own_messages`` here). A datagram that finds the socket's buffer full is dropped,
+    not queued: at the kernel's default (~210 kB, ~270 frames, 0.1 s of this bus) a receive
+    thread held up that long on a loaded machine loses frames (measured: SYNCs and RPDOs lost).
+    """
+    bus = can.Bus(interface="udp_multicast", channel=group, port=port, hop_limit=1)
+    with socket.socket(fileno=os.dup(bus.fileno())) as sock:  # the bus's socket, by a 2nd fd
+        # the kernel caps this at net.core.rmem_max (unprivileged) and doubles it
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RECEIVE_BUFFER_BYTES)
+    return bus
 
 
 class CanBackend(RigInterface):
@@ -122,7 +143,7 @@ class CanBackend(RigInterface):
         """
         if self._bus is None:
             s = self._bus_settings
-            self._bus = open_bus(s.interface, s.channel, s.bitrate)
+            self._bus = open_bus(s.interface, s.channel, s.bitrate, s.port)
         net = canopen.Network(self._bus)
         net.listeners.append(self.cache.monitor())
         for cob_id, handler in self.cache.handlers().items():

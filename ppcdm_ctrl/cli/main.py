@@ -1,7 +1,9 @@
 """The ``ppcdm`` command line: one program, one subcommand per job.
 
 Bad input ends with a clear message on stderr and exit status 2, never a traceback. The
-simulator is imported only by the subcommands that need it, so the rig daemon never loads it.
+simulator is imported only by the subcommands that need it, so the rig daemon never loads it; a
+subcommand that needs an extra this install lacks says which in one line, exit 1
+(:mod:`ppcdm_ctrl.cli.extras`).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from ppcdm_ctrl.cli.extras import missing_extra_line
 from ppcdm_ctrl.model.config_loader import ConfigError, read_yaml
 
 EXIT_OK = 0
@@ -69,10 +72,9 @@ def _parser() -> argparse.ArgumentParser:
         mod = importlib.import_module(module)
         mod.configure_parser(sub.add_parser(name, help=text, description=text))
 
-    try:  # the simulator is not installed on every rig computer
-        from sim_plant.devices.cli import configure_parser
-    except ImportError:  # pragma: no cover
-        return p
+    # its parser needs only the core; running it needs the simulator (the 'sim' extra)
+    from sim_plant.devices.cli import configure_parser
+
     configure_parser(sub.add_parser("plant", help="the software rig as CANopen devices on a bus"))
     return p
 
@@ -186,6 +188,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         print(str(exc), file=sys.stderr)
         return EXIT_BAD_INPUT
+    except ModuleNotFoundError as exc:  # an extra that this install lacks: say which
+        line = missing_extra_line(args.command, exc)
+        if line is None:
+            raise
+        print(line, file=sys.stderr)
+        return EXIT_FAILURE
     except BrokenPipeError:  # pragma: no cover - e.g. piped into head
         return EXIT_OK
     return EXIT_FAILURE  # pragma: no cover - argparse rejects unknown commands

@@ -8,6 +8,7 @@ properties convert.
 
 from __future__ import annotations
 
+import ipaddress
 import math
 from pathlib import Path
 from typing import Literal
@@ -15,6 +16,8 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ppcdm_ctrl.model.config_loader import ConfigError, load_model, read_yaml
+
+UDP_MULTICAST_PORT = 43113  # python-can's default for its udp_multicast interface
 
 
 class Section(BaseModel):
@@ -249,12 +252,49 @@ class Controller(Section):
     assist: Assist = Field(default_factory=Assist)
 
 
-class BusSettings(Section):
-    """The CAN bus (python-can): ``virtual`` in one process, ``socketcan`` across processes."""
+def host_local_group(text: str) -> str:
+    """*text* if it is an IPv6 multicast group of interface-local scope (``ff01::/16``,
+    ``ff11::/16``, ...): the kernel never sends such a datagram, nor a membership report, off the
+    host, so a ``udp_multicast`` bus on it stays between this host's processes.
 
-    interface: Literal["virtual", "socketcan"] = Field("virtual", description="python-can bus")
-    channel: str = Field("ppcdm", min_length=1, description="e.g. vcan0, can0, or a name")
+    :raises ValueError: any other text, saying what is allowed.
+    """
+    try:
+        group = ipaddress.IPv6Address(text)
+    except ValueError:
+        group = None
+    if group is None or not group.is_multicast or (int(group) >> 112) & 0xF != 1:
+        raise ValueError(
+            f"{text!r} is not an IPv6 multicast group of interface-local scope (ff11::/16, "
+            f"e.g. ff11::7070:6364): udp_multicast frames must stay on this host"
+        )
+    return text
+
+
+class BusSettings(Section):
+    """The CAN bus (python-can): ``virtual`` in one process; ``socketcan``, or ``udp_multicast``
+    (CAN frames in UDP datagrams on an interface-local IPv6 group, no kernel CAN needed) across
+    processes on one host."""
+
+    interface: Literal["virtual", "socketcan", "udp_multicast"] = Field(
+        "virtual", description="python-can bus"
+    )
+    channel: str = Field(
+        "ppcdm", min_length=1, description="e.g. vcan0, can0, a name, or (udp_multicast) ff11::1"
+    )
     bitrate: int = Field(1_000_000, ge=10_000, le=1_000_000, description="bit/s")
+    port: int = Field(
+        UDP_MULTICAST_PORT,
+        ge=0,
+        le=65535,
+        description="udp_multicast: UDP port; 0 = a free port per run (with a plant section)",
+    )
+
+    @model_validator(mode="after")
+    def _host_local(self) -> BusSettings:
+        if self.interface == "udp_multicast":
+            host_local_group(self.channel)
+        return self
 
 
 class HalSettings(Section):
@@ -298,7 +338,9 @@ class DaemonSettings(Section):
 
 
 class PlantSettings(Section):
-    """The emulated rig inside the daemon's process (demo and tests only; absent on the rig)."""
+    """The emulated rig beside the daemon (demo and tests only; absent on the rig): in the
+    daemon's process on a ``virtual`` bus, or a ``ppcdm plant`` child process on a
+    ``udp_multicast`` bus."""
 
     scenario: str = Field("table4-5deg", min_length=1, description="scenario name or path")
 
@@ -317,7 +359,17 @@ class Rig(Section):
     controller: Controller = Field(default_factory=Controller)
     hal: HalSettings = Field(default_factory=HalSettings)
     daemon: DaemonSettings = Field(default_factory=DaemonSettings)
-    plant: PlantSettings | None = Field(None, description="emulated rig in-process (demo)")
+    plant: PlantSettings | None = Field(None, description="emulated rig beside the daemon (demo)")
+
+    @model_validator(mode="after")
+    def _port_per_run(self) -> Rig:
+        b = self.hal.bus
+        if b.interface == "udp_multicast" and b.port == 0 and self.plant is None:
+            raise ValueError(
+                "hal.bus.port: 0 (a free port per run) needs a 'plant' section, which starts the "
+                "plant on it; without one, give the port the plant listens on (e.g. 43113)"
+            )
+        return self
 
     @property
     def weight_n(self) -> float:

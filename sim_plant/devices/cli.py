@@ -3,17 +3,23 @@
     ppcdm plant --config config/rig.yaml --scenario table4-5deg --bus socketcan:vcan0 [--rate HZ]
 
 Runs :class:`~sim_plant.devices.emulated_rig.EmulatedRig` with ``clocking="realtime"`` until
-SIGINT / SIGTERM or the scenario's end, with a one-line status on stderr every few seconds.
-``--bus virtual[:CHANNEL]`` (python-can's in-process bus: useful only when the controller runs
-in the same process) or ``socketcan:IFACE``. ``--rate`` is the controller's SYNC rate (default:
-the rig file's ``controller.rate_hz``), for the status line. Exit 0; bad input: message, 2; the
-bus cannot be opened: message, 1.
+SIGINT / SIGTERM or the scenario's end (or, with ``--until-stdin-closes``, the end of standard
+input: the parent that started it has closed the pipe or died), with a one-line status on
+stderr every few seconds. ``--bus virtual[:CHANNEL]`` (python-can's in-process bus: useful only
+when the controller runs in the same process), ``socketcan:IFACE``, or
+``udp_multicast:GROUP`` / ``udp_multicast:[GROUP]:PORT`` (python-can's CAN-over-UDP between
+processes on this host without kernel CAN; GROUP an interface-local IPv6 group such as
+``ff11::7070:6364``, PORT 1-65535, default 43113). ``--realtime-priority N``: once the nodes
+are up, every thread at SCHED_FIFO N (the start-up stays at the normal policy). ``--rate`` is
+the controller's SYNC rate (default: the rig file's ``controller.rate_hz``), for the status
+line. Exit 0; bad input: message, 2; the bus cannot be opened: message, 1.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import signal
 import sys
 import threading
@@ -22,6 +28,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ppcdm_ctrl.model.config_loader import ConfigError
+from ppcdm_ctrl.model.params import UDP_MULTICAST_PORT, host_local_group
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
@@ -39,7 +46,8 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "--bus",
         default="socketcan:vcan0",
         metavar="BUS",
-        help="virtual[:CHANNEL] or socketcan:IFACE (default: %(default)s)",
+        help="virtual[:CHANNEL], socketcan:IFACE, udp_multicast:GROUP or "
+        "udp_multicast:[GROUP]:PORT (default: %(default)s)",
     )
     p.add_argument("--rate", type=_rate, metavar="HZ", help="SYNC rate (default: the rig's)")
     p.add_argument(
@@ -57,6 +65,17 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         metavar="S",
         help="seconds between status lines (default: %(default)s)",
     )
+    p.add_argument(
+        "--realtime-priority",
+        type=_priority,
+        metavar="N",
+        help="once the nodes are up, run every thread at SCHED_FIFO priority N (1-99)",
+    )
+    p.add_argument(
+        "--until-stdin-closes",
+        action="store_true",
+        help="also stop when standard input ends (a parent holding the pipe closed it or died)",
+    )
     return p
 
 
@@ -70,17 +89,63 @@ def _rate(text: str) -> float:
     return value
 
 
-def parse_bus(spec: str) -> dict[str, str]:
-    """``virtual[:CHANNEL]`` or ``socketcan:IFACE`` -> python-can ``Bus`` arguments.
+def _priority(text: str) -> int:
+    if not text.isdigit() or not 1 <= int(text) <= 99:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a SCHED_FIFO priority 1-99")
+    return int(text)
 
-    :raises ValueError: any other form.
+
+def go_realtime(priority: int) -> str:
+    """Every thread of this process (and so those it starts) at SCHED_FIFO *priority*; '' when
+    done, else why not (the plant then runs at the normal policy)."""
+    try:
+        for tid in os.listdir("/proc/self/task"):
+            with contextlib.suppress(ProcessLookupError):  # a thread that has just ended
+                os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as exc:
+        return f"--realtime-priority {priority}: {exc.strerror or exc}; at the normal policy"
+    return ""
+
+
+def parse_bus(spec: str) -> dict[str, str | int]:
+    """``virtual[:CHANNEL]``, ``socketcan:IFACE``, ``udp_multicast:GROUP`` or
+    ``udp_multicast:[GROUP]:PORT`` -> python-can ``Bus`` arguments.
+
+    :raises ValueError: any other form, a group that is not interface-local, a bad port.
     """
     kind, _, channel = spec.partition(":")
     if kind == "virtual":
         return {"interface": "virtual", "channel": channel or DEFAULT_VIRTUAL_CHANNEL}
     if kind == "socketcan" and channel:
         return {"interface": "socketcan", "channel": channel}
-    raise ValueError(f"--bus: {spec!r} is not virtual[:CHANNEL] or socketcan:IFACE")
+    if kind == "udp_multicast" and channel:
+        group, port = channel, UDP_MULTICAST_PORT
+        if channel.startswith("["):
+            group, sep, rest = channel[1:].partition("]:")
+            if not sep or not rest.isdigit() or not 1 <= int(rest) <= 65535:
+                raise ValueError(f"--bus: {spec!r}: write udp_multicast:[GROUP]:PORT, PORT 1-65535")
+            port = int(rest)
+        try:
+            host_local_group(group)
+        except ValueError as exc:
+            raise ValueError(f"--bus: {spec!r}: {exc}") from None
+        return {"interface": "udp_multicast", "channel": group, "port": port}
+    raise ValueError(
+        f"--bus: {spec!r} is not virtual[:CHANNEL], socketcan:IFACE, udp_multicast:GROUP or "
+        "udp_multicast:[GROUP]:PORT"
+    )
+
+
+def _stop_at_stdin_end(stop: threading.Event) -> None:
+    """Set *stop* once standard input has ended (read in a daemon thread)."""
+
+    def wait() -> None:
+        with contextlib.suppress(OSError, ValueError):
+            while sys.stdin.buffer.read(4096):
+                pass
+        stop.set()
+
+    threading.Thread(target=wait, name="plant-stdin", daemon=True).start()
 
 
 def _status(rig, expected_hz: float, last: dict, now: float) -> str:
@@ -103,6 +168,7 @@ def run(args: argparse.Namespace) -> int:
     import can
     import canopen
 
+    from hal.canopen.backend import open_udp_multicast
     from ppcdm_ctrl.model.params import load_rig
     from sim_plant.devices.emulated_rig import NOTIFIER_CYCLE_S, EmulatedRig
     from sim_plant.plant import PlantError
@@ -117,7 +183,10 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     rate = args.rate or rig.controller.rate_hz
     try:
-        bus = can.Bus(receive_own_messages=False, **bus_args)
+        if bus_args["interface"] == "udp_multicast":
+            bus = open_udp_multicast(bus_args["channel"], bus_args["port"])
+        else:
+            bus = can.Bus(receive_own_messages=False, **bus_args)
     except (can.CanError, OSError, ValueError, ImportError) as exc:
         where = f"{bus_args['interface']}:{bus_args['channel']}"
         print(f"ppcdm plant: cannot open CAN bus {where}: {exc}", file=sys.stderr)
@@ -137,6 +206,12 @@ def run(args: argparse.Namespace) -> int:
             # not in the main thread, signal() refuses: then only the scenario's end stops us
             with contextlib.suppress(ValueError):
                 previous[sig] = signal.signal(sig, lambda *_: stop.set())
+        if args.until_stdin_closes:
+            _stop_at_stdin_end(stop)
+        if args.realtime_priority is not None:
+            why_not = go_realtime(args.realtime_priority)
+            if why_not:
+                print(f"ppcdm plant: {why_not}", file=sys.stderr)
         print(
             f"ppcdm plant: {scenario.name} ({scenario.duration_s:g} s) on {args.bus}, "
             f"nodes {sorted(emulated.nodes)}",
