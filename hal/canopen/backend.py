@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import logging
 import math
-import os
-import socket
 import time
 from pathlib import Path
 
@@ -25,6 +23,7 @@ from canopen.sdo.exceptions import SdoError
 from hal.base import RigInterface
 from hal.canopen import profile as p
 from hal.canopen.cache import BusCache
+from hal.canopen.udp_bus import open_udp_multicast
 from hal.errors import HalActivationError, HalConfigurationError
 from hal.types import DriveCommand, DriveMode, SensorSnapshot, Status
 
@@ -41,7 +40,6 @@ NODE_KINDS = {
 DEVICE_TYPE_KIND = {"winch_drive": "drive"}
 DEG = math.pi / 180.0
 SYNC_HISTORY = 1024
-UDP_RECEIVE_BUFFER_BYTES = 4 * 2**20
 
 
 def open_bus(interface: str, channel: str, bitrate: int, port: int = 0) -> can.BusABC:
@@ -61,22 +59,6 @@ def open_bus(interface: str, channel: str, bitrate: int, port: int = 0) -> can.B
         )
     except (can.CanError, OSError, ValueError) as exc:
         raise HalConfigurationError(f"cannot open CAN bus {interface}:{channel}: {exc}") from exc
-
-
-def open_udp_multicast(group: str, port: int) -> can.BusABC:
-    """python-can's CAN-over-UDP bus on *group* (interface-local: ``BusSettings``) and *port*,
-    with a receive buffer for about a second of the rig's traffic.
-
-    Own frames come back through the host's multicast loop (python-can refuses
-    ``receive_own_messages`` here). A datagram that finds the socket's buffer full is dropped,
-    not queued: at the kernel's default (~210 kB, ~270 frames, 0.1 s of this bus) a receive
-    thread held up that long on a loaded machine loses frames (measured: SYNCs and RPDOs lost).
-    """
-    bus = can.Bus(interface="udp_multicast", channel=group, port=port, hop_limit=1)
-    with socket.socket(fileno=os.dup(bus.fileno())) as sock:  # the bus's socket, by a 2nd fd
-        # the kernel caps this at net.core.rmem_max (unprivileged) and doubles it
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RECEIVE_BUFFER_BYTES)
-    return bus
 
 
 class CanBackend(RigInterface):

@@ -168,7 +168,7 @@ def run(args: argparse.Namespace) -> int:
     import can
     import canopen
 
-    from hal.canopen.backend import open_udp_multicast
+    from hal.canopen.udp_bus import open_udp_multicast
     from ppcdm_ctrl.model.params import load_rig
     from sim_plant.devices.emulated_rig import NOTIFIER_CYCLE_S, EmulatedRig
     from sim_plant.plant import PlantError
