@@ -434,7 +434,8 @@ def test_both_recordings_rotate_by_size(tmp_path):
 def test_kill_9_leaves_every_file_readable_up_to_its_last_flush(tmp_path):
     d = DaemonProcess(run_config(tmp_path, duration_s=120.0))
     try:
-        t_rec = d.expect_log("status on ")  # the recorder runs; the loop starts right after
+        # the recorder runs and the loop starts right after (the demo's plant process is up)
+        t_rec = d.expect_log("drives enabled", timeout_s=180.0)
         time.sleep(3.0)
         os.kill(d.proc.pid, signal.SIGKILL)
         t_kill = time.monotonic()
