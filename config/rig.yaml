@@ -91,7 +91,7 @@ controller:
     gain_per_s: 5.0
 hal:                           # the rig's CANopen drives and sensors on SocketCAN can0
   backend: can                 # sim-direct (the software rig in-process) needs a plant section
-  bus: {interface: socketcan, channel: can0, bitrate: 1000000}
+  bus: {interface: socketcan, channel: can0, bitrate: 1000000, port: 43113}  # port: udp_multicast only
   node_timeout_s: 2.0
   heartbeat_timeout_s: 0.35  # a drive silent this long is lost (it beats every 100 ms)
 daemon:

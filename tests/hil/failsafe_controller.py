@@ -18,9 +18,8 @@ import sys
 import time
 from pathlib import Path
 
-import can
-
 from hal.canopen.backend import CanBackend
+from hal.canopen.udp_bus import open_udp_multicast
 from hal.errors import HalError
 from hal.types import SensorSnapshot
 from ppcdm_ctrl.control.controller import Controller
@@ -33,7 +32,7 @@ def main(argv: list[str]) -> int:
     group, port, seconds = argv[0], int(argv[1]), float(argv[2])
     rpdo_timeout_s, hang_file = float(argv[3]), Path(argv[4])
     rig = load_rig(ROOT / "config" / "rig.yaml")
-    bus = can.Bus(interface="udp_multicast", channel=group, port=port)
+    bus = open_udp_multicast(group, port)
     backend = CanBackend.from_rig(rig, bus=bus, rpdo_timeout_s=rpdo_timeout_s)
     try:
         backend.configure()
