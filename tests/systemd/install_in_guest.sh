@@ -13,6 +13,12 @@ set -euo pipefail
 repo=$1
 host_python=$2
 
+# --- the demo's bus: udp_multicast on an interface-local IPv6 group needs a multicast-capable
+# interface; the guest's network namespace has only lo, without the multicast flag
+# (docs/systemd.md, "The demo")
+ip link set lo multicast on
+ip -6 route add multicast ff11::/16 dev lo table local 2>/dev/null || true
+
 # --- user and groups (docs/systemd.md, "User and groups")
 groupadd --system ppcdm
 groupadd --system ppcdm-op
