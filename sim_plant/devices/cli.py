@@ -227,10 +227,15 @@ def run(args: argparse.Namespace) -> int:
         except (PlantError, ValueError) as exc:
             print(f"ppcdm plant: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
+        # With --until-stdin-closes the parent (the demo daemon) owns our life: its pipe closing
+        # ends us. A Ctrl-C in its terminal or systemd's stop signals the whole process group /
+        # cgroup, and the rig must keep running through the daemon's safe stop (measured under
+        # systemd: the plant stopped on the SIGTERM, the load cells went stale mid-ramp, SAFE).
+        on_signal = signal.SIG_IGN if args.until_stdin_closes else (lambda *_: stop.set())
         for sig in (signal.SIGINT, signal.SIGTERM):
             # not in the main thread, signal() refuses: then only the scenario's end stops us
             with contextlib.suppress(ValueError):
-                previous[sig] = signal.signal(sig, lambda *_: stop.set())
+                previous[sig] = signal.signal(sig, on_signal)
         if args.until_stdin_closes:
             _stop_at_stdin_end(stop)
         if args.realtime_priority is not None:

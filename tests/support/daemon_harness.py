@@ -140,12 +140,14 @@ class Listener:
 
 # --- the daemon process ----------------------------------------------------------------------
 class DaemonProcess:
-    """``python -m ppcdm_ctrl.cli.main run --config FILE`` (cwd: the config's directory, stderr into
+    """``python -m ppcdm_ctrl.cli run --config FILE`` (cwd: the config's directory, stderr into
     stdout) with its log collected line by line into ``lines``.
 
     The environment is ours without SCRUBBED_ENV, then *env* on top. Given *notify_socket*, a
     Listener is bound there (``listener``) before the start and the daemon gets it as
-    NOTIFY_SOCKET; else ``listener`` is None."""
+    NOTIFY_SOCKET; else ``listener`` is None. The daemon leads a process group of its own (a
+    session), so that a test may signal it and its children as a terminal's Ctrl-C would,
+    without signalling the test."""
 
     def __init__(
         self,
@@ -168,6 +170,7 @@ class DaemonProcess:
             stderr=subprocess.STDOUT,
             text=True,
             bufsize=1,
+            start_new_session=True,
         )
         self.lines: list[str] = []
         self._reader = threading.Thread(target=self._read, daemon=True)

@@ -102,3 +102,28 @@ def test_two_demos_at_once_do_not_hear_each_other(tmp_path):
     assert len(ports) == 2, ports
     for log in logs:
         assert "loop ended in IDLE" in log, log
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_to_the_whole_group_leaves_the_rig_running_through_the_safe_stop(tmp_path, sig):
+    """Ctrl-C in a terminal signals the whole process group, and systemd's stop the whole
+    cgroup: the child must keep the rig running while the daemon ramps down (it used to stop at
+    once, the load cells went stale mid-ramp and the daemon ended SAFE, exit 1)."""
+    path = write_config(tmp_path / "rig.yaml", child_config(tmp_path, duration_s=120.0))
+    d = DaemonProcess(path)  # the daemon leads its own process group
+    try:
+        d.expect_log("transition", timeout_s=START_S)
+        d.expect_log("PRETENSION -> ACTIVE", timeout_s=30.0)
+        pid = int(CHILD.search(d.log()).group(1))
+        group = os.getpgid(d.proc.pid)
+        assert group == d.proc.pid != os.getpgid(0)  # the daemon's own group, not the test's
+        os.killpg(group, sig)  # the terminal's Ctrl-C / systemd's stop: every process ...
+        if os.getpgid(pid) != group:
+            os.kill(pid, sig)  # ... of the group or, for systemd, of the cgroup
+        rc = d.wait(60.0)
+    finally:
+        d.close()
+    log = d.log()
+    assert rc == 0, log
+    assert "STOPPING -> IDLE" in log and "SAFE" not in log, log
+    assert wait_gone(pid, 30.0)
