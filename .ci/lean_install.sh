@@ -71,7 +71,8 @@ src, dst, group, port, work = sys.argv[1:]
 cfg = yaml.safe_load(open(src))
 cfg["hal"].update(backend="can", bus={"interface": "udp_multicast", "channel": group,
                                       "port": int(port), "bitrate": 1000000})
-cfg["daemon"].update(duration_s=3.0, record_dir=f"{work}/rec", status_socket=f"{work}/st.sock")
+cfg["daemon"].update(duration_s=3.0, record_dir=f"{work}/rec", status_socket=f"{work}/st.sock",
+                     autostart=True)  # the rig file waits for `ppcdm arm`: arm at once here
 # this step proves the install, not the timing of a loaded machine (as tests/support does)
 cfg["controller"]["limits"]["stale_after_s"] = 0.5
 yaml.safe_dump(cfg, open(dst, "w"), sort_keys=False)
@@ -99,5 +100,6 @@ plant_pid=""
 grep -E "transition|loop ended|loop:" "$work/daemon.log" | sed 's/^/lean install: daemon: /'
 tail -1 "$work/plant.log" | sed 's/^/lean install: plant: /'
 [ "$status" -eq 0 ] || fail "ppcdm run exited $status: $(cat "$work/daemon.log")"
+grep -q "PRETENSION -> ACTIVE" "$work/daemon.log" || fail "the daemon never went ACTIVE"
 grep -q "loop ended in IDLE" "$work/daemon.log" || fail "the daemon did not end in IDLE"
 echo "lean install: ok (core only: check-config, the extras line, the daemon over udp_multicast)"

@@ -63,6 +63,7 @@ def _config(tmp_path: Path, data: dict) -> Path:
         record_dir=str(tmp_path / "rec"),
         status_socket=str(tmp_path / "status.sock"),
         duration_s=RUN_S,
+        autostart=True,  # the rig file waits for `ppcdm arm`; this tier runs the loop at once
         # the vcan guest has one CPU: a SCHED_FIFO controller there starves the plant process
         # (its heartbeats came 0.25 s apart even idle), which is not what this tier tests
         realtime={"enabled": False, "priority": 80, "cpu": None},
