@@ -17,8 +17,9 @@ a cable at 0 N within about 1 s of the stop in all three cases here, and with ``
 controller engages; peaks 117 N and 65 N. The figures are printed, not asserted: keeping the
 cables taut without the controller would need a drive-side tension hold, not a brake.
 
-The two processes share python-can's ``udp_multicast`` bus (loopback, hop limit 1, a group and
-port of their own per test), so this runs without kernel CAN. The plant (``ppcdm plant
+The two processes share python-can's ``udp_multicast`` bus (an interface-local IPv6 group,
+which never leaves the host, and a port of their own per test), so this runs without kernel
+CAN. The plant (``ppcdm plant
 --clocking realtime``) prints each drive's CiA 402 transitions with their monotonic wall time
 (``CLOCK_MONOTONIC``, the same clock in every process on the host), which is compared with the
 moment of the kill.
@@ -122,9 +123,10 @@ def test_controller_killed_or_hung_quick_stops_every_drive(case: str, tmp_path: 
     rpdo_timeout_s, emcy, timeout_s, period_s = CASES[case]
     low_s, high_s = timeout_s - period_s - 0.005, timeout_s + SUPERVISE_PERIOD_S + SCHEDULING_S
     hang_file = tmp_path / "hang"
-    group = f"239.{random.randint(1, 254)}.{random.randint(1, 254)}.{random.randint(1, 254)}"
+    # an interface-local IPv6 group (never leaves the host) and a port of this test's own
+    group = f"ff11::{random.randint(1, 0xFFFE):x}"
     port = random.randint(20000, 60000)
-    bus = f"udp_multicast:{group}:{port}"
+    bus = f"udp_multicast:[{group}]:{port}"
     env = dict(os.environ)
     truth = tmp_path / "truth.npy"
     plant = subprocess.Popen(
