@@ -16,7 +16,7 @@ import ipaddress
 import math
 import os
 from pathlib import Path
-from typing import Literal
+from typing import Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -28,7 +28,8 @@ NO_NUL = r"^[^\x00]+$"  # a path or name handed to the OS: a NUL in it would rai
 # The anti-swing laws, by name: the one place the names are written. Each is the module
 # ppcdm_ctrl.control.laws.<name> (the control layer, above this one, builds its table of laws
 # from this list), with its gains in the section of the same name under ``controller``.
-LAW_NAMES: tuple[str, ...] = ("acat", "hold")
+LawName = Literal["acat", "hold"]
+LAW_NAMES: tuple[LawName, ...] = get_args(LawName)
 
 UDP_MULTICAST_PORT = 43113  # python-can's default for its udp_multicast interface
 
@@ -283,7 +284,7 @@ class Controller(Section):
     """The ACAT controller: loop rate, estimator, laws, limits and loops."""
 
     rate_hz: float = Field(200.0, ge=10, le=2000, description="control loop rate")
-    law: Literal[LAW_NAMES] = Field("hold", description="anti-swing law in ACTIVE")  # type: ignore[valid-type]
+    law: LawName = Field("hold", description="anti-swing law in ACTIVE")
     pretension_ramp_s: float = Field(0.1, gt=0, le=60, description="IDLE -> ACTIVE ramp time")
     engage_ramp_s: float = Field(
         0.1, ge=0, le=60, description="the law's demand fades in over this on entering ACTIVE"
