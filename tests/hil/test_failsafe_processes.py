@@ -112,7 +112,10 @@ class Lines:
 
 def _scenario_file(tmp_path: Path) -> Path:
     data = load_scenario("free-swing").model_dump(mode="json")
-    data.update(name="failsafe", duration_s=120.0)
+    # a still ship and a payload swinging 1-2 deg when the controller engages: enough to keep
+    # swinging after the kill; the shipped 5/10 deg of free-swing is more than the pretension
+    # ramp engages into without slackening a cable (measured: cable 3 at -0.5..0.5 N at its end)
+    data.update(name="failsafe", duration_s=120.0, initial={"theta_x_deg": 1.0, "theta_y_deg": 2.0})
     path = tmp_path / "failsafe.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
