@@ -27,9 +27,12 @@ def _config(tmp_path: Path, *, scenario: str | None = None, **daemon) -> Path:
     return write_config(tmp_path / "rig.yaml", cfg)
 
 
-def _emergency_scenario(tmp_path: Path) -> str:
-    """table4-5deg with drive 2 raising an emergency for 0.3 s."""
-    doc = yaml.safe_load((REPO / "config" / "scenarios" / "table4-5deg.yaml").read_text())
+def _emergency_scenario(tmp_path: Path, base: str = "table4-5deg") -> str:
+    """*base* with drive 2 raising an emergency for 0.3 s (``push`` without its push: a still
+    ship, for a test that arms again: arming into a swinging payload can slacken a cable, see
+    docs/operations.md)."""
+    doc = yaml.safe_load((REPO / "config" / "scenarios" / f"{base}.yaml").read_text())
+    doc.pop("push", None)
     doc["device_faults"] = [
         {"kind": "emergency", "node": 2, "start_s": EMERGENCY_AT_S, "duration_s": 0.3}
     ]
@@ -185,7 +188,7 @@ def test_reset_of_safe_in_the_running_daemon_then_arm_runs_again(tmp_path):
     """SAFE -> `ppcdm reset` (IDLE, drives disabled, latch cleared) -> `ppcdm arm`: the drive
     that faulted is fault-reset on that arm and the rig runs again (judged on fresh drive
     data, not on what the bus said before the reset)."""
-    config = _config(tmp_path, scenario=_emergency_scenario(tmp_path), autostart=True)
+    config = _config(tmp_path, scenario=_emergency_scenario(tmp_path, "push"), autostart=True)
     d = DaemonProcess(config, notify_socket=tmp_path / "notify")
     try:
         _wait_status(tmp_path, lambda s: s.get("state") == "SAFE" and s["latch"], 60.0)
