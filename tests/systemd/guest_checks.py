@@ -153,8 +153,11 @@ def write_config(*, faulty: bool = False, edit: Callable[[dict], None] | None = 
         d["state_dir"] = STATE_DIR
     if "operator_group" in keys:
         d["operator_group"] = OPERATOR_GROUP
-    scenario_name = cfg["plant"]["scenario"]
+    # the faulty run is reset and armed again: on a still ship (push without its push), since
+    # arming into the rolling platform's swing can slacken a cable (docs/operations.md)
+    scenario_name = "push" if faulty else cfg["plant"]["scenario"]
     scenario = yaml.safe_load((repo / f"config/scenarios/{scenario_name}.yaml").read_text())
+    scenario.pop("push", None)
     scenario["duration_s"] = SCENARIO_S
     if faulty:
         scenario["name"] += "-drive-lost"
