@@ -194,6 +194,9 @@ def check_start(rec: dict) -> None:
     rec["start"] = sh("systemctl", "start", UNIT, timeout=240)
     rec["status"] = status_cli()  # at once: what READY=1 promised
     rec["show"] = show("ActiveState", "SubState", "MainPID", "NRestarts")
+    # the recorder's thread opens its first file at its first flush (up to 0.5 s after the
+    # start), which may come after READY=1
+    wait_for(lambda: any(p.is_file() for p in Path(RECORD_DIR).glob("*.arrows")), 10.0)
     rec["record_modes"] = {
         p.name: oct(p.stat().st_mode & 0o777) for p in Path(RECORD_DIR).iterdir() if p.is_file()
     }
