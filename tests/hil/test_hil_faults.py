@@ -13,7 +13,6 @@ Run alone: ``.venv/bin/python -m pytest -m hil tests/hil``.
 
 from __future__ import annotations
 
-import itertools
 import math
 import struct
 import time
@@ -24,6 +23,7 @@ from pathlib import Path
 import can
 import numpy as np
 import pytest
+from closed_loop_harness import check_record
 
 from hal.canopen import profile as p
 from hal.types import DriveMode, Status
@@ -181,22 +181,6 @@ def _describe(run: ClosedLoopRun) -> str:
     )
 
 
-def _check_record(run: ClosedLoopRun) -> None:
-    """Every change of state is recorded with a cause, and explains every tick's state."""
-    trs = run.transitions
-    assert trs[0].source == State.IDLE and trs[0].target == State.PRETENSION
-    for a, b in itertools.pairwise(trs):
-        assert a.target == b.source
-        assert a.t_s <= b.t_s
-    for tr in trs:
-        assert tr.cause.strip(), tr
-    times = np.array([tr.t_s for tr in trs])
-    targets = np.array([int(tr.target) for tr in trs])
-    k = np.searchsorted(times, run.ticks[:, 0] + 1e-9, side="right") - 1
-    expected = np.where(k >= 0, targets[np.maximum(k, 0)], int(State.IDLE))
-    np.testing.assert_array_equal(run.ticks[:, STATE_COL].astype(int), expected)
-
-
 def _truth_at_ticks(run: ClosedLoopRun) -> np.ndarray:
     """Plant record rows at the tick times (lockstep: plant time is controller time)."""
     dt = run.record[1, 0] - run.record[0, 0]
@@ -312,7 +296,7 @@ def test_drive_heartbeat_lost_goes_safe_within_the_heartbeat_timeout(law: str) -
     assert all(fr.healthy)
     # see test_torque_command_stays_non_negative_while_a_drive_is_silent for the torque floor
     _check_on_the_way(fr, k_safe, torque_floor=False)
-    _check_record(fr.run)
+    check_record(fr.run)
 
 
 def test_drive_heartbeat_lost_realtime_goes_safe_within_timeout_plus_ticks() -> None:
@@ -344,7 +328,7 @@ def test_drive_heartbeat_lost_realtime_goes_safe_within_timeout_plus_ticks() -> 
     )
     assert low <= latency <= high
     _check_on_the_way(fr, k_safe, torque_floor=False)
-    _check_record(fr.run)
+    check_record(fr.run)
 
 
 def test_torque_command_stays_non_negative_while_a_drive_is_silent() -> None:
@@ -393,7 +377,7 @@ def test_drive_emergency_goes_safe_within_two_ticks(law: str) -> None:
         f"{rec[after][:, T_COLS].min(axis=0).round(2)} N (min per cable)"
     )
     _check_on_the_way(fr, k_safe)
-    _check_record(fr.run)
+    check_record(fr.run)
 
 
 # --- angle sensor silent / frozen ----------------------------------------------------------------
@@ -420,7 +404,7 @@ def test_angle_sensor_silent_holds_within_the_stale_bound(law: str) -> None:
     assert set(fr.states[k_hold:]) == {int(State.HOLD)}, _describe(fr.run)
     assert fr.run.transitions[-1].target == State.HOLD
     _check_on_the_way(fr, len(fr.states))
-    _check_record(fr.run)
+    check_record(fr.run)
 
 
 @pytest.mark.parametrize("law", LAWS)
@@ -443,7 +427,7 @@ def test_angle_sensor_frozen_holds_within_freeze_after_s(law: str) -> None:
     assert set(fr.states[k_hold:]) == {int(State.HOLD)}
     assert fr.keep["backend"].cache.implausible == 0
     _check_on_the_way(fr, k_hold)
-    _check_record(fr.run)
+    check_record(fr.run)
 
 
 # --- malformed and foreign frames ----------------------------------------------------------------
@@ -479,7 +463,7 @@ def test_malformed_and_unknown_frames_are_counted_and_the_law_stays_active() -> 
     assert all(fr.drives_ok[fr.k0 :])
     assert set(fr.write_status) == {Status.OK}
     _check_on_the_way(fr, len(fr.run.ticks) - 1)
-    _check_record(fr.run)
+    check_record(fr.run)
 
 
 # --- the bus gone --------------------------------------------------------------------------------
@@ -502,7 +486,7 @@ def test_bus_quiet_goes_safe_on_stale_load_cells(law: str) -> None:
     assert STALE_TICKS_MIN <= n <= STALE_TICKS_MAX
     assert fr.keep["emulated"].stats()["frames_dropped"] > 0
     _check_on_the_way(fr, k_safe)
-    _check_record(fr.run)
+    check_record(fr.run)
 
 
 @pytest.mark.parametrize("law", LAWS)
@@ -531,7 +515,7 @@ def test_python_can_error_goes_safe_with_a_bus_error(law: str) -> None:
     assert backend.send_errors == len(fr.run.ticks) - fr.k0
     assert backend.write_errors == backend.send_errors
     _check_on_the_way(fr, k_safe)
-    _check_record(fr.run)
+    check_record(fr.run)
 
 
 # --- bus supervision -----------------------------------------------------------------------------
@@ -553,7 +537,7 @@ def test_drive_leaving_nmt_operational_goes_safe_naming_the_node() -> None:
     assert fr.wall[k_fault] - fr.wall[fr.k0] <= HB_PERIOD_S + HB_JITTER_S + 0.05
     k_safe = _check_safe(fr, k_fault, cause)
     _check_on_the_way(fr, k_safe, torque_floor=False)
-    _check_record(fr.run)
+    check_record(fr.run)
 
 
 def _second_master(keep: dict) -> None:
@@ -575,7 +559,7 @@ def test_another_master_on_the_bus_goes_safe() -> None:
     assert fr.keep["backend"].cache.foreign_frames == 1
     k_safe = _check_safe(fr, k_fault, cause)
     _check_on_the_way(fr, k_safe)
-    _check_record(fr.run)
+    check_record(fr.run)
 
 
 def test_extended_frame_on_a_tpdo_id_is_not_decoded() -> None:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import re
 import signal
+import socket
 import time
 
 import pytest
@@ -78,8 +79,14 @@ def test_the_child_stops_when_the_daemon_is_killed(tmp_path):
         d.close()
 
 
-def test_free_udp_port_is_a_port():
-    assert 1 <= free_udp_port() <= 65535
+def test_free_udp_port_is_a_port_we_can_bind():
+    """The port handed to a run is one this host lets a new socket bind (as the plant's and the
+    daemon's udp_multicast buses then do)."""
+    port = free_udp_port()
+    assert 1 <= port <= 65535
+    with socket.socket(socket.AF_INET6, socket.SOCK_DGRAM) as s:
+        s.bind(("::", port))  # raises if the port were taken
+        assert s.getsockname()[1] == port
 
 
 @pytest.mark.slow
