@@ -125,6 +125,14 @@ def _files(d: Path) -> list[Path]:
     return sorted(d.glob("ticks-*.arrows"), key=lambda p: int(p.stem.rsplit("-", 1)[1]))
 
 
+def _last_with_rows(files: list[Path], rows: int) -> Path:
+    """The last file holding at least ``rows`` rows: the run's last file may be a short tail
+    (the rotation by size can fall just before the run ends)."""
+    long = [f for f in files if read_recording(f).num_rows >= rows]
+    assert long, [(f.name, read_recording(f).num_rows) for f in files]
+    return long[-1]
+
+
 def _replay(capsys, *args: str) -> tuple[int, str, str]:
     rc = cli_main(["replay", *map(str, args)])
     out = capsys.readouterr()
@@ -302,7 +310,7 @@ def test_a_missing_middle_file_is_refused(rec_copy, capsys):
 
 def test_dropped_rows_are_refused(rec_copy, capsys):
     """Rows the recorder dropped (a full queue): a gap in the tick numbers."""
-    f = _files(rec_copy)[-1]
+    f = _last_with_rows(_files(rec_copy)[1:], 10)  # file 0 is cut short below
     table = read_recording(f)
     first = int(schema_metadata(table.schema)[rf.META_FIRST_ROW])
     _rewrite(f, pa.concat_tables([table.slice(0, 5), table.slice(8)]))
@@ -347,7 +355,7 @@ def test_an_old_recording_is_refused_naming_the_missing_columns(rec_copy, capsys
 def test_replay_in_small_chunks_finds_the_same(rec_copy, capsys, monkeypatch):
     files = _files(rec_copy)
     _set_value(files[0], "T2_target_n", 3, 1.0)
-    _set_value(files[-1], "v3_cmd_m_s", 7, 0.5)
+    _set_value(_last_with_rows(files[1:], 8), "v3_cmd_m_s", 7, 0.5)
     rc, out, _ = _replay(capsys, rec_copy, "--json")
     whole = json.loads(out)
     monkeypatch.setattr(rp, "CHUNK_ROWS", 7)
