@@ -13,6 +13,7 @@ from pydantic import Field, model_validator
 
 from ppcdm_ctrl.model.config_loader import ConfigError, load_model, read_yaml
 from ppcdm_ctrl.model.params import Section
+from ppcdm_ctrl.model.shipped import config_dir
 
 
 class StillShipSpec(Section):
@@ -187,7 +188,7 @@ class Scenario(Section):
 
 def scenario_dir() -> Path:
     """The directory of the standard scenarios: ``config/scenarios`` beside the packages."""
-    return Path(__file__).resolve().parent.parent / "config" / "scenarios"
+    return config_dir() / "scenarios"
 
 
 def standard_scenarios() -> list[str]:

@@ -12,15 +12,15 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
-from pathlib import Path
 
 from ppcdm_ctrl.cli.extras import missing_extra_line
 from ppcdm_ctrl.model.config_loader import ConfigError, read_yaml
+from ppcdm_ctrl.model.shipped import default_rig_file
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_BAD_INPUT = 2
-DEFAULT_RIG = Path(__file__).resolve().parents[2] / "config" / "rig.yaml"
+DEFAULT_RIG = default_rig_file()
 
 # Tuning and analysis subcommands: (name, module, help). Each module offers
 # ``configure_parser(parser)`` and ``run(args) -> int`` and imports its heavy libraries

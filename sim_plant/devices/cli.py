@@ -27,16 +27,16 @@ import sys
 import threading
 import time
 from collections.abc import Sequence
-from pathlib import Path
 from typing import NotRequired, TypedDict
 
 from ppcdm_ctrl.model.config_loader import ConfigError
 from ppcdm_ctrl.model.params import UDP_MULTICAST_PORT, host_local_group
+from ppcdm_ctrl.model.shipped import default_rig_file
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_BAD_INPUT = 2
-DEFAULT_RIG = Path(__file__).resolve().parents[2] / "config" / "rig.yaml"
+DEFAULT_RIG = default_rig_file()
 DEFAULT_VIRTUAL_CHANNEL = "ppcdm"
 STATUS_PERIOD_S = 5.0
 
