@@ -92,6 +92,7 @@ controller:
 hal:                           # the rig's CANopen drives and sensors on SocketCAN can0
   backend: can                 # sim-direct (the software rig in-process) needs a plant section
   bus: {interface: socketcan, channel: can0, bitrate: 1000000, port: 43113}  # port: udp_multicast only
+  bus_file: null               # the nodes, PDOs and scaling (kind: bus), relative to this file; null: bus/scale_rig.yaml
   node_timeout_s: 2.0
   heartbeat_timeout_s: 0.35  # a drive silent this long is lost (it beats every 100 ms)
 daemon:

@@ -51,7 +51,6 @@ import math
 import queue
 import threading
 import time
-from pathlib import Path
 from typing import cast
 
 import can
@@ -66,10 +65,11 @@ from hal.canopen.cache import NMT_HARD_NODES, BusCache, StandardFrameListener
 from hal.canopen.udp_bus import open_udp_multicast
 from hal.errors import HalActivationError, HalConfigurationError
 from hal.types import DriveCommand, DriveMode, SensorSnapshot, Status
+from ppcdm_ctrl.model.shipped import config_dir
 
 log = logging.getLogger(__name__)
 
-EDS_DIR = Path(__file__).resolve().parent / "eds"
+EDS_DIR = config_dir() / "bus" / "eds"
 NODE_KINDS = {
     **dict.fromkeys(p.DRIVE_IDS, "winch_drive"),
     p.INCLINOMETER_ID: "inclinometer",

@@ -1,10 +1,11 @@
 """The rig's EDS files, generated from the bus profile (``python -m hal.canopen.make_eds``).
 
-One EDS per device kind (``hal/canopen/eds/<kind>.eds``): the CiA 301 communication objects
-(device type, error register, COB-ID SYNC, heartbeat producer, identity, the PDO communication
-and mapping parameters with the defaults of :mod:`hal.canopen.profile`'s ``PdoLayout``\\ s) and
-the application objects (the CiA 402 drive objects; the sensors' value objects), their data
-types taken from the layouts' struct formats. COB-IDs are written ``$NODEID+0x...`` so one
+One EDS per device kind (``config/bus/eds/<kind>.eds``, which ``config/bus/scale_rig.yaml``
+references): the CiA 301 communication objects (device type, error register, COB-ID SYNC,
+heartbeat producer, identity, the PDO communication and mapping parameters with the defaults
+of :mod:`hal.canopen.profile`'s ``PdoLayout``\\ s) and the application objects (the CiA 402
+drive objects; the sensors' value objects), their data types taken from the layouts' struct
+formats. COB-IDs are written ``$NODEID+0x...`` so one
 file serves the three drives; :func:`load_od` resolves them for a node id.
 
 The files are written by canopen's own EDS writer; ``canopen.export_od`` is that writer without
@@ -27,8 +28,9 @@ from canopen.objectdictionary.eds import export_eds
 
 from hal.canopen import profile as p
 from hal.canopen.profile import PdoLayout
+from ppcdm_ctrl.model.shipped import config_dir
 
-EDS_DIR = Path(__file__).resolve().parent / "eds"
+EDS_DIR = config_dir() / "bus" / "eds"  # beside the bus files that reference them
 
 DRIVE_KIND = "winch_drive"
 SENSOR_KIND = {

@@ -2,7 +2,7 @@
 
 Both sides of the bus use this module: the controller's CAN backend (``hal.canopen.backend``)
 and the emulated devices of the software rig (``sim_plant.devices``); the EDS files in
-``hal/canopen/eds/`` are generated from it (``python -m hal.canopen.make_eds``) and a test
+``config/bus/eds/`` are generated from it (``python -m hal.canopen.make_eds``) and a test
 checks that they agree. Values on the bus are integers in the units given here; every scale is
 "physical unit per count".
 

@@ -53,7 +53,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     chk = sub.add_parser("check-config", help="validate config files without running")
-    chk.add_argument("files", nargs="+", metavar="FILE", help="rig or scenario YAML files")
+    chk.add_argument("files", nargs="+", metavar="FILE", help="rig, bus or scenario YAML files")
 
     sim = sub.add_parser("sim", help="run a scenario offline on the software rig")
     sim.add_argument("scenario", help="standard scenario name (e.g. table4-5deg) or YAML path")
@@ -132,11 +132,18 @@ def cmd_check_config(files: Sequence[str]) -> int:
             data = read_yaml(name)
             if "kind" not in data:
                 raise ConfigError(
-                    name, ["kind: required key is missing: use 'rig', 'overlay' or 'scenario'"]
+                    name,
+                    ["kind: required key is missing: use 'rig', 'overlay', 'bus' or 'scenario'"],
                 )
             kind = data["kind"]
             if kind in ("rig", "overlay"):
-                _check_plant_scenario(name, load_rig(name))
+                rig = load_rig(name)
+                _check_plant_scenario(name, rig)
+                _check_bus(name, rig)
+            elif kind == "bus":
+                from hal.canopen.bus_layout import load_bus_layout
+
+                load_bus_layout(name)
             elif kind == "scenario":
                 from sim_plant.scenario import load_scenario
 
@@ -146,7 +153,7 @@ def cmd_check_config(files: Sequence[str]) -> int:
                     name,
                     [
                         f"kind: value {short(kind)} is not allowed: "
-                        "use 'rig', 'overlay' or 'scenario'"
+                        "use 'rig', 'overlay', 'bus' or 'scenario'"
                     ],
                 )
             print(f"{name}: ok ({kind})")
@@ -173,6 +180,17 @@ def _check_plant_scenario(name: str, rig) -> None:
         raise ConfigError(
             name, [f"plant.scenario: {line}" for line in str(exc).splitlines()]
         ) from None
+
+
+def _check_bus(name: str, rig) -> None:
+    """The rig's bus file (``hal.bus_file``, or the shipped scale rig's) must load and compile
+    against its EDS files, and give what the rig file asks of it; nothing is sent on a bus.
+
+    :raises ConfigError: naming the bus file and key (its own problems) or the rig file.
+    """
+    from hal.canopen.bus_layout import rig_bus_layout
+
+    rig_bus_layout(rig, name)
 
 
 def _compose_plant(rig):

@@ -354,6 +354,13 @@ class HalSettings(Section):
 
     backend: Literal["sim-direct", "can"] = Field("sim-direct", description="registry name")
     bus: BusSettings = Field(default_factory=BusSettings)
+    bus_file: str | None = Field(
+        None,
+        min_length=1,
+        pattern=NO_NUL,
+        description="the rig's CANopen nodes (kind: bus), relative to this file; none: the "
+        "shipped config/bus/scale_rig.yaml",
+    )
     node_timeout_s: float = Field(2.0, gt=0, le=60, description="configure: wait for nodes")
     heartbeat_timeout_s: float = Field(
         0.35,

@@ -1,7 +1,7 @@
 """The software rig's devices on a CANopen bus (hardware-in-the-loop without hardware).
 
 Three CiA 402 winch drives and four sensor nodes, each a canopen ``LocalNode`` with the EDS of
-``hal/canopen/eds/``, around one :class:`~sim_plant.plant.Plant`; see
+``config/bus/eds/``, around one :class:`~sim_plant.plant.Plant`; see
 :mod:`sim_plant.devices.emulated_rig`. ``ppcdm plant`` runs them: :mod:`sim_plant.devices.cli`.
 
 The names below are imported on first use, so ``import sim_plant.devices.cli`` (for the command

@@ -417,19 +417,19 @@ def test_check_config_wrong_kind(capsys: pytest.CaptureFixture[str], tmp_path: P
     assert rc == EXIT_BAD_INPUT
     assert (
         err.strip()
-        == f"{path}: kind: value 'rog' is not allowed: use 'rig', 'overlay' or 'scenario'"
+        == f"{path}: kind: value 'rog' is not allowed: use 'rig', 'overlay', 'bus' or 'scenario'"
     )
 
 
 def test_check_config_file_without_kind(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     # check-config needs an explicit kind (load_rig/load_scenario default it). The message today
-    # reads "kind: value None is not allowed: use 'rig', 'overlay' or 'scenario'".
+    # reads "kind: required key is missing: use 'rig', 'overlay', 'bus' or 'scenario'".
     path = _write(tmp_path, "no-kind", "name: x\n")
     rc, _, err = _cli(capsys, "check-config", str(path))
     assert rc == EXIT_BAD_INPUT
     assert str(path) in err
     assert "kind" in err
-    assert "'rig', 'overlay' or 'scenario'" in err
+    assert "'rig', 'overlay', 'bus' or 'scenario'" in err
 
 
 def test_check_config_reports_every_file_and_fails_if_any_is_bad(
