@@ -288,7 +288,7 @@ def test_the_heartbeat_timeout_must_cover_the_drives_heartbeat(tmp_path: Path) -
 def shared_eds() -> Path:
     found = shared_eds_dir()
     if found is None:
-        pytest.skip("no ../shared/eds beside the checkout (set PPCDM_SHARED_EDS)")
+        pytest.skip("no ../shared/eds/ beside the checkout (set PPCDM_SHARED_EDS)")
     return found
 
 
