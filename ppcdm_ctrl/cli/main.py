@@ -86,6 +86,12 @@ def _parser() -> argparse.ArgumentParser:
         mod = importlib.import_module(module)
         mod.configure_parser(sub.add_parser(name, help=text, description=text))
 
+    from ppcdm_ctrl.cli import bus_command
+
+    bus_command.configure_parser(
+        sub.add_parser("bus", help="commissioning: scan, check and monitor the rig's CAN bus")
+    )
+
     # its parser needs only the core; running it needs the simulator (the 'sim' extra)
     from sim_plant.devices.cli import configure_parser
 
