@@ -129,7 +129,12 @@ def run(args: argparse.Namespace) -> int:
 
     # canopen logs an SDO timeout as an error; the tables say it, once, in their own words
     logging.getLogger("canopen").addHandler(logging.NullHandler())
-    rig = load_rig(args.config)  # ConfigError: exit 2 (main)
+    rig = load_rig(args.config)  # ConfigError: exit 2 (main), before the bus is opened
+    expected = None
+    if args.bus_command != "scan":
+        from ppcdm_ctrl.tools.commissioning.expected import expected_rig
+
+        expected = expected_rig(rig, args.config)  # the bus file compiled: ConfigError too
     what = f"ppcdm bus {args.bus_command}"
     try:
         if args.bus is None:
@@ -143,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
         ba.refuse_if_daemon_owns(rig, what)
         bus = ba.open_target(target)
         try:
-            return _HANDLERS[args.bus_command](args, rig, bus, target.label)
+            return _HANDLERS[args.bus_command](args, bus, target.label, expected)
         finally:
             bus.shutdown()
     except ba.CommissioningError as exc:
@@ -151,7 +156,7 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_FAILURE
 
 
-def _scan(args: argparse.Namespace, rig, bus, label: str) -> int:
+def _scan(args: argparse.Namespace, bus, label: str, expected) -> int:
     import json
 
     from ppcdm_ctrl.tools.commissioning.scan import format_scan, scan, scan_json
@@ -169,24 +174,21 @@ def _scan(args: argparse.Namespace, rig, bus, label: str) -> int:
     return EXIT_OK
 
 
-def _check(args: argparse.Namespace, rig, bus, label: str) -> int:
+def _check(args: argparse.Namespace, bus, label: str, expected) -> int:
     import json
 
     from ppcdm_ctrl.tools.commissioning.check import check_json, check_rig, format_check
-    from ppcdm_ctrl.tools.commissioning.expected import expected_rig
 
-    result = check_rig(bus, label, expected_rig(rig), args.timeout)
+    result = check_rig(bus, label, expected, args.timeout)
     print(json.dumps(check_json(result), indent=2) if args.json else format_check(result))
     return EXIT_OK if result.passed else EXIT_FAILURE
 
 
-def _monitor(args: argparse.Namespace, rig, bus, label: str) -> int:
+def _monitor(args: argparse.Namespace, bus, label: str, expected) -> int:
     import json
 
-    from ppcdm_ctrl.tools.commissioning.expected import expected_rig
     from ppcdm_ctrl.tools.commissioning.monitor import CycleFormat, Monitor
 
-    expected = expected_rig(rig)
     fmt: list[CycleFormat] = []
 
     def emit(cycle) -> None:

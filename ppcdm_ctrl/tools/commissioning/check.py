@@ -5,9 +5,9 @@ identity (0x1018 vendor id, product code and, where the layout gives one, revisi
 producer heartbeat time (0x1017), every PDO's communication parameters (COB-ID and valid bit,
 transmission type) and mapping, and the scaling objects (a drive's rated torque 0x6076). Each
 row is OK, MISMATCH (the device says something else), ABSENT (the node does not answer, or has
-no such object), CONFIGURE (differs, but the master writes it at configure: the layout says
-``mapping: write``) or EXTRA (a node heard on the bus that the rig does not have). Any
-MISMATCH or ABSENT fails the check.
+no such object), CONFIGURE (differs, but the master writes it at configure: a PDO with
+``mapping: write``, a heartbeat time the bus file sets) or EXTRA (a node heard on the bus that
+the rig does not have). Any MISMATCH or ABSENT fails the check.
 """
 
 from __future__ import annotations
@@ -108,7 +108,8 @@ class _NodeCheck:
             heard = "not heard" if heard_state is None else nmt_name(heard_state)
             if heard_ms is not None:
                 heard += f", every {heard_ms:.0f} ms"
-            status = OK if got == n.heartbeat_ms else (MISMATCH if r.ok else ABSENT)
+            differs = CONFIGURE if n.heartbeat_written else MISMATCH
+            status = OK if got == n.heartbeat_ms else (differs if r.ok else ABSENT)
             self.add(
                 "heartbeat (0x1017)",
                 f"{n.heartbeat_ms} ms",

@@ -1,16 +1,15 @@
 """What should answer on the bus: the rig's nodes, identities, PDOs and scaling, as the
 commissioning commands compare and decode them.
 
-:class:`ExpectedRig` is the one shape :mod:`.check` and :mod:`.monitor` read. It is built from
-the rig's layout by :func:`expected_rig`; the source is this module's only tie to where the
-layout lives (today :mod:`hal.canopen.profile` and the EDS files beside it; the bus file's
-compiled layout when it exists), so swapping the source changes nothing else.
+:class:`ExpectedRig` is the one shape :mod:`.check` and :mod:`.monitor` read. :func:`expected_rig`
+builds it from the rig file's bus file compiled against its EDS files
+(:func:`hal.canopen.bus_layout.rig_bus_layout`, as the master and ``ppcdm check-config`` read
+it); this module is the commands' only tie to that layout.
 
-Names follow the bus file's vocabulary: a node's ``role`` (``winch_drive``, ``inclinometer``,
-``load_cell``, ``ship_motion``, ``crane_encoder``) and each mapped object's ``signal``
-(``statusword``, ``position``, ``theta_x``, ``tension_1``, ...). ``factor`` is SI per count
-(rad, rad/s, N m, N, m); NaN where it depends on a value read from the device (a drive's rated
-torque, 0x6076).
+Names are the bus file's: a node's name and ``role``, each mapped object's ``signal``.
+``factor`` is SI per count (rad, rad/s, N m, N, m); for a torque in per mille of the rated
+torque read from the device (``rated_torque_n_m: from_device``) it is NaN, and
+``per_rated_n_m`` (SI per count per N m of rated torque) gives it once 0x6076 is read.
 """
 
 from __future__ import annotations
@@ -18,15 +17,16 @@ from __future__ import annotations
 import math
 import struct
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal
 
+from hal.canopen.bus_layout import BusLayout, CompiledPdo, NodeLayout, rig_bus_layout
+from ppcdm_ctrl.model.bus_schema import SIGNALS
 from ppcdm_ctrl.model.params import Rig
 
 Dimension = Literal["raw", "angle", "angular_velocity", "torque", "force", "length"]
 RATED_TORQUE = 0x6076  # CiA 402 motor rated torque, mN m
 HEARTBEAT_PRODUCER = 0x1017
-_STRUCT_CODE = {(8, True): "b", (8, False): "B", (16, True): "h", (16, False): "H",
-                (32, True): "i", (32, False): "I"}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -36,12 +36,15 @@ class MappedField:
     signal: str
     index: int
     sub: int
-    bits: int
-    signed: bool
+    code: str  # struct code of the value (little-endian)
     dimension: Dimension
     factor: float = 1.0  # SI per count; NaN: needs the rated torque read from the device
     offset: float = 0.0
-    per_mille_rated: bool = False  # torque in per mille of 0x6076
+    per_rated_n_m: float = math.nan  # from_device torque: SI per count per N m rated
+
+    @property
+    def bits(self) -> int:
+        return 8 * struct.calcsize("<" + self.code)
 
     @property
     def entry(self) -> int:
@@ -75,12 +78,9 @@ class ExpectedPdo:
     def entries(self) -> list[int]:
         return [f.entry for f in self.fields]
 
-    def codec(self) -> struct.Struct | None:
-        """The payload's struct (None when a field is not a whole number of bytes we know)."""
-        codes = [_STRUCT_CODE.get((f.bits, f.signed)) for f in self.fields]
-        if None in codes:
-            return None
-        return struct.Struct("<" + "".join(c for c in codes if c is not None))
+    def codec(self) -> struct.Struct:
+        """The payload's struct."""
+        return struct.Struct("<" + "".join(f.code for f in self.fields))
 
 
 @dataclass(frozen=True)
@@ -96,8 +96,9 @@ class ExpectedNode:
     profile: int  # low 16 bits of 0x1000
     heartbeat_ms: int | None  # 0x1017 the node should produce (None: not checked)
     pdos: tuple[ExpectedPdo, ...]
-    rated_torque_mnm: int | None = None  # 0x6076 expected (None: read, not compared)
+    rated_torque_mnm: int | None = None  # 0x6076 expected (None: not compared)
     reads_rated_torque: bool = False  # the drive's torque scale needs 0x6076
+    heartbeat_written: bool = False  # the master writes 0x1017 at configure
 
 
 @dataclass(frozen=True)
@@ -112,70 +113,80 @@ class ExpectedRig:
         return next(n for n in self.nodes if n.node_id == node_id)
 
 
-def expected_rig(rig: Rig) -> ExpectedRig:
-    """The rig file's nodes as the commissioning commands compare and decode them."""
-    return _from_profile(rig)
+def expected_rig(rig: Rig, rig_path: str | Path) -> ExpectedRig:
+    """The rig file's bus, compiled, as the commissioning commands compare and decode it.
+
+    :raises ConfigError: the bus file or its EDS files have a problem (exit 2).
+    """
+    return from_layout(rig_bus_layout(rig, rig_path))
 
 
-# --- today's source: hal.canopen.profile and its EDS files ---------------------------------------
-def _from_profile(rig: Rig) -> ExpectedRig:
-    from hal.canopen import profile as p
-    from hal.canopen.make_eds import kind_of, load_node_od, rpdo_layouts, tpdo_layouts
-    from hal.canopen.make_eds import transmission_type as tt
+def from_layout(layout: BusLayout) -> ExpectedRig:
+    """A compiled bus layout in the commissioning commands' shape."""
+    return ExpectedRig(str(layout.path), tuple(_node(n) for n in layout.nodes), layout.sync_cob_id)
 
-    deg = math.pi / 180.0
-    # (index, sub) -> (signal, dimension, SI per count); per node role where it differs
-    common = {
-        (p.STATUSWORD, 0): ("statusword", "raw", 1.0),
-        (p.CONTROLWORD, 0): ("controlword", "raw", 1.0),
-        (p.MODES_OF_OPERATION, 0): ("mode", "raw", 1.0),
-        (p.TORQUE_ACTUAL, 0): ("torque", "torque", p.TORQUE_SCALE_N_M),
-        (p.TARGET_TORQUE, 0): ("target_torque", "torque", p.TORQUE_SCALE_N_M),
-        (p.VELOCITY_ACTUAL, 0): ("velocity", "angular_velocity", p.VELOCITY_SCALE_RAD_S),
-        (p.TARGET_VELOCITY, 0): ("target_velocity", "angular_velocity", p.VELOCITY_SCALE_RAD_S),
-        (p.POSITION_ACTUAL, 0): ("position", "angle", 2 * math.pi / p.ENCODER_COUNTS_PER_REV),
-        (p.SLOPE_LONG, 0): ("theta_x", "angle", p.ANGLE_SCALE_DEG * deg),
-        (p.SLOPE_LAT, 0): ("theta_y", "angle", p.ANGLE_SCALE_DEG * deg),
-        (p.LOAD_VALUES, 1): ("tension_1", "force", p.LOAD_SCALE_N),
-        (p.LOAD_VALUES, 2): ("tension_2", "force", p.LOAD_SCALE_N),
-        (p.LOAD_VALUES, 3): ("tension_3", "force", p.LOAD_SCALE_N),
-        (p.LOAD_VALUES, 4): ("lift_tension", "force", p.LOAD_SCALE_N),
-        (p.SHIP_VALUES, 1): ("roll", "angle", p.SHIP_SCALE_DEG * deg),
-        (p.SHIP_VALUES, 2): ("pitch", "angle", p.SHIP_SCALE_DEG * deg),
-        (p.SHIP_VALUES, 3): ("roll_rate", "angular_velocity", p.SHIP_SCALE_DEG * deg),
-        (p.SHIP_VALUES, 4): ("pitch_rate", "angular_velocity", p.SHIP_SCALE_DEG * deg),
-        (p.CRANE_VALUES, 1): ("hoist", "length", p.HOIST_SCALE_M),
-        (p.CRANE_VALUES, 2): ("slew", "angle", p.CRANE_ANGLE_SCALE_DEG * deg),
-        (p.CRANE_VALUES, 3): ("luff", "angle", p.CRANE_ANGLE_SCALE_DEG * deg),
-    }
 
-    def pdo(nid: int, direction: Literal["tx", "rx"], number: int, layout) -> ExpectedPdo:
-        fields = []
-        for (index, sub, bits), code in zip(layout.objects, layout.fmt.lstrip("<"), strict=True):
-            signal, dim, factor = common[(index, sub)]
-            fields.append(MappedField(signal, index, sub, bits, code.islower(), dim, factor))
-        return ExpectedPdo(direction, number, layout.cob_id, tt(nid, layout), tuple(fields))
+def _node(n: NodeLayout) -> ExpectedNode:
+    written = next((w.value for w in n.sdo_writes if w.index == HEARTBEAT_PRODUCER), None)
+    heartbeat = written if written is not None else _default(n, HEARTBEAT_PRODUCER)
+    return ExpectedNode(
+        name=n.name,
+        node_id=n.node_id,
+        role=n.role,
+        vendor_id=n.identity.vendor_id,
+        product_code=n.identity.product_code,
+        revision=n.identity.revision,
+        profile=n.profile,
+        heartbeat_ms=heartbeat,
+        pdos=tuple(_pdo(pdo) for pdo in n.pdos),
+        rated_torque_mnm=_fixed_rated_torque_mnm(n),
+        reads_rated_torque=n.rated_torque_from_device,
+        heartbeat_written=written is not None,
+    )
 
-    nodes = []
-    for nid in p.ALL_IDS:
-        kind = kind_of(nid)
-        info = load_node_od(nid).device_information
-        device_type = p.DEVICE_TYPE["drive" if nid in p.DRIVE_IDS else kind]
-        pdos = [pdo(nid, "tx", k, lay) for k, lay in enumerate(tpdo_layouts(nid), start=1)]
-        pdos += [pdo(nid, "rx", k, lay) for k, lay in enumerate(rpdo_layouts(nid), start=1)]
-        drive = nid in p.DRIVE_IDS
-        nodes.append(
-            ExpectedNode(
-                name=f"{kind}_{p.DRIVE_IDS.index(nid) + 1}" if drive else kind,
-                node_id=nid,
-                role=kind,
-                vendor_id=int(info.vendor_number or 0),
-                product_code=int(info.product_number or 0),
-                revision=None if info.revision_number is None else int(info.revision_number),
-                profile=device_type & 0xFFFF,
-                heartbeat_ms=p.HEARTBEAT_PERIOD_MS,
-                pdos=tuple(pdos),
-                rated_torque_mnm=p.RATED_TORQUE_MNM if drive else None,
+
+def _pdo(pdo: CompiledPdo) -> ExpectedPdo:
+    fields = []
+    for e in pdo.entries:
+        from_device = e.scaling is not None and e.scaling.rated_torque_from_device
+        fields.append(
+            MappedField(
+                signal=e.signal,
+                index=e.index,
+                sub=e.sub,
+                code=e.code,
+                dimension=SIGNALS[e.signal].dimension,
+                factor=e.scale,
+                offset=e.offset,
+                per_rated_n_m=e.scaling.factor(1.0) if from_device and e.scaling else math.nan,
             )
         )
-    return ExpectedRig("hal/canopen/profile.py", tuple(nodes), p.SYNC_COB_ID)
+    return ExpectedPdo(
+        direction="tx" if pdo.tx else "rx",
+        number=pdo.number,
+        cob_id=pdo.cob_id,
+        transmission=pdo.transmission,
+        fields=tuple(fields),
+        mapping="write" if pdo.write_mapping else "check",
+    )
+
+
+def _default(n: NodeLayout, index: int, sub: int = 0) -> int | None:
+    try:
+        value = n.od.get_variable(index, sub).default
+    except (KeyError, AttributeError):
+        return None
+    return value if isinstance(value, int) else None
+
+
+def _fixed_rated_torque_mnm(n: NodeLayout) -> int | None:
+    """0x6076 as the bus file fixes it (a per-mille torque with a rated torque in N m), where
+    the node's EDS has 0x6076 to read; else None (not compared)."""
+    if _default(n, RATED_TORQUE) is None and RATED_TORQUE not in n.od:
+        return None
+    for pdo in n.pdos:
+        for e in pdo.entries:
+            rated = e.scaling.rated_torque_n_m if e.scaling is not None else None
+            if isinstance(rated, float | int) and not isinstance(rated, bool):
+                return round(1000 * rated)
+    return None

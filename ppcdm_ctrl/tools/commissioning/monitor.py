@@ -113,14 +113,12 @@ def decoders(rig: ExpectedRig, rated_torque_mnm: dict[int, int]) -> dict[int, _D
     for node in rig.nodes:
         for pdo in node.pdos:
             codec = pdo.codec()
-            if codec is None:
-                continue
             fields = []
             for f in pdo.fields:
                 factor = f.factor
-                if math.isnan(factor) and f.per_mille_rated:
+                if math.isnan(factor) and not math.isnan(f.per_rated_n_m):
                     rated = rated_torque_mnm.get(node.node_id)
-                    factor = math.nan if rated is None else rated * 1e-6
+                    factor = math.nan if rated is None else rated * 1e-3 * f.per_rated_n_m
                 fields.append((f, display_of(node.role, f), factor))
             out[pdo.cob_id] = _Decoder(node, pdo, codec, tuple(fields))
     return out
@@ -135,7 +133,15 @@ class Cycle:
     nodes: dict[str, dict[str, float | int | str]]
 
     def json(self) -> dict:
-        return {"sync": self.index, "t_s": round(self.t_s, 6), "nodes": self.nodes}
+        """As JSON (a value that cannot be scaled, NaN, is null)."""
+        nodes = {
+            name: {
+                k: None if isinstance(v, float) and not math.isfinite(v) else v
+                for k, v in values.items()
+            }
+            for name, values in self.nodes.items()
+        }
+        return {"sync": self.index, "t_s": round(self.t_s, 6), "nodes": nodes}
 
 
 class CycleFormat:

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from bus_files import scale_rig_bus, write_bus
 from emulated_bus import emulated_rig, nodes_operational
 
 from hal.canopen import profile as p
@@ -29,6 +30,15 @@ def config(rig_yaml: dict, tmp_path: Path) -> Path:
     path = tmp_path / "rig.yaml"
     path.write_text(yaml.safe_dump(rig_yaml))
     return path
+
+
+def _with_bus_file(config: Path, bus: dict) -> Path:
+    """The rig file *config* pointing at a bus file with *bus* beside it."""
+    write_bus(config.parent / "bus.yaml", bus)
+    data = yaml.safe_load(config.read_text())
+    data["hal"]["bus_file"] = "bus.yaml"
+    config.write_text(yaml.safe_dump(data))
+    return config
 
 
 def _silent() -> str:
@@ -55,6 +65,18 @@ def test_a_bad_config_exits_2(tmp_path: Path, capsys) -> None:
     bad.write_text("kind: rig\nhal: {bus: {interface: virtual, bitrate: 7}}\n")
     assert main(["bus", "check", "--config", str(bad), "--bus", _silent()]) == EXIT_BAD_INPUT
     assert "hal.bus.bitrate" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["check", "monitor"])
+def test_a_bad_bus_file_exits_2_before_the_bus_is_opened(command, config: Path, capsys) -> None:
+    bus = scale_rig_bus()
+    bus["nodes"]["winch-2"]["node_id"] = 1
+    config = _with_bus_file(config, bus)
+    # a bus spec that cannot be opened: exit 2 (not 1) shows the bus was never tried
+    argv = ["bus", command, "--config", str(config), "--bus", "socketcan:nosuchcan9"]
+    assert main(argv) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert "bus.yaml" in err and "nodes.winch-2.node_id" in err
 
 
 @pytest.mark.parametrize("command", ["scan", "check", "monitor"])
@@ -136,6 +158,35 @@ def test_monitor_prints_a_json_line_per_cycle(rig_bus, config: Path, capsys) -> 
     lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert len(lines) >= 5
     assert [d["sync"] for d in lines] == list(range(lines[0]["sync"], lines[-1]["sync"] + 1))
-    crane = lines[-1]["nodes"]["crane_encoder"]
+    crane = lines[-1]["nodes"]["crane-encoder"]
     assert crane["luff_deg"] == pytest.approx(emulated.rig.crane.luff_deg, abs=0.02)
-    assert lines[-1]["nodes"]["winch_drive_1"]["state"] == "SWITCH ON DISABLED"
+    assert lines[-1]["nodes"]["winch-1"]["state"] == "SWITCH ON DISABLED"
+
+
+@hil
+def test_check_fails_on_a_bus_file_with_a_wrong_product_code_or_mapping(
+    rig_bus, config: Path, capsys
+) -> None:
+    _, bus = rig_bus
+    data = scale_rig_bus()
+    data["nodes"]["winch-2"]["identity"]["product_code"] = "0x00001234"
+    objects = data["nodes"]["load-cells"]["tpdos"][0]["objects"]
+    objects[0], objects[1] = objects[1], objects[0]  # cables I and II swapped
+    config = _with_bus_file(config, data)
+    assert main(["bus", "check", "--config", str(config), "--bus", bus, "--json"]) == EXIT_FAILURE
+    doc = json.loads(capsys.readouterr().out)
+    failing = {(r["node"], r["item"]): r for r in doc["rows"] if r["status"] != "OK"}
+    assert set(failing) == {
+        ("winch-2", "product code (0x1018:2)"),
+        ("load-cells", "TPDO1 mapping (0x1A00)"),
+    }
+    assert {r["status"] for r in failing.values()} == {"MISMATCH"}
+    assert failing[("winch-2", "product code (0x1018:2)")]["expected"] == "0x00001234"
+    assert failing[("load-cells", "TPDO1 mapping (0x1A00)")]["found"].startswith("6100:01/16")
+    # the same mapping written by the master at configure: not a failure of the check
+    data["nodes"]["winch-2"]["identity"]["product_code"] = 1
+    data["nodes"]["load-cells"]["tpdos"][0]["mapping"] = "write"
+    config = _with_bus_file(config, data)
+    assert main(["bus", "check", "--config", str(config), "--bus", bus]) == EXIT_OK
+    out = capsys.readouterr().out
+    assert "CONFIGURE" in out and "passed" in out.splitlines()[-1]

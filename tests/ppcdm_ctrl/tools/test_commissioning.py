@@ -110,8 +110,8 @@ def test_scan_of_a_silent_bus_finds_nothing_and_ends() -> None:
     assert result.nodes == [] and result.sdo_requests == 0
 
 
-def test_check_of_a_silent_bus_reports_every_node_absent(rig) -> None:
-    expected = expected_rig(rig)
+def test_check_of_a_silent_bus_reports_every_node_absent(rig, rig_file) -> None:
+    expected = expected_rig(rig, rig_file)
     bus = open_bus("virtual", _channel(), 1_000_000)
     try:
         result = check_rig(bus, "virtual:silent", expected, 0.05, sdo_timeout_s=SDO_FAST_S)
@@ -122,10 +122,12 @@ def test_check_of_a_silent_bus_reports_every_node_absent(rig) -> None:
     assert {r.status for r in result.rows} == {ABSENT}
 
 
-def test_monitor_of_a_silent_bus_times_out_with_a_clear_message(rig) -> None:
+def test_monitor_of_a_silent_bus_times_out_with_a_clear_message(rig, rig_file) -> None:
     bus = open_bus("virtual", _channel(), 1_000_000)
     try:
-        mon = Monitor(bus, "virtual:silent", expected_rig(rig), lambda c: None, timeout_s=0.2)
+        mon = Monitor(
+            bus, "virtual:silent", expected_rig(rig, rig_file), lambda c: None, timeout_s=0.2
+        )
         with pytest.raises(ba.CommissioningError, match="no SYNC on virtual:silent") as exc:
             mon.run(5.0)
     finally:
@@ -134,8 +136,8 @@ def test_monitor_of_a_silent_bus_times_out_with_a_clear_message(rig) -> None:
 
 
 # --- the expected rig and the decoding ---------------------------------------------------------
-def test_the_expected_rig_is_the_profile_and_its_eds(rig) -> None:
-    expected = expected_rig(rig)
+def test_the_expected_rig_is_the_profile_and_its_eds(rig, rig_file) -> None:
+    expected = expected_rig(rig, rig_file)
     assert [n.node_id for n in expected.nodes] == list(p.ALL_IDS)
     for node in expected.nodes:
         info = load_node_od(node.node_id).device_information
@@ -147,9 +149,9 @@ def test_the_expected_rig_is_the_profile_and_its_eds(rig) -> None:
         assert [pdo.cob_id for pdo in tx] == [lay.cob_id for lay in tpdo_layouts(node.node_id)]
 
 
-def test_pdos_decode_to_si_units_and_state_names(rig) -> None:
-    expected = expected_rig(rig)
-    decs = decoders(expected, {})
+def test_pdos_decode_to_si_units_and_state_names(rig, rig_file) -> None:
+    expected = expected_rig(rig, rig_file)
+    decs = decoders(expected, {2: 4500})  # drive 2's 0x6076: 4.5 N m
     load = decs[p.LOAD_CELL_TPDO.cob_id].decode(p.LOAD_CELL_TPDO.codec.pack(200, 300, -20, 3924))
     assert load == pytest.approx(
         {f"tension_{k}_n": c * p.LOAD_SCALE_N for k, c in ((1, 200), (2, 300), (3, -20))}
@@ -162,14 +164,14 @@ def test_pdos_decode_to_si_units_and_state_names(rig) -> None:
     assert drive == pytest.approx(
         {
             "state": "OPERATION ENABLED",
-            "torque_n_m": -100 * p.TORQUE_SCALE_N_M,
+            "torque_n_m": -100 * 4.5e-3,
             "velocity_rad_s": 2.5,
         }
     )
     assert decs[lay.cob_id].decode(b"\x00") is None  # a short frame is not decoded
-    line = CycleFormat(expected, decs)(Cycle(7, 0.035, {"winch_drive_2": drive, "load_cell": load}))
-    assert "winch_drive_2: OPERATION ENABLED torque=-0.900 N m" in line
-    assert "load_cell: tension_1=10.00 N" in line and line.startswith("sync      7")
+    line = CycleFormat(expected, decs)(Cycle(7, 0.035, {"winch-2": drive, "load-cells": load}))
+    assert "winch-2: OPERATION ENABLED torque=-0.450 N m" in line
+    assert "load-cells: tension_1=10.00 N" in line and line.startswith("sync      7")
 
 
 def test_profile_names_come_from_the_low_16_bits() -> None:
@@ -216,9 +218,9 @@ def test_scan_finds_the_seven_nodes_with_their_identity(bench, probe_all: bool) 
 
 
 @hil
-def test_check_passes_on_the_shipped_rig(bench, rig) -> None:
+def test_check_passes_on_the_shipped_rig(bench, rig, rig_file) -> None:
     _, channel, bus = bench
-    result = check_rig(bus, f"virtual:{channel}", expected_rig(rig), 0.3)
+    result = check_rig(bus, f"virtual:{channel}", expected_rig(rig, rig_file), 0.3)
     bad = [r for r in result.rows if r.status != OK]
     assert result.passed and not bad, bad
     items = {(r.node_id, r.item) for r in result.rows}
@@ -233,9 +235,9 @@ def _replace_node(expected, node_id: int, **changes):
 
 
 @hil
-def test_check_reports_a_wrong_product_code_and_a_wrong_mapping(bench, rig) -> None:
+def test_check_reports_a_wrong_product_code_and_a_wrong_mapping(bench, rig, rig_file) -> None:
     _, channel, bus = bench
-    expected = expected_rig(rig)
+    expected = expected_rig(rig, rig_file)
     wrong = _replace_node(expected, 2, product_code=0x1234)
     drive3 = wrong.node(3)
     tpdo1 = drive3.pdos[0]
@@ -258,7 +260,7 @@ def test_check_reports_a_wrong_product_code_and_a_wrong_mapping(bench, rig) -> N
 
 
 @hil
-def test_check_reports_a_device_whose_mapping_differs(bench, rig) -> None:
+def test_check_reports_a_device_whose_mapping_differs(bench, rig, rig_file) -> None:
     _, channel, bus = bench
     master = canopen.Network()
     master.connect(interface="virtual", channel=channel)
@@ -266,7 +268,7 @@ def test_check_reports_a_device_whose_mapping_differs(bench, rig) -> None:
     entry = node.sdo[0x1A01][1]
     try:
         entry.raw = (p.VELOCITY_ACTUAL << 16) | 32  # the vendor's tool mapped another object
-        result = check_rig(bus, f"virtual:{channel}", expected_rig(rig), 0.05)
+        result = check_rig(bus, f"virtual:{channel}", expected_rig(rig, rig_file), 0.05)
     finally:
         entry.raw = p.drive_tpdo2(3).mapping_entries()[0]
         master.disconnect()
@@ -275,11 +277,11 @@ def test_check_reports_a_device_whose_mapping_differs(bench, rig) -> None:
 
 
 @hil
-def test_check_reports_a_silenced_node_absent(bench, rig) -> None:
+def test_check_reports_a_silenced_node_absent(bench, rig, rig_file) -> None:
     emulated, channel, bus = bench
     emulated.silence(p.SHIP_MOTION_ID)
     try:
-        result = check_rig(bus, f"virtual:{channel}", expected_rig(rig), 0.3)
+        result = check_rig(bus, f"virtual:{channel}", expected_rig(rig, rig_file), 0.3)
     finally:
         emulated.restore()
     assert not result.passed
@@ -290,10 +292,10 @@ def test_check_reports_a_silenced_node_absent(bench, rig) -> None:
 
 
 @hil
-def test_monitor_decodes_what_the_plant_measures(bench, rig) -> None:
+def test_monitor_decodes_what_the_plant_measures(bench, rig, rig_file) -> None:
     emulated, channel, bus = bench
     cycles: list[Cycle] = []
-    expected = expected_rig(rig)
+    expected = expected_rig(rig, rig_file)
     with nodes_operational(emulated, channel):
         mon = Monitor(bus, f"virtual:{channel}", expected, cycles.append, sync_hz=50.0)
         mon.run(0.6)
@@ -317,9 +319,11 @@ def test_monitor_decodes_what_the_plant_measures(bench, rig) -> None:
 
 
 @hil
-def test_monitor_follows_another_masters_sync_and_will_not_add_its_own(bench, rig) -> None:
+def test_monitor_follows_another_masters_sync_and_will_not_add_its_own(
+    bench, rig, rig_file
+) -> None:
     emulated, channel, bus = bench
-    expected = expected_rig(rig)
+    expected = expected_rig(rig, rig_file)
     master = canopen.Network()
     master.connect(interface="virtual", channel=channel)
     try:
@@ -328,7 +332,7 @@ def test_monitor_follows_another_masters_sync_and_will_not_add_its_own(bench, ri
             cycles: list[Cycle] = []
             Monitor(bus, "virtual:x", expected, cycles.append).run(0.4)
             assert len(cycles) >= 5
-            assert all("load_cell" in c.nodes for c in cycles[1:-1])
+            assert all("load-cells" in c.nodes for c in cycles[1:-1])
             with pytest.raises(ba.CommissioningError, match="another node sends SYNC"):
                 Monitor(bus, "virtual:x", expected, cycles.append, sync_hz=50.0).run(0.4)
             master.sync.stop()
@@ -337,16 +341,16 @@ def test_monitor_follows_another_masters_sync_and_will_not_add_its_own(bench, ri
 
 
 @hil
-def test_monitor_without_sync_names_the_pre_operational_nodes(bench, rig) -> None:
+def test_monitor_without_sync_names_the_pre_operational_nodes(bench, rig, rig_file) -> None:
     _, _, bus = bench
-    mon = Monitor(bus, "virtual:x", expected_rig(rig), lambda c: None, timeout_s=0.4)
+    mon = Monitor(bus, "virtual:x", expected_rig(rig, rig_file), lambda c: None, timeout_s=0.4)
     with pytest.raises(ba.CommissioningError, match="no SYNC") as exc:
         mon.run(5.0)
-    assert "1 (winch_drive_1)" in str(exc.value) and "pre-operational" in str(exc.value)
+    assert "1 (winch-1)" in str(exc.value) and "pre-operational" in str(exc.value)
 
 
-def test_struct_codes_cover_the_rigs_pdos(rig) -> None:
-    for node in expected_rig(rig).nodes:
+def test_struct_codes_cover_the_rigs_pdos(rig, rig_file) -> None:
+    for node in expected_rig(rig, rig_file).nodes:
         for pdo in node.pdos:
             codec = pdo.codec()
             assert codec is not None and codec.size == sum(f.bits for f in pdo.fields) // 8
