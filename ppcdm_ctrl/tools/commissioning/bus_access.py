@@ -16,6 +16,7 @@ import math
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import cast
 
 import can
 import canopen
@@ -199,7 +200,8 @@ def listen(bus: can.BusABC, observer: Observer) -> canopen.Network:
     receive thread started; end it with :func:`stop_listening` (the bus stays open)."""
     network = canopen.Network(bus)
     network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
-    network.listeners.append(observer)
+    # canopen annotates the list by its first item; its Notifier takes any can.Listener
+    cast("list[can.Listener]", network.listeners).append(observer)
     network.connect()
     return network
 

@@ -52,6 +52,7 @@ class CheckResult:
     bus: str
     source: str
     rows: list[Row]
+    foreign_syncs: int = 0  # SYNCs heard: another master is running on this bus
 
     @property
     def passed(self) -> bool:
@@ -227,7 +228,7 @@ def check_rig(
             )
     finally:
         stop_listening(network)
-    return CheckResult(label, rig.source, rows)
+    return CheckResult(label, rig.source, rows, observer.foreign_syncs)
 
 
 def check_json(result: CheckResult) -> dict:
@@ -235,6 +236,7 @@ def check_json(result: CheckResult) -> dict:
         "bus": result.bus,
         "source": result.source,
         "passed": result.passed,
+        "foreign_syncs": result.foreign_syncs,
         "counts": {s: result.count(s) for s in (OK, MISMATCH, ABSENT, CONFIGURE, EXTRA)},
         "rows": [asdict(r) for r in result.rows],
     }
@@ -249,4 +251,9 @@ def format_check(result: CheckResult) -> str:
         if result.count(s)
     )
     verdict = "passed" if result.passed else "FAILED"
-    return f"{table}\nbus {result.bus} against {result.source}: {verdict} ({counts})"
+    note = ""
+    if result.foreign_syncs:
+        note = (
+            f"\nnote: {result.foreign_syncs} SYNC frame(s) heard: a master is running on this bus"
+        )
+    return f"{table}{note}\nbus {result.bus} against {result.source}: {verdict} ({counts})"

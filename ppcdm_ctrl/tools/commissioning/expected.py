@@ -173,9 +173,10 @@ def _pdo(pdo: CompiledPdo) -> ExpectedPdo:
 
 def _default(n: NodeLayout, index: int, sub: int = 0) -> int | None:
     try:
-        value = n.od.get_variable(index, sub).default
-    except (KeyError, AttributeError):
+        var = n.od.get_variable(index, sub)
+    except KeyError:
         return None
+    value = var.default if var is not None else None
     return value if isinstance(value, int) else None
 
 

@@ -20,7 +20,14 @@ from hal.canopen.backend import open_bus
 from hal.canopen.make_eds import kind_of, load_node_od, tpdo_layouts
 from ppcdm_ctrl.runtime.latch import StateDir
 from ppcdm_ctrl.tools.commissioning import bus_access as ba
-from ppcdm_ctrl.tools.commissioning.check import ABSENT, CONFIGURE, MISMATCH, OK, check_rig
+from ppcdm_ctrl.tools.commissioning.check import (
+    ABSENT,
+    CONFIGURE,
+    MISMATCH,
+    OK,
+    check_rig,
+    format_check,
+)
 from ppcdm_ctrl.tools.commissioning.expected import expected_rig
 from ppcdm_ctrl.tools.commissioning.monitor import Cycle, CycleFormat, Monitor, decoders
 from ppcdm_ctrl.tools.commissioning.scan import format_scan, profile_name, scan
@@ -223,6 +230,7 @@ def test_check_passes_on_the_shipped_rig(bench, rig, rig_file) -> None:
     result = check_rig(bus, f"virtual:{channel}", expected_rig(rig, rig_file), 0.3)
     bad = [r for r in result.rows if r.status != OK]
     assert result.passed and not bad, bad
+    assert result.foreign_syncs == 0 and "a master is running" not in format_check(result)
     items = {(r.node_id, r.item) for r in result.rows}
     assert (1, "rated torque (0x6076)") in items and (11, "TPDO1 mapping (0x1A00)") in items
 
@@ -333,6 +341,8 @@ def test_monitor_follows_another_masters_sync_and_will_not_add_its_own(
             Monitor(bus, "virtual:x", expected, cycles.append).run(0.4)
             assert len(cycles) >= 5
             assert all("load-cells" in c.nodes for c in cycles[1:-1])
+            checked = check_rig(bus, "virtual:x", expected, 0.1)
+            assert checked.foreign_syncs > 0 and "a master is running" in format_check(checked)
             with pytest.raises(ba.CommissioningError, match="another node sends SYNC"):
                 Monitor(bus, "virtual:x", expected, cycles.append, sync_hz=50.0).run(0.4)
             master.sync.stop()
