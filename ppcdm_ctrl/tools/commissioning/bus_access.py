@@ -94,6 +94,12 @@ def open_target(target: BusTarget) -> can.BusABC:
         raise CommissioningError(
             f"cannot open CAN bus {target.label}: its driver is not installed ({exc})"
         ) from None
+    except Exception as exc:  # python-can's vendor wrappers fail in their own ways (kvaser
+        # without canlib raises NameError): at this boundary every failure is "cannot open"
+        raise CommissioningError(
+            f"cannot open CAN bus {target.label}: {type(exc).__name__}: {exc} (is the "
+            "adapter's vendor library installed?)"
+        ) from None
 
 
 def state_dir_of(rig: Rig) -> str:

@@ -107,10 +107,11 @@ def test_monitor_of_a_silent_bus_exits_1_with_a_message(config: Path, capsys) ->
     assert "no SYNC on virtual:" in err and "--sync HZ" in err
 
 
-def test_an_adapter_that_is_not_there_exits_1(config: Path, capsys) -> None:
-    argv = ["bus", "scan", "--config", str(config), "--bus", "socketcan:nosuchcan9"]
-    assert main(argv) == EXIT_FAILURE
-    assert "cannot open CAN bus socketcan:nosuchcan9" in capsys.readouterr().err
+@pytest.mark.parametrize("spec", ["socketcan:nosuchcan9", "pcan:PCAN_USBBUS1", "kvaser:0"])
+def test_an_adapter_or_driver_that_is_not_there_exits_1(spec: str, config: Path, capsys) -> None:
+    assert main(["bus", "scan", "--config", str(config), "--bus", spec]) == EXIT_FAILURE
+    err = capsys.readouterr().err
+    assert f"ppcdm bus scan: cannot open CAN bus {spec}" in err and "Traceback" not in err
 
 
 @pytest.fixture(scope="module")
