@@ -124,6 +124,8 @@ def run(args: argparse.Namespace) -> int:
     """Run ``ppcdm bus SUBCOMMAND``; the exit status."""
     import logging
 
+    import can
+
     from ppcdm_ctrl.model.params import load_rig
     from ppcdm_ctrl.tools.commissioning import bus_access as ba
 
@@ -153,6 +155,9 @@ def run(args: argparse.Namespace) -> int:
             bus.shutdown()
     except ba.CommissioningError as exc:
         print(f"{what}: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    except can.CanError as exc:  # the adapter failed while we sent (bus-off, unplugged)
+        print(f"{what}: CAN error on {target.label}: {exc}", file=sys.stderr)
         return EXIT_FAILURE
 
 

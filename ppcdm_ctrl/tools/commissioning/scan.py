@@ -127,8 +127,7 @@ def read_node(reader: SdoReader, nid: int, heard: Heard | None) -> FoundNode:
     node.vendor_id, node.product_code, node.revision, node.serial = (r.unsigned() for r in ident)
     node.name = reader.read(nid, 0x1008).text()
     node.heartbeat_ms = reader.read(nid, 0x1017).unsigned()
-    missing = [f"0x1018:{k}" for k, r in enumerate(ident, start=1) if r.status == "no-answer"]
-    if missing:
+    if any(r.status == "no-answer" for r in ident):
         node.note = "stopped answering SDO"
     return node
 
