@@ -295,7 +295,8 @@ def test_check_reports_a_silenced_node_absent(bench, rig, rig_file) -> None:
     assert not result.passed
     rows = [r for r in result.rows if r.status != OK]
     assert [(r.node_id, r.status) for r in rows] == [(p.SHIP_MOTION_ID, ABSENT)]
-    assert "no heartbeat" in rows[0].found
+    # silenced just now: a heartbeat it sent a moment before may still be heard, then no SDO
+    assert "no heartbeat" in rows[0].found or "no SDO answer" in rows[0].found, rows[0]
     assert {r.status for r in result.rows if r.node_id != p.SHIP_MOTION_ID} == {OK}
 
 
