@@ -91,7 +91,12 @@ controller:
     gain_per_s: 5.0
 hal:                           # the rig's CANopen drives and sensors on SocketCAN can0
   backend: can                 # sim-direct (the software rig in-process) needs a plant section
-  bus: {interface: socketcan, channel: can0, bitrate: 1000000, port: 43113}  # port: udp_multicast only
+  bus:                         # python-can's arguments (docs/install.md, "CAN adapters")
+    interface: socketcan       # any python-can interface: pcan, kvaser, ixxat, vector, gs_usb, ...
+    channel: can0              # SocketCAN: the OS sets its bitrate (systemd/can0.network)
+    bitrate: 1000000           # bit/s; SocketCAN: checked against the OS's at start (a warning)
+    port: 43113                # udp_multicast only
+    options: {}                # further keyword arguments of the interface, e.g. {fd: true}
   node_timeout_s: 2.0
   heartbeat_timeout_s: 0.35  # a drive silent this long is lost (it beats every 100 ms)
 daemon:

@@ -62,8 +62,8 @@ from canopen.sdo.exceptions import SdoError
 
 from hal.base import RigInterface
 from hal.canopen import profile as p
+from hal.canopen.bus_open import open_bus
 from hal.canopen.cache import NMT_HARD_NODES, BusCache, StandardFrameListener
-from hal.canopen.udp_bus import open_udp_multicast
 from hal.errors import HalActivationError, HalConfigurationError
 from hal.types import DriveCommand, DriveMode, SensorSnapshot, Status
 
@@ -135,25 +135,6 @@ class RigRemoteNode(canopen.RemoteNode):
         if self.has_network():
             self.network.subscribe(client.tx_cobid, client.on_response)
         return client
-
-
-def open_bus(interface: str, channel: str, bitrate: int, port: int = 0) -> can.BusABC:
-    """A python-can bus from config (*port*: ``udp_multicast`` only).
-
-    :raises HalConfigurationError: when the interface cannot be opened (e.g. no vcan0).
-    """
-    try:
-        # own frames come back to the receive thread, so the CAN log has both directions; the
-        # cache does not count them (BusCache.monitor)
-        if interface == "virtual":
-            return can.Bus(interface="virtual", channel=channel, receive_own_messages=True)
-        if interface == "udp_multicast":
-            return open_udp_multicast(channel, port)
-        return can.Bus(
-            interface=interface, channel=channel, bitrate=bitrate, receive_own_messages=True
-        )
-    except (can.CanError, OSError, ValueError) as exc:
-        raise HalConfigurationError(f"cannot open CAN bus {interface}:{channel}: {exc}") from exc
 
 
 class CanBackend(RigInterface):
@@ -261,7 +242,7 @@ class CanBackend(RigInterface):
         """
         if self._bus is None:
             s = self._bus_settings
-            self._bus = open_bus(s.interface, s.channel, s.bitrate, s.port)
+            self._bus = open_bus(s.interface, s.channel, s.bitrate, s.port, s.options)
         # udp_multicast's loopback echoes our frames marked as received (python-can cannot tell)
         self.cache.echoes_marked_rx = type(self._bus).__name__ == "UdpMulticastBus"
         net = canopen.Network(self._bus)

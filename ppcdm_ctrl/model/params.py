@@ -13,12 +13,13 @@ here rather than overflowing in the simulator or the controller. ``load_rig`` al
 from __future__ import annotations
 
 import ipaddress
+import keyword
 import math
 import os
 from pathlib import Path
 from typing import Literal, get_args
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from ppcdm_ctrl.model.config_loader import ConfigError, load_model, read_yaml
 from ppcdm_ctrl.model.safe_yaml import short
@@ -320,32 +321,123 @@ def host_local_group(text: str) -> str:
     return text
 
 
-class BusSettings(Section):
-    """The CAN bus (python-can): ``virtual`` in one process; ``socketcan``, or ``udp_multicast``
-    (CAN frames in UDP datagrams on an interface-local IPv6 group, no kernel CAN needed) across
-    processes on one host."""
+#: the keys of python-can's ``can.Bus(...)`` that ``hal.bus`` sets itself (or that would change
+#: what the master relies on): an ``options`` entry may not name them
+RESERVED_BUS_OPTIONS = (
+    "interface",
+    "channel",
+    "bitrate",
+    "bustype",  # python-can's old name of ``interface``
+    "receive_own_messages",  # the master needs its own frames back (CAN log, other-master check)
+    "ignore_config",
+    "config_context",
+    "context",
+)
+BusOptionValue = str | int | float | bool
 
-    interface: Literal["virtual", "socketcan", "udp_multicast"] = Field(
-        "virtual", description="python-can bus"
+
+def python_can_interfaces() -> list[str]:
+    """The interface names this python-can knows (its built-in ones and installed plug-ins).
+
+    python-can is imported here, when a file names an interface, not with this module: the
+    offline tools validate rigs without loading a CAN stack.
+    """
+    import can
+
+    return sorted(can.VALID_INTERFACES)
+
+
+class BusSettings(Section):
+    """The CAN bus: python-can's own arguments (``can.Bus(interface=, channel=, bitrate=,
+    **options)``). ``virtual`` is one process; ``udp_multicast`` carries CAN frames in UDP
+    datagrams on an interface-local IPv6 group across processes on one host (no kernel CAN);
+    ``socketcan`` (can0) and the vendor adapters (pcan, kvaser, ixxat, vector, gs_usb, slcan, ...)
+    are the rig's. python-can's own configuration files and ``CAN_*`` environment variables are
+    not read: this section is the whole bus configuration."""
+
+    interface: str = Field(
+        "virtual",
+        min_length=1,
+        description="python-can interface name (any of can.VALID_INTERFACES)",
     )
     channel: str = Field(
         "ppcdm",
         min_length=1,
         pattern=NO_NUL,
-        description="e.g. vcan0, can0, a name, or (udp_multicast) ff11::1",
+        description="e.g. can0, PCAN_USBBUS1, 0 (kvaser), a name (virtual), ff11::1 (udp_mcast)",
     )
-    bitrate: int = Field(1_000_000, ge=10_000, le=1_000_000, description="bit/s")
+    bitrate: int = Field(
+        1_000_000,
+        ge=10_000,
+        le=1_000_000,
+        description="bit/s (socketcan: set by the OS, see docs/install.md; checked at start)",
+    )
     port: int = Field(
         UDP_MULTICAST_PORT,
         ge=0,
         le=65535,
         description="udp_multicast: UDP port; 0 = a free port per run (with a plant section)",
     )
+    options: dict[str, BusOptionValue] = Field(
+        default_factory=dict,
+        description="further keyword arguments of the python-can interface (scalars), e.g. "
+        "{fd: true, data_bitrate: 2000000} or {serial: 12345}",
+    )
+
+    @field_validator("interface")
+    @classmethod
+    def _known_interface(cls, value: str) -> str:
+        known = python_can_interfaces()
+        if value not in known:
+            raise ValueError(
+                f"value {short(value)} is not an interface python-can knows; use one of "
+                f"{', '.join(known)}"
+            )
+        return value
+
+    @field_validator("options", mode="before")
+    @classmethod
+    def _scalar_options(cls, value: object) -> object:
+        if not isinstance(value, dict):
+            raise ValueError(
+                f"value {short(value)} is not allowed: a mapping of option names to scalars "
+                "(text, number, true/false), e.g. {fd: true}"
+            )
+        for key, item in value.items():
+            if not isinstance(key, str) or not key.isidentifier() or keyword.iskeyword(key):
+                raise ValueError(
+                    f"key {short(key)} is not allowed: an option name is a Python identifier "
+                    "(a keyword argument of the python-can interface)"
+                )
+            if key in RESERVED_BUS_OPTIONS:
+                raise ValueError(
+                    f"key {short(key)} is not allowed: hal.bus sets it itself (reserved: "
+                    f"{', '.join(RESERVED_BUS_OPTIONS)}); give interface, channel and bitrate "
+                    "as hal.bus keys"
+                )
+            finite = not isinstance(item, float) or math.isfinite(item)
+            if not isinstance(item, str | int | float | bool) or not finite:
+                raise ValueError(
+                    f"key {short(key)}: value {short(item)} is not allowed: an option's value is "
+                    "a scalar (text, finite number, true/false), not a list, mapping or null"
+                )
+        return value
 
     @model_validator(mode="after")
-    def _host_local(self) -> BusSettings:
+    def _per_interface(self) -> BusSettings:
         if self.interface == "udp_multicast":
             host_local_group(self.channel)
+            if self.options:
+                raise ValueError(
+                    f"options: {sorted(self.options)} not allowed with udp_multicast: "
+                    "its group, port (hal.bus.port) and hop limit (1: this host only) are fixed"
+                )
+        elif self.port != UDP_MULTICAST_PORT:
+            raise ValueError(
+                f"port: value {self.port} is for udp_multicast only (interface "
+                f"{short(self.interface)}); an interface's own port goes in hal.bus.options, "
+                "e.g. {port: 29536} for socketcand"
+            )
         return self
 
 
@@ -506,7 +598,8 @@ def run_problems(rig: Rig) -> list[str]:
     elif rig.plant is None and hal.bus.interface == "virtual":
         out.append(
             "hal.bus.interface: value 'virtual' reaches only this process, and without a plant "
-            "section nothing in it answers; the rig's bus is 'socketcan' (e.g. channel can0)"
+            "section nothing in it answers; the rig's bus is its adapter's (socketcan on can0, "
+            "pcan, kvaser, ...)"
         )
     channel = os.fsencode(hal.bus.channel)
     if (

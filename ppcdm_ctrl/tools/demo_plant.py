@@ -38,7 +38,7 @@ import yaml
 
 from hal.base import RigInterface
 from hal.canopen import profile as p
-from hal.canopen.backend import open_bus
+from hal.canopen.bus_open import open_bus
 from hal.errors import HalConfigurationError
 from hal.registry import create_backend
 from ppcdm_ctrl.control.supervisor import State, Supervisor
@@ -203,7 +203,7 @@ class DemoPlant:
         b = rig.hal.bus
         port = b.port or free_udp_port()
         # our end first, so that no frame of the child's is sent before we listen
-        self._bus = open_bus(b.interface, b.channel, b.bitrate, port)
+        self._bus = open_bus(b.interface, b.channel, b.bitrate, port, b.options)
         self.child = PlantProcess(rig, b.channel, port)
         took = self.child.wait_up(self._bus)
         log.info(

@@ -520,7 +520,13 @@ def test_rig_yaml_documents_the_real_defaults() -> None:
     assert from_file.pop("hal") == {
         **defaults.pop("hal"),
         "backend": "can",
-        "bus": {"interface": "socketcan", "channel": "can0", "bitrate": 1_000_000, "port": 43113},
+        "bus": {
+            "interface": "socketcan",
+            "channel": "can0",
+            "bitrate": 1_000_000,
+            "port": 43113,
+            "options": {},
+        },
     }
     assert from_file == defaults
 
