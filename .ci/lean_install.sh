@@ -2,7 +2,7 @@
 # The rig computer's install, proven: the core only (`pip install .`, no extras) in a fresh
 # venv, then
 #   1. none of the extras' heavy packages is installed (numba, dask, matplotlib, scipy, ...);
-#   2. `ppcdm check-config config/rig.yaml` passes;
+#   2. `ppcdm check-config` passes on the default rig the package ships, and on config/rig.yaml;
 #   3. a command that needs an extra says which, in one line, exit 1;
 #   4. the daemon (`ppcdm run`, from the core venv) drives the emulated rig, which runs in another
 #      process from the full venv (`ppcdm plant`) on a udp_multicast bus of this run's own
@@ -31,7 +31,7 @@ fail() {
 
 # A copy of the sources, so the build leaves nothing in the work tree.
 mkdir "$work/src"
-tar --exclude=__pycache__ -cf - pyproject.toml README.md ppcdm_ctrl hal sim_plant |
+tar --exclude=__pycache__ -cf - pyproject.toml README.md ppcdm_ctrl hal sim_plant config |
     tar -xf - -C "$work/src"
 python3 -m venv "$work/venv"
 "$work/venv/bin/python" -m pip install --quiet --upgrade pip
@@ -50,8 +50,11 @@ print("lean install: extras' packages present:", found or "none")
 sys.exit(1 if found else 0)
 EOF
 
-# 2. the rig file validates
+# 2. the rig file validates: the one the package ships (no file given) and the checkout's
+"$lean/ppcdm" check-config | grep -q "/ppcdm_ctrl/_config/rig.yaml: ok (rig)$" ||
+    fail "check-config of the packaged default rig"
 "$lean/ppcdm" check-config "$repo/config/rig.yaml" || fail "check-config config/rig.yaml"
+echo "lean install: $("$lean/ppcdm" --version), default rig $("$lean/ppcdm" check-config)"
 
 # 3. a command that needs the simulator says so in one line, exit 1
 status=0

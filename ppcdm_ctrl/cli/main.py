@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.metadata
 import sys
 from collections.abc import Sequence
 
@@ -46,14 +47,28 @@ OPERATOR_COMMANDS = (
 )
 
 
+def package_version() -> str:
+    """The installed distribution's version (``pyproject.toml`` ``[project] version``)."""
+    try:
+        return importlib.metadata.version("ppcdm")
+    except importlib.metadata.PackageNotFoundError:  # sources on sys.path, never installed
+        return "(not installed: no package metadata)"
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="ppcdm", description="PP-PCDM offshore-crane payload positioning: control and rig."
     )
+    p.add_argument("--version", action="version", version=f"%(prog)s {package_version()}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     chk = sub.add_parser("check-config", help="validate config files without running")
-    chk.add_argument("files", nargs="+", metavar="FILE", help="rig or scenario YAML files")
+    chk.add_argument(
+        "files",
+        nargs="*",
+        metavar="FILE",
+        help=f"rig or scenario YAML files (none: the shipped default rig, {DEFAULT_RIG})",
+    )
 
     sim = sub.add_parser("sim", help="run a scenario offline on the software rig")
     sim.add_argument("scenario", help="standard scenario name (e.g. table4-5deg) or YAML path")
@@ -257,7 +272,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.command == "check-config":
-            return cmd_check_config(args.files)
+            return cmd_check_config(args.files or [str(DEFAULT_RIG)])
         if args.command == "sim":
             from ppcdm_ctrl.cli.sim_command import cmd_sim
 

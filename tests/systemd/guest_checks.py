@@ -8,7 +8,8 @@ so that each check passes or fails on its own and prints its journal.
 
 One daemon serves the checks in this order (each leaves it as the next expects): start (a),
 reload (b), operator access, second instance (f), stop (c); then one each for the SAFE state
-(d) and kill -9 (e); then the sandbox's exposure and the rig's unit without the demo drop-in.
+(d) and kill -9 (e); then the sandbox's exposure, the rig's unit without the demo drop-in, and
+with the rig's can0 drop-in.
 """
 
 from __future__ import annotations
@@ -419,6 +420,35 @@ def check_rig_unit(rec: dict) -> None:
     )
 
 
+def check_rig_can0(rec: dict) -> None:
+    """The rig's unit with the rig's drop-in (systemd/ppcdm-can0.conf, as docs/systemd.md
+    installs it): it requires SocketCAN can0, which the guest lacks, so the start fails before
+    the daemon runs at all. (In a container systemd cannot follow devices and fails the device
+    job at once; on a host the start waits for can0 up to the device job's timeout.)"""
+    repo = Path(sys.argv[1])
+    drop_in = Path(f"/etc/systemd/system/{RIG_UNIT}.service.d/can0.conf")
+    drop_in.parent.mkdir(parents=True, exist_ok=True)
+    drop_in.write_text((repo / "systemd/ppcdm-can0.conf").read_text())
+    sh("systemctl", "daemon-reload")
+    try:
+        out = sh("systemctl", "show", RIG_UNIT, "-p", "Requires,After")["out"]
+        rec["deps"] = dict(line.split("=", 1) for line in out.splitlines() if "=" in line)
+        props = "ActiveState,ExecMainStartTimestampMonotonic"
+        out = sh("systemctl", "show", RIG_UNIT, "-p", props)["out"]
+        rec["show_before"] = dict(line.split("=", 1) for line in out.splitlines() if "=" in line)
+        c = cursor()
+        rec["start"] = sh("systemctl", "start", f"{RIG_UNIT}.service", timeout=150)
+        out = sh("systemctl", "show", RIG_UNIT, "-p", props)["out"]
+        rec["show"] = dict(line.split("=", 1) for line in out.splitlines() if "=" in line)
+        sh("journalctl", "--sync")
+        rec["rig_journal"] = sh("journalctl", "-u", RIG_UNIT, "--no-pager", "--after-cursor", c)[
+            "out"
+        ]
+    finally:
+        drop_in.unlink()
+        sh("systemctl", "daemon-reload")
+
+
 CHECKS = {
     "start": check_start,
     "reload": check_reload,
@@ -429,6 +459,7 @@ CHECKS = {
     "kill": check_kill,
     "security": check_security,
     "rig_unit": check_rig_unit,
+    "rig_can0": check_rig_can0,
 }
 
 

@@ -236,3 +236,18 @@ def test_rig_unit_gets_to_the_bus_under_full_hardening(guest: dict) -> None:
         errno = re.search(r"\[Errno \d+\]", af_can["err"])
         assert errno and errno.group() in failure[0], _ran(af_can) + text
         print(f"no AF_CAN in this kernel ({errno.group()}): the unit's filter is not exercised")
+
+
+def test_rig_unit_with_the_can0_drop_in_waits_for_can0(guest: dict) -> None:
+    """systemd/ppcdm-can0.conf makes the rig's unit require and follow the can0 device: the
+    guest has none, so the start fails and the daemon never runs (no line from it)."""
+    rec = _check(guest, "rig_can0")
+    device = "sys-subsystem-net-devices-can0.device"
+    assert device in rec["deps"]["Requires"].split(), rec["deps"]
+    assert device in rec["deps"]["After"].split(), rec["deps"]
+    text = rec["rig_journal"]
+    assert rec["start"]["rc"] != 0, "started without can0?\n" + _ran(rec["start"]) + text
+    assert rec["show"]["ActiveState"] != "active", f"{rec['show']}\n{text}"
+    started = "ExecMainStartTimestampMonotonic"  # the last start of its process: unchanged
+    assert rec["show"][started] == rec["show_before"][started], f"the daemon ran: {rec}\n{text}"
+    assert "configuring the HAL" not in text and "ppcdm[" not in text, text

@@ -15,6 +15,7 @@ import yaml
 from ppcdm_ctrl.cli.main import EXIT_BAD_INPUT, EXIT_OK, main
 from ppcdm_ctrl.model.config_loader import ConfigError
 from ppcdm_ctrl.model.params import Rig, load_rig
+from ppcdm_ctrl.model.shipped import default_rig_file
 from sim_plant.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parents[3]
@@ -445,11 +446,11 @@ def test_check_config_reports_every_file_and_fails_if_any_is_bad(
     assert "greater than or equal to 0" in err
 
 
-def test_check_config_needs_a_file(capsys: pytest.CaptureFixture[str]) -> None:
-    with pytest.raises(SystemExit) as info:
-        main(["check-config"])
-    assert info.value.code == EXIT_BAD_INPUT
-    assert "FILE" in capsys.readouterr().err
+def test_check_config_without_a_file_checks_the_shipped_default_rig(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["check-config"]) == 0
+    assert capsys.readouterr().out.strip() == f"{default_rig_file()}: ok (rig)"
 
 
 def test_check_config_as_a_real_process_prints_no_traceback(tmp_path: Path) -> None:
