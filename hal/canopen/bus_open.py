@@ -27,6 +27,7 @@ import shutil
 import subprocess
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import can
 
@@ -65,7 +66,7 @@ def open_bus(
     :raises HalConfigurationError: the interface cannot be opened: one line naming interface,
         channel and cause.
     """
-    extra = dict(options or {})
+    extra: dict[str, Any] = dict(options or {})  # python-can types each interface's own
     try:
         if interface == "udp_multicast":
             bus: can.BusABC = open_udp_multicast(channel, port)
