@@ -97,6 +97,7 @@ hal:                           # the rig's CANopen drives and sensors on SocketC
     bitrate: 1000000           # bit/s; SocketCAN: checked against the OS's at start (a warning)
     port: 43113                # udp_multicast only
     options: {}                # further keyword arguments of the interface, e.g. {fd: true}
+  bus_file: null               # the nodes, PDOs and scaling (kind: bus), relative to this file; null: bus/scale_rig.yaml
   node_timeout_s: 2.0
   heartbeat_timeout_s: 0.35  # a drive silent this long is lost (it beats every 100 ms)
 daemon:
