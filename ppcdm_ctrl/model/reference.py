@@ -18,12 +18,14 @@ import inspect
 import sys
 import types
 from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal, Union, get_args, get_origin
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
-from pydantic import BaseModel
+from pydantic import BaseModel, BeforeValidator
 from pydantic.fields import FieldInfo
 
+from ppcdm_ctrl.model.bus_schema import BusFile
 from ppcdm_ctrl.model.params import Rig
 
 #: name suffix -> unit, longest first where one suffix ends another
@@ -59,6 +61,7 @@ UNIT_OVERRIDES: dict[str, str] = {
 #: the documents and their top-level models: (title, model, how the file says its kind)
 DOCUMENTS: tuple[tuple[str, type[BaseModel], str], ...] = (
     ("Rig file", Rig, "`kind: rig` (`config/rig.yaml`, `config/demo.yaml`)"),
+    ("Bus file", BusFile, "`kind: bus` (`config/bus/scale_rig.yaml`; [bus-file.md](bus-file.md))"),
 )
 
 HEADER = """# Configuration reference
@@ -87,6 +90,8 @@ def unit_of(path: str) -> str:
 def type_name(annotation: Any) -> str:
     """A reader's spelling of a field's type."""
     origin = get_origin(annotation)
+    if origin is Annotated:
+        return type_name(get_args(annotation)[0])
     if origin is Literal:
         return " \\| ".join(f"`{a}`" for a in get_args(annotation))
     if origin in (Union, types.UnionType):
@@ -96,6 +101,9 @@ def type_name(annotation: Any) -> str:
     if origin is dict:
         key, value = get_args(annotation)
         return f"mapping of {type_name(key)} to {type_name(value)}"
+    if origin is list:
+        (item,) = get_args(annotation)
+        return f"list of {type_name(item)}"
     if isinstance(annotation, type) and issubclass(annotation, BaseModel):
         return "section"
     if annotation is str:
@@ -104,30 +112,63 @@ def type_name(annotation: Any) -> str:
 
 
 def range_of(info: FieldInfo) -> str:
-    """The bounds the field declares (ge/gt/le/lt, a minimum length)."""
+    """The bounds the field declares (ge/gt/le/lt; a text's or a container's length)."""
     out = []
+    low: int | None = None
+    high: int | None = None
+    hexa = takes_hex(info)
     for m in info.metadata:
         for attr, sign in (("gt", ">"), ("ge", "≥"), ("lt", "<"), ("le", "≤")):
             bound = getattr(m, attr, None)
             if bound is not None:
-                out.append(f"{sign} {_number(bound)}")
-        if getattr(m, "min_length", None):
-            out.append("non-empty")
+                out.append(f"{sign} {_number(bound, hexa)}")
+        low = getattr(m, "min_length", None) or low
+        high = getattr(m, "max_length", None) or high
+    if _is_text(info.annotation):
+        out += ["non-empty"] if low else []
+        out += [f"at most {high} characters"] if high is not None else []
+    elif low or high is not None:
+        out.append(f"{low or 0}..{high if high is not None else 'any'} entries")
     return ", ".join(out)
 
 
-def _number(value: float) -> str:
-    return f"{value:g}" if isinstance(value, float) else str(value)
+def _is_text(annotation: Any) -> bool:
+    return annotation is str or (
+        get_origin(annotation) in (Union, types.UnionType) and str in get_args(annotation)
+    )
 
 
-def default_text(value: Any) -> str:
-    """A default as the YAML file would spell it."""
+def takes_hex(info: FieldInfo) -> bool:
+    """A field whose integer may be written as hex text (the bus file's ``Int``: a before-
+    validator that reads ``"0x6041"``): its bounds and default are shown in hex too."""
+
+    def has_reader(items: Sequence[Any]) -> bool:
+        return any(isinstance(m, BeforeValidator) for m in items)
+
+    if has_reader(info.metadata):
+        return True
+    return any(
+        get_origin(a) is Annotated and has_reader(get_args(a)[1:])
+        for a in get_args(info.annotation)
+    )
+
+
+def _number(value: Any, hexa: bool = False) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    if hexa and isinstance(value, int) and abs(value) >= 0x100:
+        return f"{value} ({'-' if value < 0 else ''}0x{abs(value):X})"
+    return str(value)
+
+
+def default_text(value: Any, hexa: bool = False) -> str:
+    """A default as the YAML file would spell it (*hexa*: an integer also in hex)."""
     if value is None:
         return "none"
     if isinstance(value, bool):
         return "true" if value else "false"
-    if isinstance(value, float):
-        return _number(value)
+    if isinstance(value, float | int):
+        return _number(value, hexa)
     if isinstance(value, dict):
         return "{}" if not value else str(value)
     if isinstance(value, str):
@@ -149,25 +190,59 @@ def _doc(model: type[BaseModel]) -> str:
     return " ".join(text.split("\n\n", 1)[0].split())
 
 
+Row = tuple[str, str, str, str, str, str]
+
+
+@dataclass(frozen=True)
+class SectionRows:
+    """One table: the section's key path, model, how it appears in its parent, its rows."""
+
+    path: str
+    model: type[BaseModel]
+    note: str
+    rows: list[Row]
+
+
+def _container(annotation: Any) -> str:
+    """``list`` or ``dict`` when the field holds several sections, else ``""``."""
+    for arg in (annotation, *get_args(annotation)):
+        origin = get_origin(arg)
+        if origin in (list, dict) and _section_model(arg) is not None:
+            return "list" if origin is list else "dict"
+    return ""
+
+
 def sections(
-    model: type[BaseModel], instance: BaseModel | None, prefix: str = ""
-) -> Iterator[tuple[str, type[BaseModel], bool, list[tuple[str, str, str, str, str, str]]]]:
-    """Each section under *model*: (key path, model, optional, rows of key, type, default,
-    unit, range, description); nested sections follow their parent."""
-    rows = []
-    nested = []
+    model: type[BaseModel], instance: BaseModel | None, prefix: str = "", note: str = ""
+) -> Iterator[SectionRows]:
+    """Each section under *model*, nested ones after their parent. *instance* gives the
+    defaults in force (None: the class's own, for a section with no default instance)."""
+    rows: list[Row] = []
+    nested: list[tuple[str, type[BaseModel], BaseModel | None, str]] = []
     for name, info in model.model_fields.items():
         path = f"{prefix}{name}"
-        value = (
-            getattr(instance, name)
-            if instance is not None
-            else info.get_default(call_default_factory=True)
-        )
+        if instance is not None:
+            value = getattr(instance, name)
+        elif info.is_required():
+            value = None
+        else:
+            value = info.get_default(call_default_factory=True)
+        default = "*required*" if info.is_required() else default_text(value, takes_hex(info))
         sub = _section_model(info.annotation)
+        kind = _container(info.annotation)
         if sub is not None:
-            nested.append((path, sub, value))
-            continue
-        default = "*required*" if info.is_required() else default_text(value)
+            if kind == "list":
+                child_path, child_note = f"{path}[]", "a list: one entry each"
+            elif kind == "dict":
+                child_path, child_note = f"{path}.<name>", "a mapping: one entry per name"
+            else:
+                child_path = path
+                absent = value is None and not info.is_required()
+                child_note = "an optional section: absent by default" if absent else ""
+            child = value if isinstance(value, BaseModel) else None
+            nested.append((child_path, sub, child, child_note))
+            if kind == "" and not info.description:
+                continue  # a plain section: its own table says it all
         rows.append(
             (
                 f"`{path}`",
@@ -178,10 +253,9 @@ def sections(
                 info.description or "",
             )
         )
-    yield prefix.rstrip("."), model, instance is None, rows
-    for path, sub, value in nested:
-        child = value if isinstance(value, BaseModel) else None
-        yield from sections(sub, child, f"{path}.")
+    yield SectionRows(prefix.rstrip("."), model, note, rows)
+    for child_path, sub, child, child_note in nested:
+        yield from sections(sub, child, f"{child_path}.", child_note)
 
 
 def render() -> str:
@@ -191,18 +265,29 @@ def render() -> str:
     blocks = [HEADER.strip()]
     for title, model, kind in DOCUMENTS:
         blocks.append(f"## {title}\n\n{kind}. {_doc(model)}")
-        for path, sub, optional, rows in sections(model, model()):
-            if not rows:
+        for sec in sections(model, _default_instance(model)):
+            if not sec.rows:
                 continue
-            note = " (an optional section: absent by default)" if optional else ""
-            head = f"### `{path}`{note}\n\n{_doc(sub)}\n\n" if path else "### Top level\n\n"
+            note = f" ({sec.note})" if sec.note else ""
+            head = (
+                f"### `{sec.path}`{note}\n\n{_doc(sec.model)}\n\n"
+                if sec.path
+                else "### Top level\n\n"
+            )
             table = [
                 "| key | type | default | unit | range | description |",
                 "|---|---|---|---|---|---|",
-                *("| " + " | ".join(_cell(c) for c in row) + " |" for row in rows),
+                *("| " + " | ".join(_cell(c) for c in row) + " |" for row in sec.rows),
             ]
             blocks.append(head + "\n".join(table))
     return "\n\n".join(blocks) + "\n"
+
+
+def _default_instance(model: type[BaseModel]) -> BaseModel | None:
+    """The model with every default, or None when it has required keys (a bus file)."""
+    if any(info.is_required() for info in model.model_fields.values()):
+        return None
+    return model()
 
 
 def _cell(text: str) -> str:

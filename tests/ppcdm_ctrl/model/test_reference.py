@@ -70,3 +70,20 @@ def test_a_field_description_reaches_the_reference(monkeypatch) -> None:
     field = Rig.model_fields["name"]
     monkeypatch.setattr(field, "description", "a new description")
     assert "| `name` | text | `rig` |  | non-empty | a new description |" in reference.render()
+
+
+def test_the_bus_file_is_in_the_reference_with_its_lists_and_mappings() -> None:
+    text = reference.render()
+    assert "## Bus file" in text
+    assert "### `nodes.<name>` (a mapping: one entry per name)" in text
+    assert "| `nodes` | mapping of text to section | *required* |  | 1..127 entries |" in text
+    assert (
+        "| `nodes.<name>.tpdos[].objects` | list of section | *required* |  | 1..8 entries |"
+        in (text)
+    )
+    # the bus file's integers may be written in hex: their bounds say both
+    assert "| `nodes.<name>.tpdos[].objects[].index` | int | *required* |  | ≥ 4096 (0x1000)" in (
+        text
+    )
+    # a required section is not "optional"
+    assert "### `nodes.<name>.identity`\n" in text
