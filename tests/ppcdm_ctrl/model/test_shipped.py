@@ -45,9 +45,16 @@ def test_every_package_in_the_tree_is_declared() -> None:
         for root in ("ppcdm_ctrl", "hal", "sim_plant")
         for init in (REPO / root).rglob("__init__.py")
     }
+    # config/ and each of its directories (setuptools warns of a data directory whose name
+    # could be imported but that is not listed; the package data carries the files either way)
+    found |= {"ppcdm_ctrl._config"} | {
+        ".".join(("ppcdm_ctrl._config", *d.relative_to(CONFIG).parts))
+        for d in CONFIG.rglob("*")
+        if d.is_dir() and all(part.isidentifier() for part in d.relative_to(CONFIG).parts)
+    }
     declared = set(SETUPTOOLS["packages"])
-    assert found - declared == set(), "packages missing from pyproject.toml"
-    assert declared - found == {"ppcdm_ctrl._config"}, "declared packages that do not exist"
+    assert found - declared == set(), "packages (or config/ directories) missing from pyproject"
+    assert declared - found == set(), "declared packages that do not exist"
     assert SETUPTOOLS["package-dir"] == {"ppcdm_ctrl._config": "config"}
 
 
