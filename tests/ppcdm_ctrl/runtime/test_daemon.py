@@ -375,9 +375,15 @@ def test_unit_file_settings(rig_yaml):
     assert one("ProtectSystem") in ("strict", "full", "yes", "true")
     assert one("ProtectHome") in ("yes", "true", "read-only", "tmpfs")
     assert one("PrivateTmp") in ("yes", "true")
+    # AF_NETLINK: `ip -details link show can0` at start reads the OS's CAN bitrate
     families = " ".join(svc["RestrictAddressFamilies"]).split()
-    assert set(families) == {"AF_CAN", "AF_UNIX"}, families
+    assert set(families) == {"AF_CAN", "AF_UNIX", "AF_NETLINK"}, families
     assert one("IPAddressDeny") == "any"
+    # can0 comes with the rig's drop-in, not the unit: the demo runs the unit without it
+    device = "sys-subsystem-net-devices-can0.device"
+    assert device not in UNIT.read_text()
+    rig = _unit_settings((UNIT.parent / "ppcdm-can0.conf").read_text())["Unit"]
+    assert rig["Requires"] == [device] and rig["After"] == [device], rig
 
 
 # --- the recording of each tick (in process, simulated clock) ----------------------------------
