@@ -1,8 +1,12 @@
 """The CAN backend: CANopen CiA 402 winch drives and sensor nodes through python-can + canopen.
 
-Lifecycle (docs/architecture.md, HAL): ``configure()`` opens the bus, finds every node, checks its
-device type and that every object the tick needs is PDO-mapped as ``hal.canopen.profile``
-says (it refuses to start otherwise), and subscribes the latest-value cache; ``activate()``
+Everything node- and PDO-specific comes from the compiled bus layout (a bus file,
+docs/bus-file.md; :mod:`hal.canopen.bus_layout`); :mod:`hal.canopen.profile` keeps the CiA 301 /
+402 constants. Lifecycle (docs/architecture.md, HAL): ``configure()`` opens the bus, finds every
+node, and per node (:mod:`hal.canopen.node_setup`) checks its identity and device profile,
+writes the PDO mappings the bus file asks it to write, reads back and checks every mapping (it
+refuses to start on any mismatch), applies the bus file's SDO writes and reads the rated torque
+of a drive whose torques are per mille of it; it subscribes the latest-value cache; ``activate()``
 starts the nodes (NMT), selects cyclic synchronous torque and walks each drive's CiA 402 state
 machine to Operation enabled over SDO. The cyclic ``read()`` only copies the cache; ``write()``
 sends one RPDO per drive and then SYNC, so the devices sample and answer before the next tick.
@@ -11,12 +15,14 @@ No SDO, no waiting and no logging in the cyclic calls.
 Drive-side fail-safe: from ``configure()`` on the master produces a heartbeat (node
 ``master_node_id``, 0x7F by default, every ``master_heartbeat_period_s``) from its own thread,
 independent of the tick; it dies with the process. ``configure()`` writes to each drive, over
-SDO, a heartbeat consumer entry for it (0x1016, ``consumer_time_s``, 3 periods by default:
-see ``profile.MASTER_HEARTBEAT_CONSUMER_MS``), the RPDO1 deadline (0x1400 sub 5,
-``rpdo_timeout_s``), the abort connection option 0x6007 = 3 (quick stop), the quick stop
-option 0x605A = 2 (quick-stop ramp, then SWITCH ON DISABLED: the holding brake keeps the cable
-length) and the quick-stop deceleration 0x6085, and reads them back. So a controller that is
-killed (no heartbeat) or hangs (no RPDO / SYNC) leaves drums at rest and braked, not pulling.
+SDO, a heartbeat consumer entry for it (0x1016 sub ``failsafe.consumer_sub``,
+``consumer_time_s``, 3 periods by default: see ``profile.MASTER_HEARTBEAT_CONSUMER_MS``), the
+deadline of the RPDO carrying the controlword (its sub 5, ``rpdo_timeout_s``), the abort
+connection option 0x6007 (3 by default: quick stop), the quick stop option 0x605A (2 by
+default: quick-stop ramp, then SWITCH ON DISABLED: the holding brake keeps the cable length)
+and the quick-stop deceleration 0x6085, as the bus file's ``failsafe`` says, and reads them
+back. So a controller that is killed (no heartbeat) or hangs (no RPDO / SYNC) leaves drums at
+rest and braked, not pulling.
 
 Bus supervision (:mod:`hal.canopen.cache` judges, the tick copies):
 
@@ -46,11 +52,13 @@ counted in :attr:`CanBackend.sdo_responses_dropped`).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import queue
 import threading
 import time
+from pathlib import Path
 from typing import cast
 
 import can
@@ -61,25 +69,18 @@ from canopen.sdo.exceptions import SdoError
 
 from hal.base import RigInterface
 from hal.canopen import profile as p
-from hal.canopen.cache import NMT_HARD_NODES, BusCache, StandardFrameListener
+from hal.canopen.bus_layout import BusLayout, NodeLayout, load_bus_layout
+from hal.canopen.cache import BusCache, StandardFrameListener
+from hal.canopen.drive_rpdo import DriveOutput
+from hal.canopen.node_setup import setup_node
 from hal.canopen.udp_bus import open_udp_multicast
 from hal.errors import HalActivationError, HalConfigurationError
 from hal.types import DriveCommand, DriveMode, SensorSnapshot, Status
-from ppcdm_ctrl.model.shipped import config_dir
+from ppcdm_ctrl.model.bus_schema import default_bus_file
+from ppcdm_ctrl.model.config_loader import ConfigError
 
 log = logging.getLogger(__name__)
 
-EDS_DIR = config_dir() / "bus" / "eds"
-NODE_KINDS = {
-    **dict.fromkeys(p.DRIVE_IDS, "winch_drive"),
-    p.INCLINOMETER_ID: "inclinometer",
-    p.LOAD_CELL_ID: "load_cell",
-    p.SHIP_MOTION_ID: "ship_motion",
-    p.CRANE_ENCODER_ID: "crane_encoder",
-}
-DEVICE_TYPE_KIND = {"winch_drive": "drive"}
-SENSOR_FAULT_TEXT = {nid: f"node {nid} ({NODE_KINDS[nid]}) " for nid in p.SENSOR_IDS}
-DEG = math.pi / 180.0
 SYNC_HISTORY = 1024
 NMT_STATE_NAMES = {0: "BOOTUP", 4: "STOPPED", 5: "OPERATIONAL", 127: "PRE-OPERATIONAL"}
 SDO_RESPONSE_QUEUE = 16  # expedited / segmented transfers need one response at a time
@@ -156,13 +157,23 @@ def open_bus(interface: str, channel: str, bitrate: int, port: int = 0) -> can.B
         raise HalConfigurationError(f"cannot open CAN bus {interface}:{channel}: {exc}") from exc
 
 
+def load_layout(path: str | Path) -> BusLayout:
+    """A compiled bus file, its problems as one :class:`HalConfigurationError`."""
+    try:
+        return load_bus_layout(path)
+    except ConfigError as exc:
+        raise HalConfigurationError(f"bus file: {exc}") from None
+
+
 class CanBackend(RigInterface):
-    """The rig's devices over CANopen.
+    """The rig's devices over CANopen, as the compiled bus *layout* describes them.
 
     :param drum_radius_m: converts the tick's cable units to drum units.
     :param bus: an open python-can bus (tests) or None to open one from *bus_settings*.
+    :param layout: the compiled bus; None: the shipped scale rig's (``config/bus/``).
+    :param master_node_id: the controller's node id (None: the layout's).
     :param master_heartbeat_period_s: the master's heartbeat period; *consumer_time_s* the
-        drives' timeout for it (> the period); *rpdo_timeout_s* the drives' RPDO1 deadline;
+        drives' timeout for it (> the period); *rpdo_timeout_s* the drives' RPDO deadline;
         *quick_stop_decel_rad_s2* the drums' quick-stop deceleration.
     """
 
@@ -174,17 +185,25 @@ class CanBackend(RigInterface):
         node_timeout_s: float = 2.0,
         heartbeat_timeout_s: float = p.HEARTBEAT_TIMEOUT_S,
         hold_torque_n_m: float = 0.0,
-        master_node_id: int = p.MASTER_NODE_ID,
+        master_node_id: int | None = None,
         master_heartbeat_period_s: float = p.MASTER_HEARTBEAT_PERIOD_MS / 1000.0,
         consumer_time_s: float = p.MASTER_HEARTBEAT_CONSUMER_MS / 1000.0,
         rpdo_timeout_s: float = 0.1,
         quick_stop_decel_rad_s2: float = p.QUICK_STOP_DECEL_MRAD_S2 / 1000.0,
+        layout: BusLayout | None = None,
     ) -> None:
         super().__init__()
-        if master_node_id in p.ALL_IDS or not 1 <= master_node_id <= 127:
+        if layout is None:
+            layout = load_layout(default_bus_file())
+        if master_node_id is None:
+            master_node_id = layout.master_node_id
+        if master_node_id in layout.node_ids or not 1 <= master_node_id <= 127:
             raise HalConfigurationError(
-                f"master node id {master_node_id}: must be 1..127 and not a rig node {p.ALL_IDS}"
+                f"master node id {master_node_id}: must be 1..127 and not a rig node "
+                f"{layout.node_ids}"
             )
+        if master_node_id != layout.master_node_id:
+            layout = dataclasses.replace(layout, master_node_id=master_node_id)
         if not 0.0 < master_heartbeat_period_s < consumer_time_s <= 65.535:
             raise HalConfigurationError(
                 f"master heartbeat period {master_heartbeat_period_s} s and consumer time "
@@ -195,6 +214,7 @@ class CanBackend(RigInterface):
                 f"RPDO timeout {rpdo_timeout_s} s (0.001..65.535) / quick-stop deceleration "
                 f"{quick_stop_decel_rad_s2} rad/s^2 (> 0)"
             )
+        self.layout = layout
         self.master_node_id = master_node_id
         self.master_heartbeat_period_s = master_heartbeat_period_s
         self.consumer_time_s = consumer_time_s
@@ -210,26 +230,37 @@ class CanBackend(RigInterface):
         self.node_timeout_s = node_timeout_s
         self.heartbeat_timeout_s = heartbeat_timeout_s
         self.network: canopen.Network | None = None
-        self.cache = BusCache()
+        self.cache = BusCache(layout)
         self.nodes: dict[int, canopen.RemoteNode] = {}
         self._sync_times = [math.nan] * SYNC_HISTORY
-        self._rpdo1 = {i: p.drive_rpdo1(i) for i in p.DRIVE_IDS}
-        self._rpdo2 = {i: p.drive_rpdo2(i) for i in p.DRIVE_IDS}
-        self._mode_sent = dict.fromkeys(p.DRIVE_IDS, -1)
-        self._sync_msg = can.Message(arbitration_id=p.SYNC_COB_ID, data=b"", is_extended_id=False)
-        self._rpdo_msgs = {
-            i: can.Message(
-                arbitration_id=lay.cob_id, data=bytearray(lay.length), is_extended_id=False
-            )
-            for i, lay in self._rpdo1.items()
-        }
+        # prepared from the layout: ids in cable order, labels, the sensor roles' node ids
+        self._drive_ids = tuple(d.node_id for d in layout.drives)
+        self._sensor_ids = tuple(n.node_id for n in layout.sensors.values())
+        self._label = {n.node_id: n.label for n in layout.nodes}  # configure's messages
+        # the runtime fault texts name node and role, as operators and the fault matrix know them
+        self._short = {n.node_id: f"node {n.node_id} ({n.role})" for n in layout.nodes}
+        self._fault_text = {nid: self._short[nid] + " " for nid in self._sensor_ids}
+        roles = {role: n.node_id for role, n in layout.sensors.items()}
+        self._incl_id = roles["inclinometer"]
+        self._load_id = roles["load_cell"]
+        self._ship_id = roles["ship_motion"]
+        self._crane_id = roles["crane_encoder"]
+        self._outputs = tuple(DriveOutput(d, drum_radius_m) for d in layout.drives)
+        self._drive_slots = tuple(self.cache.drives[nid] for nid in self._drive_ids)
+        self._drive_pairs = tuple(zip(self._drive_ids, self._drive_slots, strict=True))
+        self._sync_msg = can.Message(
+            arbitration_id=layout.sync_cob_id, data=b"", is_extended_id=False
+        )
         self.active = False
         self.send_errors = 0
         self.last_error = ""
 
     @classmethod
-    def from_rig(cls, rig, bus: can.BusABC | None = None, **kwargs) -> CanBackend:
-        """The backend as the rig's config describes it (``hal.bus``).
+    def from_rig(
+        cls, rig, bus: can.BusABC | None = None, layout: BusLayout | None = None, **kwargs
+    ) -> CanBackend:
+        """The backend as the rig's config describes it (``hal.bus``; the bus file
+        ``hal.bus_file``, which ``load_rig`` made absolute, else the shipped scale rig's).
 
         The drives' RPDO deadline is RPDO_TIMEOUT_PERIODS control periods, and at least twice
         the supervisor's ``stale_after_s``: a controller stall it notices itself (stale data ->
@@ -242,6 +273,9 @@ class CanBackend(RigInterface):
         rpdo_timeout = max(p.RPDO_TIMEOUT_PERIODS / rig.controller.rate_hz, 2 * lim.stale_after_s)
         kwargs.setdefault("rpdo_timeout_s", rpdo_timeout)
         kwargs.setdefault("quick_stop_decel_rad_s2", lim.max_cable_accel_m_s2 / r)
+        if layout is None:
+            f = rig.hal.bus_file
+            layout = load_layout(default_bus_file() if f is None else Path(f))
         return cls(
             r,
             bus=bus,
@@ -249,15 +283,26 @@ class CanBackend(RigInterface):
             node_timeout_s=rig.hal.node_timeout_s,
             heartbeat_timeout_s=rig.hal.heartbeat_timeout_s,
             hold_torque_n_m=r * lim.t_pre_n,
+            layout=layout,
             **kwargs,
         )
 
+    def _take_rated_torques(self, rated_n_m: dict[int, float]) -> None:
+        """Fill in the per-mille torque scales (node id -> rated torque in N m) everywhere the
+        layout is prepared: the cache's decoders and the drives' RPDO packers."""
+        self.layout = self.layout.with_rated_torques(rated_n_m)
+        self.cache.set_scales(self.layout)
+        for out, node in zip(self._outputs, self.layout.drives, strict=True):
+            out.set_scales(node, self.drum_radius_m)
+
     # --- lifecycle (slow, may raise) ------------------------------------------------------------
     def configure(self) -> None:
-        """Open the bus, find and check every node, subscribe the cache.
+        """Open the bus, find every node and set it up as the bus layout says, subscribe the
+        cache, set up the drives' fail-safe.
 
-        :raises HalConfigurationError: a node is missing, has the wrong device type, or does not
-            map an object the tick needs.
+        :raises HalConfigurationError: a node is missing, is not the device the bus file names
+            (identity, profile), refuses a mapping or SDO write, reads back another value than
+            the one written or wanted, or lacks a rated torque.
         """
         if self._bus is None:
             s = self._bus_settings
@@ -274,14 +319,21 @@ class CanBackend(RigInterface):
         net.connect()
         self.network = net
         self._start_heartbeat()
-        for nid, kind in NODE_KINDS.items():
-            self.nodes[nid] = net.add_node(RigRemoteNode(nid, str(EDS_DIR / f"{kind}.eds")))
+        for n in self.layout.nodes:
+            self.nodes[n.node_id] = net.add_node(RigRemoteNode(n.node_id, str(n.eds_path)))
         self._nmt("PRE-OPERATIONAL")  # broadcast: every node stops its PDOs
         self._wait_for_nodes()
-        for nid, node in self.nodes.items():
-            self._check_node(nid, node)
-        for nid in p.DRIVE_IDS:
-            self._configure_failsafe(nid, self.nodes[nid])
+        rated: dict[int, float] = {}
+        for n in self.layout.nodes:
+            node = self.nodes[n.node_id]
+            node.sdo.RESPONSE_TIMEOUT = self.node_timeout_s
+            torque = setup_node(node, n)
+            if torque is not None:
+                rated[n.node_id] = torque
+        if rated:
+            self._take_rated_torques(rated)
+        for n in self.layout.drives:
+            self._configure_failsafe(n, self.nodes[n.node_id])
 
     def _nmt(self, state: str) -> None:
         """Broadcast an NMT command (counted, so its echo is not taken for another master)."""
@@ -309,44 +361,62 @@ class CanBackend(RigInterface):
             self._bus, threading.Lock(), msg, self.master_heartbeat_period_s, on_error=on_error
         )
 
-    def _configure_failsafe(self, nid: int, node: canopen.RemoteNode) -> None:
-        """SDO-write and read back the drive's fail-safe objects (see the module docstring).
+    def _configure_failsafe(self, n: NodeLayout, node: canopen.RemoteNode) -> None:
+        """SDO-write and read back the drive's fail-safe objects (see the module docstring),
+        those the bus file's ``failsafe`` keeps.
 
         :raises HalConfigurationError: the drive refuses one or reads back another value.
         """
-        kind = NODE_KINDS[nid]
+        fs = n.failsafe
+        assert fs is not None  # a winch drive's layout has one
         consumer_ms = round(self.consumer_time_s * 1000)
-        writes = (
+        writes: list[tuple[int, int, str, int]] = [
             (
                 p.HEARTBEAT_CONSUMER,
-                1,
+                fs.consumer_sub,
                 "heartbeat consumer",
                 p.heartbeat_consumer_entry(self.master_node_id, consumer_ms),
-            ),
-            (0x1400, p.RPDO_EVENT_TIMER_SUB, "RPDO1 deadline", round(self.rpdo_timeout_s * 1000)),
-            (p.ABORT_CONNECTION_OPTION, None, "abort connection option", p.ABORT_QUICK_STOP),
-            (p.QUICK_STOP_OPTION, None, "quick stop option", p.QUICK_STOP_RAMP_THEN_DISABLED),
-            (
-                p.QUICK_STOP_DECELERATION,
-                None,
-                "quick stop deceleration",
-                round(self.quick_stop_decel_rad_s2 * 1000),
-            ),
-        )
+            )
+        ]
+        deadline = n.deadline_rpdo
+        if fs.rpdo_deadline and deadline is not None:
+            writes.append(
+                (
+                    deadline.comm_index,
+                    p.RPDO_EVENT_TIMER_SUB,
+                    f"{deadline.name.upper()} deadline",
+                    round(self.rpdo_timeout_s * 1000),
+                )
+            )
+        if fs.abort_connection_option is not None:
+            abort = fs.abort_connection_option
+            writes.append((p.ABORT_CONNECTION_OPTION, 0, "abort connection option", abort))
+        if fs.quick_stop_option is not None:
+            writes.append((p.QUICK_STOP_OPTION, 0, "quick stop option", fs.quick_stop_option))
+            writes.append(
+                (
+                    p.QUICK_STOP_DECELERATION,
+                    0,
+                    "quick stop deceleration",
+                    round(self.quick_stop_decel_rad_s2 * 1000),
+                )
+            )
         for index, sub, name, value in writes:
-            where = f"0x{index:04X}" + ("" if sub is None else f":{sub}")
+            where = f"0x{index:04X}" + ("" if not sub else f":{sub}")
             try:
-                var = node.sdo[index] if sub is None else node.sdo[index][sub]
+                var = node.sdo.get_variable(index, sub)
+                if var is None:
+                    raise KeyError(f"no {where} in {n.eds_path.name}")
                 var.raw = value
                 back = var.raw
             except (SdoError, can.CanError, KeyError) as exc:
                 raise HalConfigurationError(
-                    f"node {nid} ({kind}): cannot set {name} {where} to {value}: {exc}; "
+                    f"{n.label}: cannot set {name} {where} to {value}: {exc}; "
                     "refusing to start without the drive-side fail-safe"
                 ) from exc
             if back != value:
                 raise HalConfigurationError(
-                    f"node {nid} ({kind}): {name} {where} reads back {back}, wrote {value}"
+                    f"{n.label}: {name} {where} reads back {back}, wrote {value}"
                 )
 
     def _wait_for_nodes(self) -> None:
@@ -354,53 +424,15 @@ class CanBackend(RigInterface):
         deadline = time.monotonic() + self.node_timeout_s
         hb = self.cache.heartbeat_wall_s
         while True:
-            missing = [nid for nid in p.ALL_IDS if math.isnan(hb[nid])]
+            missing = [nid for nid in self.layout.node_ids if math.isnan(hb[nid])]
             if not missing:
                 return
             if time.monotonic() > deadline:
-                names = ", ".join(f"{nid} ({NODE_KINDS[nid]})" for nid in missing)
+                names = ", ".join(self._label[nid] for nid in missing)
                 raise HalConfigurationError(
-                    f"no heartbeat within {self.node_timeout_s:g} s from node(s) {names}"
+                    f"no heartbeat within {self.node_timeout_s:g} s from {names}"
                 )
             time.sleep(0.01)
-
-    def _check_node(self, nid: int, node: canopen.RemoteNode) -> None:
-        kind = NODE_KINDS[nid]
-        node.sdo.RESPONSE_TIMEOUT = self.node_timeout_s
-        try:
-            device_type = node.sdo[0x1000].raw
-        except (SdoError, can.CanError) as exc:
-            raise HalConfigurationError(f"node {nid} ({kind}) does not answer SDO: {exc}") from exc
-        expected = p.DEVICE_TYPE[DEVICE_TYPE_KIND.get(kind, kind)]
-        if device_type != expected:
-            raise HalConfigurationError(
-                f"node {nid} ({kind}): device type 0x{device_type:08X}, expected 0x{expected:08X}"
-            )
-        if nid in p.DRIVE_IDS:
-            needed = [
-                (0x1A00, p.drive_tpdo1(nid)),
-                (0x1A01, p.drive_tpdo2(nid)),
-                (0x1600, p.drive_rpdo1(nid)),
-                (0x1601, p.drive_rpdo2(nid)),
-            ]
-        else:
-            needed = [(0x1A00, p.SENSOR_TPDOS[nid])]
-        for index, layout in needed:
-            try:
-                count = node.sdo[index][0].raw
-                entries = [node.sdo[index][k].raw for k in range(1, count + 1)]
-                comm = node.sdo[index - 0x200][1].raw & 0x7FF
-            except (SdoError, can.CanError, KeyError) as exc:
-                raise HalConfigurationError(
-                    f"node {nid} ({kind}): cannot read PDO mapping 0x{index:04X}: {exc}"
-                ) from exc
-            if entries != layout.mapping_entries() or comm != layout.cob_id:
-                raise HalConfigurationError(
-                    f"node {nid} ({kind}): {layout.name} (0x{index:04X}) maps "
-                    f"{[hex(e) for e in entries]} on 0x{comm:03X}; the tick needs "
-                    f"{[hex(e) for e in layout.mapping_entries()]} on 0x{layout.cob_id:03X}: "
-                    "refusing to start"
-                )
 
     def activate(self, fault_reset: bool = False) -> None:
         """NMT start, cyclic synchronous torque at the hold torque, CiA 402 walk to Operation
@@ -414,40 +446,53 @@ class CanBackend(RigInterface):
             raise HalActivationError("configure() first")
         self._nmt("OPERATIONAL")
         self.cache.arm_nmt()
-        for nid in p.DRIVE_IDS:
-            sdo = self.nodes[nid].sdo
-            sdo[p.MODES_OF_OPERATION].raw = p.MODE_CST
-            self._mode_sent[nid] = p.MODE_CST
+        for n, out in zip(self.layout.drives, self._outputs, strict=True):
+            nid = n.node_id
+            controlword = self._drive_var(n, "controlword")
+            self._drive_var(n, "mode").raw = p.MODE_CST
+            out.mode_sent = p.MODE_CST
             # enabled drives hold the pretension torque until the first cyclic command
-            sdo[p.TARGET_TORQUE].raw = p.saturate_i16(self.hold_torque_n_m / p.TORQUE_SCALE_N_M)
-            if p.cia402_state(sdo[p.STATUSWORD].raw) == "FAULT":
+            hold = out.sat_torque((self.hold_torque_n_m - out.torque_offset) * out.torque_inv)
+            self._drive_var(n, "target_torque").raw = hold
+            if p.cia402_state(self._drive_var(n, "statusword").raw) == "FAULT":
                 if not fault_reset:
                     raise HalActivationError(
                         f"drive {nid} is in FAULT: only an operator's `ppcdm reset` allows the "
                         "fault reset"
                     )
-                sdo[p.CONTROLWORD].raw = p.CW_FAULT_RESET
+                controlword.raw = p.CW_FAULT_RESET
             for word, state in (
                 (p.CW_SHUTDOWN, "READY TO SWITCH ON"),
                 (p.CW_SWITCH_ON, "SWITCHED ON"),
                 (p.CW_ENABLE_OPERATION, "OPERATION ENABLED"),
             ):
-                sdo[p.CONTROLWORD].raw = word
-                self._wait_state(nid, state)
+                controlword.raw = word
+                self._wait_state(n, state)
             # what the cyclic data said before this activation (an earlier arm, the drive's
             # FAULT) is stale now: judge the drive on its first TPDO after it
             self.cache.drives[nid].status_sync = -1
         self.active = True
 
-    def _wait_state(self, nid: int, state: str) -> None:
+    def _drive_var(self, n: NodeLayout, signal: str):
+        """The SDO variable of a drive's *signal* (the object the bus file maps it from: a
+        multi-axis drive's second axis sits at 0x68xx, not 0x60xx)."""
+        e = n.signals[signal].entry
+        var = self.nodes[n.node_id].sdo.get_variable(e.index, e.sub)
+        if var is None:  # bus_layout checked the EDS: only a changed file gets here
+            raise HalActivationError(f"{n.label}: no 0x{e.index:04X}:{e.sub} ({signal})")
+        return var
+
+    def _wait_state(self, n: NodeLayout, state: str) -> None:
         deadline = time.monotonic() + self.node_timeout_s
-        sdo = self.nodes[nid].sdo
+        statusword = self._drive_var(n, "statusword")
         while True:
-            now_state = p.cia402_state(sdo[p.STATUSWORD].raw)
+            now_state = p.cia402_state(statusword.raw)
             if now_state == state:
                 return
             if time.monotonic() > deadline:
-                raise HalActivationError(f"drive {nid} stays in {now_state}, expected {state}")
+                raise HalActivationError(
+                    f"drive {n.node_id} stays in {now_state}, expected {state}"
+                )
             time.sleep(0.005)
 
     def deactivate(self) -> None:
@@ -455,11 +500,11 @@ class CanBackend(RigInterface):
         self.active = False
         if self.network is None:
             return
-        for nid in p.DRIVE_IDS:
+        for n in self.layout.drives:
             try:
-                self.nodes[nid].sdo[p.CONTROLWORD].raw = p.CW_SHUTDOWN
-            except (SdoError, can.CanError) as exc:
-                log.warning("drive %d did not take the shutdown command: %s", nid, exc)
+                self._drive_var(n, "controlword").raw = p.CW_SHUTDOWN
+            except (SdoError, can.CanError, HalActivationError) as exc:
+                log.warning("drive %d did not take the shutdown command: %s", n.node_id, exc)
         self.cache.nmt_armed = False  # the nodes leave OPERATIONAL now, as commanded
         self._nmt("PRE-OPERATIONAL")
 
@@ -494,12 +539,14 @@ class CanBackend(RigInterface):
         c = self.cache
         wall = time.monotonic()
         nodes = {}
-        for nid in p.ALL_IDS:
+        for n in self.layout.nodes:
+            nid = n.node_id
             age = wall - c.heartbeat_wall_s[nid]
             slot = c.drives.get(nid)
             emcy = f"0x{slot.emcy_code:04X}" if slot is not None and slot.emcy_code else ""
             nodes[str(nid)] = {
-                "kind": NODE_KINDS[nid],
+                "kind": n.role,
+                "name": n.name,
                 "nmt": NMT_STATE_NAMES.get(c.heartbeat_state[nid], "never heard"),
                 "heartbeat_age_ms": None if math.isnan(age) else round(1000 * age, 1),
                 "emcy": emcy or c.sensor_emcy.get(nid, ""),
@@ -547,31 +594,28 @@ class CanBackend(RigInterface):
 
     def _read_internal(self, now_s: float, snap: SensorSnapshot) -> Status:
         c = self.cache
-        vals = c.sensor_values
-        v = vals.get(p.INCLINOMETER_ID)
+        vals = c.sensor_values  # per sensor node, SI units in cache.SENSOR_ORDER
+        v = vals.get(self._incl_id)
         if v is not None:
-            snap.swing_t_s = self._sensor_time(p.INCLINOMETER_ID)
-            snap.theta_x_rad, snap.theta_y_rad = v[0] * DEG, v[1] * DEG
-        v = vals.get(p.LOAD_CELL_ID)
+            snap.swing_t_s = self._sensor_time(self._incl_id)
+            snap.theta_x_rad, snap.theta_y_rad = v
+        v = vals.get(self._load_id)
         if v is not None:
-            snap.load_t_s = self._sensor_time(p.LOAD_CELL_ID)
+            snap.load_t_s = self._sensor_time(self._load_id)
             t = snap.tension_n
-            t[0], t[1], t[2] = v[0], v[1], v[2]
-            snap.lift_tension_n = v[3]
-        v = vals.get(p.SHIP_MOTION_ID)
+            t[0], t[1], t[2], snap.lift_tension_n = v
+        v = vals.get(self._ship_id)
         if v is not None:
-            snap.ship_t_s = self._sensor_time(p.SHIP_MOTION_ID)
-            snap.roll_rad, snap.pitch_rad = v[0] * DEG, v[1] * DEG
-            snap.roll_rate_rad_s, snap.pitch_rate_rad_s = v[2] * DEG, v[3] * DEG
-        v = vals.get(p.CRANE_ENCODER_ID)
+            snap.ship_t_s = self._sensor_time(self._ship_id)
+            snap.roll_rad, snap.pitch_rad, snap.roll_rate_rad_s, snap.pitch_rate_rad_s = v
+        v = vals.get(self._crane_id)
         if v is not None:
-            snap.crane_t_s = self._sensor_time(p.CRANE_ENCODER_ID)
-            snap.hoist_m, snap.slew_rad, snap.luff_rad = v[0], v[1] * DEG, v[2] * DEG
-        two_pi = 2.0 * math.pi
+            snap.crane_t_s = self._sensor_time(self._crane_id)
+            snap.hoist_m, snap.slew_rad, snap.luff_rad = v
         newest = -1
-        for k, nid in enumerate(p.DRIVE_IDS):
-            slot = c.drives[nid]
-            snap.drum_angle_rad[k] = slot.position_counts * two_pi / p.ENCODER_COUNTS_PER_REV
+        angles = snap.drum_angle_rad
+        for k, slot in enumerate(self._drive_slots):
+            angles[k] = slot.position_rad
             newest = max(newest, slot.position_sync)
         snap.winch_t_s = self._sync_time(newest)
         fault = self._drive_fault()
@@ -585,21 +629,21 @@ class CanBackend(RigInterface):
         were made in the receive thread)."""
         c = self.cache
         soft = ""
-        for nid in p.SENSOR_IDS:
+        for nid in self._sensor_ids:
             nmt = c.nmt_fault[nid]
             if nmt:
-                if nid in NMT_HARD_NODES:
-                    snap.sensor_fault = SENSOR_FAULT_TEXT[nid] + nmt
+                if nid in c.nmt_hard_nodes:
+                    snap.sensor_fault = self._fault_text[nid] + nmt
                     snap.sensor_fault_hard = True
                     return
-                soft = soft or SENSOR_FAULT_TEXT[nid] + nmt
+                soft = soft or self._fault_text[nid] + nmt
             emcy = c.sensor_emcy[nid]
             if emcy:
                 if c.sensor_emcy_hard[nid]:
-                    snap.sensor_fault = SENSOR_FAULT_TEXT[nid] + emcy
+                    snap.sensor_fault = self._fault_text[nid] + emcy
                     snap.sensor_fault_hard = True
                     return
-                soft = soft or SENSOR_FAULT_TEXT[nid] + emcy
+                soft = soft or self._fault_text[nid] + emcy
         snap.sensor_fault = soft
         snap.sensor_fault_hard = False
 
@@ -613,17 +657,16 @@ class CanBackend(RigInterface):
         if c.foreign_master:
             return c.foreign_master
         wall = time.monotonic()
-        for nid in p.DRIVE_IDS:  # a sensor node's lost heartbeat makes its data stale instead
+        for nid in self._drive_ids:  # a sensor node's lost heartbeat makes its data stale
             age = wall - c.heartbeat_wall_s[nid]
             if not age <= self.heartbeat_timeout_s:
                 what = "never received" if math.isnan(age) else f"{1000 * age:.0f} ms old"
-                return f"node {nid} ({NODE_KINDS[nid]}) heartbeat lost ({what})"
+                return f"{self._short[nid]} heartbeat lost ({what})"
         if not self.active:
             return ""
-        for nid in p.DRIVE_IDS:
+        for nid, slot in self._drive_pairs:
             if c.nmt_fault[nid]:
-                return f"node {nid} ({NODE_KINDS[nid]}) {c.nmt_fault[nid]}"
-            slot = c.drives[nid]
+                return f"{self._short[nid]} {c.nmt_fault[nid]}"
             if slot.emcy_code:
                 return f"drive {nid} emergency 0x{slot.emcy_code:04X}"
             state = p.cia402_state(slot.statusword)
@@ -637,30 +680,34 @@ class CanBackend(RigInterface):
             return Status.ERROR
         mode = p.MODE_CST if command.mode == DriveMode.TORQUE else p.MODE_CSV
         cw = p.CW_ENABLE_OPERATION if command.enable else p.CW_SWITCH_ON
-        r = self.drum_radius_m
+        torques, speeds = command.torque_n_m, command.cable_speed_m_s
         sent = self.cache.sent
         try:
-            for k, nid in enumerate(p.DRIVE_IDS):
-                if self._mode_sent[nid] != mode:
-                    lay2 = self._rpdo2[nid]
-                    self.cache.count_sent(lay2.cob_id)
-                    bus.send(
-                        can.Message(
-                            arbitration_id=lay2.cob_id,
-                            data=lay2.codec.pack(mode),
-                            is_extended_id=False,
-                        )
-                    )
-                    self._mode_sent[nid] = mode
-                torque = p.saturate_i16(command.torque_n_m[k] / p.TORQUE_SCALE_N_M)
-                vel = p.saturate_i32(command.cable_speed_m_s[k] / r / p.VELOCITY_SCALE_RAD_S)
-                msg = self._rpdo_msgs[nid]
-                self._rpdo1[nid].codec.pack_into(msg.data, 0, cw, torque, vel)
-                sent[msg.arbitration_id] += 1
-                bus.send(msg)
+            for k, out in enumerate(self._outputs):
+                torque = out.sat_torque((torques[k] - out.torque_offset) * out.torque_inv)
+                vel = out.sat_velocity(speeds[k] * out.velocity_inv - out.velocity_offset)
+                direct = out.direct
+                if direct is not None and out.mode_sent == mode:  # the common layout
+                    msg, codec = direct  # one RPDO: controlword, target torque and velocity
+                    codec.pack_into(msg.data, 0, cw, torque, vel)
+                    sent[msg.arbitration_id] += 1
+                    bus.send(msg)
+                    continue
+                values = out.values
+                values[0], values[1], values[2], values[3] = cw, torque, vel, mode
+                if out.mode_sent != mode:
+                    for msg, codec, get in out.on_change:
+                        codec.pack_into(msg.data, 0, *get(values))
+                        sent[msg.arbitration_id] += 1
+                        bus.send(msg)
+                    out.mode_sent = mode
+                for msg, codec, get in out.cyclic:
+                    codec.pack_into(msg.data, 0, *get(values))
+                    sent[msg.arbitration_id] += 1
+                    bus.send(msg)
             self.cache.sync_index += 1
             self._sync_times[self.cache.sync_index % SYNC_HISTORY] = now_s
-            sent[p.SYNC_COB_ID] += 1
+            sent[self._sync_msg.arbitration_id] += 1
             bus.send(self._sync_msg)
         except can.CanError as exc:
             self.send_errors += 1

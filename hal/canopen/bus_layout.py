@@ -356,6 +356,7 @@ def _compile_node(bus_path: Path, name: str, spec: NodeSpec, out: list[str]) -> 
     signals = _signal_refs(tpdos, rpdos)
     if spec.role == "winch_drive":
         _check_failsafe_objects(key, eds, od, spec, signals, out)
+        _check_sdo_leaves_failsafe_alone(key, spec, signals, out)
     if (
         any(
             o.scale is not None and o.scale.rated_torque_from_device
@@ -487,10 +488,11 @@ def _compile_object(
             f"{'TPDO' if tx else 'RPDO'} needs it {'readable' if tx else 'writable'}"
         )
         return None
-    code = STRUCT_CODES.get(var.data_type)
+    dtype = var.data_type if var.data_type is not None else 0
+    code = STRUCT_CODES.get(dtype)
     if code is None:
         out.append(
-            f"{key}.index: object {where} ({var.name}) has data type 0x{var.data_type:04X}, "
+            f"{key}.index: object {where} ({var.name}) has data type 0x{dtype:04X}, "
             "which is not mapped here: use an 8/16/32/64-bit integer or REAL32/REAL64 object"
         )
         return None
@@ -500,16 +502,13 @@ def _compile_object(
     else:
         assert obj.scale is not None  # bus_problems required it
         scale, offset = obj.scale.factor(), obj.scale.offset
-        if scale == 0.0 or (
-            math.isfinite(scale) is False and not obj.scale.rated_torque_from_device
-        ):
+        # 0 (an underflow of tiny factors) or inf; NaN only while 0x6076 is still to be read
+        if scale == 0.0 or not (math.isfinite(scale) or obj.scale.rated_torque_from_device):
             out.append(
                 f"{key}.scale: gives {scale} SI units per count: a scale must be finite and not 0"
             )
             return None
-    return MappedEntry(
-        obj.signal, obj.index, obj.sub, var.data_type, code, scale, offset, obj.scale
-    )
+    return MappedEntry(obj.signal, obj.index, obj.sub, dtype, code, scale, offset, obj.scale)
 
 
 def _sdo_writes(
@@ -536,7 +535,7 @@ def _sdo_writes(
                 f"{eds.name}: it cannot be written"
             )
             continue
-        low, high = _range(var.data_type)
+        low, high = _range(var.data_type or 0)
         if not low <= value <= high:
             out.append(
                 f"{where_key}.value: value {value} is not allowed: {_where(index, sub)} "
@@ -605,6 +604,30 @@ def _check_failsafe_objects(
                 f"{key}.{where_key}: the drive-side fail-safe writes {what} {_where(index, sub)}, "
                 f"which {eds.name} {'lacks' if var is None else 'gives as read-only'}: a drive "
                 f"must stop by itself when the master is lost{how}"
+            )
+
+
+def _check_sdo_leaves_failsafe_alone(
+    key: str, spec: NodeSpec, signals: Mapping[str, SignalRef], out: list[str]
+) -> None:
+    """An SDO write to an object the fail-safe set-up writes after it would be overwritten
+    without a word: refused, pointing at ``failsafe``."""
+    fs = spec.drive_failsafe
+    managed = {(HEARTBEAT_CONSUMER, fs.consumer_sub): "failsafe.consumer_sub"}
+    if fs.abort_connection_option is not None:
+        managed[(ABORT_CONNECTION_OPTION, 0)] = "failsafe.abort_connection_option"
+    if fs.quick_stop_option is not None:
+        managed[(QUICK_STOP_OPTION, 0)] = "failsafe.quick_stop_option"
+        managed[(QUICK_STOP_DECELERATION, 0)] = "the rig file (controller.limits)"
+    ref = signals.get("controlword")
+    if ref is not None and fs.rpdo_deadline:
+        managed[(ref.pdo.comm_index, RPDO_EVENT_TIMER_SUB)] = "the rig file (the RPDO deadline)"
+    for i, w in enumerate(spec.sdo):
+        owner = managed.get((w.index, w.sub))
+        if owner is not None:
+            out.append(
+                f"{key}.sdo[{i}]: object {_where(w.index, w.sub)} is written by the drive "
+                f"fail-safe set-up ({owner} sets it): not allowed here"
             )
 
 

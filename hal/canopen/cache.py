@@ -1,8 +1,12 @@
 """Latest-value cache of the rig's CAN traffic, filled by receive callbacks (never by the tick).
 
-Each TPDO's values are decoded on arrival (in python-can's notifier thread) into preallocated
-slots with the index of the last SYNC the master had sent, so the tick can turn it into a sample
-time on its own clock and judge its age. A frame with the wrong length or an impossible value is
+Each TPDO's values are decoded on arrival (in python-can's notifier thread), by a decoder
+prepared from the compiled bus layout (:mod:`hal.canopen.bus_layout`: the PDO's
+``struct.Struct``, where each signal sits, its SI scale and offset), into preallocated slots
+with the index of the last SYNC the master had sent, so the tick can turn it into a sample
+time on its own clock and judge its age. Drive values are kept in SI units (drum rad, rad/s,
+N m); a sensor node's values as one tuple in SI units in the order of :data:`SENSOR_ORDER`.
+A frame with the wrong length or an impossible value (:data:`PLAUSIBLE`) is
 counted and dropped; a frame nobody expects is counted as unknown; a 29-bit (extended) frame is
 counted and never decoded (canopen's own listener dispatches on the bare identifier: see
 :class:`StandardFrameListener`). Nothing here raises into the receive thread.
@@ -34,6 +38,7 @@ from typing import TYPE_CHECKING
 import can
 
 from hal.canopen import profile as p
+from hal.canopen.bus_layout import BusLayout, CompiledPdo, NodeLayout
 
 if TYPE_CHECKING:
     import canopen
@@ -59,8 +64,33 @@ EMCY_HARD_BITS = (
     | EMCY_REG_MANUFACTURER
 )
 # a sensor node that left NMT OPERATIONAL sends no values: as hard as its data going stale
-NMT_HARD_NODES = frozenset({p.LOAD_CELL_ID})
+NMT_HARD_ROLES = frozenset({"load_cell"})
 COB_ID_SPACE = 0x800
+
+# the order of a sensor node's values in BusCache.sensor_values (what the tick copies)
+SENSOR_ORDER: dict[str, tuple[str, ...]] = {
+    "inclinometer": ("theta_x", "theta_y"),
+    "load_cell": ("tension_1", "tension_2", "tension_3", "lift_tension"),
+    "ship_motion": ("roll", "pitch", "roll_rate", "pitch_rate"),
+    "crane_encoder": ("hoist", "slew", "luff"),
+}
+_DEG = math.pi / 180.0
+# a value outside [low, high] (SI) is impossible: the frame is counted and dropped (NaN too)
+PLAUSIBLE: dict[str, tuple[float, float]] = {
+    "theta_x": (-90.0 * _DEG, 90.0 * _DEG),
+    "theta_y": (-180.0 * _DEG, 180.0 * _DEG),
+    **dict.fromkeys(
+        ("tension_1", "tension_2", "tension_3", "lift_tension"),
+        (math.nextafter(-100.0, 0.0), math.inf),  # a cell reading below -100 N is broken
+    ),
+    "roll": (-90.0 * _DEG, 90.0 * _DEG),
+    "pitch": (-90.0 * _DEG, 90.0 * _DEG),
+    "roll_rate": (-math.inf, math.inf),
+    "pitch_rate": (-math.inf, math.inf),
+    "hoist": (math.nextafter(0.0, 1.0), math.inf),  # a lifting-cable length is > 0
+    "slew": (-math.inf, math.inf),
+    "luff": (-math.inf, math.inf),
+}
 
 
 def sensor_emcy_hard(error_register: int) -> bool:
@@ -91,43 +121,222 @@ class StandardFrameListener(can.Listener):
 
 
 class DriveSlot:
-    """What the bus last said about one drive."""
+    """What the bus last said about one drive (values in SI units at the drum)."""
 
     __slots__ = (
         "emcy_code",
         "heartbeat_state",
         "heartbeat_wall_s",
-        "position_counts",
+        "position_rad",
         "position_sync",
         "status_sync",
         "statusword",
-        "torque_permille",
-        "velocity_mrad_s",
+        "torque_n_m",
+        "velocity_rad_s",
     )
 
     def __init__(self) -> None:
         self.statusword = 0
-        self.torque_permille = 0
-        self.velocity_mrad_s = 0
+        self.torque_n_m = 0.0
+        self.velocity_rad_s = 0.0
         self.status_sync = -1
-        self.position_counts = 0
+        self.position_rad = 0.0
         self.position_sync = -1
         self.heartbeat_wall_s = math.nan
         self.heartbeat_state = -1
         self.emcy_code = 0
 
 
-class BusCache:
-    """Decoders for every frame the controller consumes, and the counters of what it dropped."""
+class DriveDecoder:
+    """The receive callback (:meth:`on_frame`) of one drive TPDO: unpack, scale, store in the
+    drive's slot.
 
-    def __init__(self) -> None:
+    Positions of the signals in the payload are prepared (-1: not in this PDO), so the call
+    does no lookups beyond attribute reads.
+    """
+
+    __slots__ = (
+        "cache",
+        "codec",
+        "i_position",
+        "i_status",
+        "i_torque",
+        "i_velocity",
+        "position_offset",
+        "position_scale",
+        "size",
+        "slot",
+        "torque_offset",
+        "torque_scale",
+        "velocity_offset",
+        "velocity_scale",
+    )
+
+    def __init__(self, cache: BusCache, slot: DriveSlot, pdo: CompiledPdo) -> None:
+        self.cache = cache
+        self.slot = slot
+        self.codec = pdo.codec
+        self.size = pdo.codec.size
+        signals = pdo.signals
+        self.i_status = signals.index("statusword") if "statusword" in signals else -1
+        self.i_position = signals.index("position") if "position" in signals else -1
+        self.i_velocity = signals.index("velocity") if "velocity" in signals else -1
+        self.i_torque = signals.index("torque") if "torque" in signals else -1
+        self.set_scales(pdo)
+
+    def set_scales(self, pdo: CompiledPdo) -> None:
+        """Take the scales of *pdo* (the same PDO, e.g. once the rated torque is known)."""
+        sc, off = pdo.scales, pdo.offsets
+        self.position_scale = sc[self.i_position] if self.i_position >= 0 else 0.0
+        self.position_offset = off[self.i_position] if self.i_position >= 0 else 0.0
+        self.velocity_scale = sc[self.i_velocity] if self.i_velocity >= 0 else 0.0
+        self.velocity_offset = off[self.i_velocity] if self.i_velocity >= 0 else 0.0
+        self.torque_scale = sc[self.i_torque] if self.i_torque >= 0 else 0.0
+        self.torque_offset = off[self.i_torque] if self.i_torque >= 0 else 0.0
+
+    def on_frame(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        if len(data) != self.size:
+            self.cache.malformed += 1
+            return
+        raw = self.codec.unpack(data)
+        slot = self.slot
+        sync = self.cache.sync_index
+        if self.i_velocity >= 0:
+            slot.velocity_rad_s = raw[self.i_velocity] * self.velocity_scale + self.velocity_offset
+        if self.i_torque >= 0:
+            slot.torque_n_m = raw[self.i_torque] * self.torque_scale + self.torque_offset
+        if self.i_position >= 0:
+            slot.position_rad = raw[self.i_position] * self.position_scale + self.position_offset
+            slot.position_sync = sync
+        if self.i_status >= 0:
+            slot.statusword = raw[self.i_status]
+            slot.status_sync = sync
+
+
+class SensorDecoder:
+    """The receive callback (:meth:`on_frame`) of one sensor TPDO: unpack, scale, check
+    plausibility, publish the node's values (one tuple in SENSOR_ORDER).
+
+    Prepared for the common shapes, so a frame costs what the fixed-layout decoder did: one
+    scale for every value and no offsets (a multiply per value), one plausible range for every
+    value (``min``/``max``), a node's only TPDO already in SENSOR_ORDER (published as is).
+    Otherwise the general path: per-value scale and offset, a check of the bounded values
+    only, and a node's values assembled from its TPDOs, published once every one has arrived.
+    """
+
+    __slots__ = (
+        "bounded",
+        "cache",
+        "codec",
+        "dest",
+        "direct",
+        "high",
+        "k",
+        "low",
+        "nid",
+        "offsets",
+        "scale",
+        "scales",
+        "size",
+        "state",
+        "uniform_bounds",
+    )
+
+    def __init__(self, cache: BusCache, state: _SensorState, k: int, pdo: CompiledPdo) -> None:
+        order = SENSOR_ORDER[state.role]
+        self.cache = cache
+        self.state = state
+        self.k = k  # which of the node's TPDOs
+        self.nid = state.nid
+        self.codec = pdo.codec
+        self.size = pdo.codec.size
+        self.dest = tuple(order.index(sig) for sig in pdo.signals)
+        self.direct = len(state.syncs) == 1 and pdo.signals == order
+        bounds = [PLAUSIBLE[sig] for sig in pdo.signals]
+        floats = any(e.code in "fd" for e in pdo.entries)  # may carry NaN / inf
+        self.uniform_bounds = not floats and len(set(bounds)) == 1
+        self.low, self.high = bounds[0]
+        self.bounded = tuple(
+            (i, lo, hi)
+            for i, (lo, hi) in enumerate(bounds)
+            if floats or math.isfinite(lo) or math.isfinite(hi)
+        )
+        self.set_scales(pdo)
+
+    def set_scales(self, pdo: CompiledPdo) -> None:
+        self.scales, self.offsets = pdo.scales, pdo.offsets
+        one = len(set(pdo.scales)) == 1 and not any(pdo.offsets)
+        self.scale = pdo.scales[0] if one else math.nan  # NaN: use scales and offsets
+
+    def on_frame(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        cache = self.cache
+        if len(data) != self.size:
+            cache.malformed += 1
+            return
+        raw = self.codec.unpack(data)
+        s = self.scale
+        if s == s:  # one scale, no offsets
+            v = tuple([r * s for r in raw])
+        else:
+            v = tuple([r * k + o for r, k, o in zip(raw, self.scales, self.offsets, strict=False)])
+        if self.uniform_bounds:
+            if not (self.low <= min(v) and max(v) <= self.high):
+                cache.implausible += 1
+                return
+        else:
+            for i, lo, hi in self.bounded:
+                if not lo <= v[i] <= hi:
+                    cache.implausible += 1
+                    return
+        if self.direct:
+            cache.sensor_values[self.nid] = v
+            cache.sensor_sync[self.nid] = cache.sync_index
+            return
+        values = self.state.values
+        for pos, x in zip(self.dest, v, strict=False):
+            values[pos] = x
+        syncs = self.state.syncs
+        syncs[self.k] = cache.sync_index
+        oldest = min(syncs)  # the node's sample time: its oldest TPDO's SYNC
+        if oldest >= 0 or len(syncs) == 1:  # published once every TPDO of the node arrived
+            cache.sensor_values[self.nid] = tuple(values)
+            cache.sensor_sync[self.nid] = oldest
+
+
+class _SensorState:
+    """A sensor node's values being assembled from its TPDOs (receive thread only)."""
+
+    __slots__ = ("nid", "role", "syncs", "values")
+
+    def __init__(self, node: NodeLayout) -> None:
+        self.nid = node.node_id
+        self.role = node.role
+        self.values = [math.nan] * len(SENSOR_ORDER[node.role])
+        self.syncs = [-1] * len(node.tpdos)
+
+
+class BusCache:
+    """Decoders for every frame the controller consumes, and the counters of what it dropped.
+
+    :param layout: the compiled bus (node ids, PDOs, scales); :meth:`set_scales` takes a layout
+        with the rated torques filled in at configure.
+    """
+
+    def __init__(self, layout: BusLayout) -> None:
+        self.layout = layout
+        self.drive_ids = tuple(d.node_id for d in layout.drives)
+        self.sensor_ids = tuple(n.node_id for n in layout.sensors.values())
+        self.all_ids = layout.node_ids
+        self.sync_cob_id = layout.sync_cob_id
+        self.master_node_id = layout.master_node_id
+        self.nmt_hard_nodes = frozenset(n.node_id for n in layout.nodes if n.role in NMT_HARD_ROLES)
         self.sync_index = -1  # index of the last SYNC the master sent
-        self.drives = {i: DriveSlot() for i in p.DRIVE_IDS}
-        # sensor values in physical units and the SYNC index they answered
+        self.drives = {i: DriveSlot() for i in self.drive_ids}
+        # sensor values in SI units (SENSOR_ORDER) and the SYNC index they answered
         self.sensor_values: dict[int, tuple[float, ...]] = {}
-        self.sensor_sync = dict.fromkeys(p.SENSOR_IDS, -1)
-        self.heartbeat_wall_s = dict.fromkeys(p.ALL_IDS, math.nan)
-        self.heartbeat_state = dict.fromkeys(p.ALL_IDS, -1)
+        self.sensor_sync = dict.fromkeys(self.sensor_ids, -1)
+        self.heartbeat_wall_s = dict.fromkeys(self.all_ids, math.nan)
+        self.heartbeat_state = dict.fromkeys(self.all_ids, -1)
         self.frames_received = 0  # every frame seen (after the decoders ran)
         self.malformed = 0
         self.implausible = 0
@@ -140,11 +349,11 @@ class BusCache:
         self.foreign_master = ""  # latched: the first such frame, as a fault text
         # NMT supervision (see arm_nmt): seen OPERATIONAL since, and the latched fault text
         self.nmt_armed = False
-        self.seen_operational = dict.fromkeys(p.ALL_IDS, False)
-        self.nmt_fault = dict.fromkeys(p.ALL_IDS, "")
+        self.seen_operational = dict.fromkeys(self.all_ids, False)
+        self.nmt_fault = dict.fromkeys(self.all_ids, "")
         # sensor EMCY: node -> (fault text, hard), "" when none
-        self.sensor_emcy = dict.fromkeys(p.SENSOR_IDS, "")
-        self.sensor_emcy_hard = dict.fromkeys(p.SENSOR_IDS, False)
+        self.sensor_emcy = dict.fromkeys(self.sensor_ids, "")
+        self.sensor_emcy_hard = dict.fromkeys(self.sensor_ids, False)
         # frames the controller sent / echoes seen, per COB-ID (written by one thread each)
         self.sent = [0] * COB_ID_SPACE
         self.echoed = [0] * COB_ID_SPACE
@@ -155,39 +364,43 @@ class BusCache:
         self._lock = threading.Lock()
         self._known: set[int] = set()
         self._own: set[int] = set()
-        self._tpdo1 = {p.drive_tpdo1(i).cob_id: i for i in p.DRIVE_IDS}
-        self._tpdo2 = {p.drive_tpdo2(i).cob_id: i for i in p.DRIVE_IDS}
-        self._sensor = {lay.cob_id: nid for nid, lay in p.SENSOR_TPDOS.items()}
-        self._codec_tpdo1 = p.drive_tpdo1(1).codec
-        self._codec_tpdo2 = p.drive_tpdo2(1).codec
+        self._decoders: dict[int, DriveDecoder | SensorDecoder] = {}
+        for d in layout.drives:
+            for pdo in d.tpdos:
+                self._decoders[pdo.cob_id] = DriveDecoder(self, self.drives[d.node_id], pdo)
+        for node in layout.sensors.values():
+            state = _SensorState(node)
+            for k, pdo in enumerate(node.tpdos):
+                self._decoders[pdo.cob_id] = SensorDecoder(self, state, k, pdo)
+        self._rpdo_cob_ids = {pdo.cob_id for d in layout.drives for pdo in d.rpdos}
+
+    def set_scales(self, layout: BusLayout) -> None:
+        """Take the scales of *layout*: the same bus with the rated torques read at configure
+        (before any TPDO is decoded with them: the nodes are pre-operational)."""
+        for node in layout.nodes:
+            for pdo in node.tpdos:
+                self._decoders[pdo.cob_id].set_scales(pdo)
+        self.layout = layout
 
     # --- subscription table ------------------------------------------------------------------
     def handlers(self) -> dict[int, FrameHandler]:
         """COB-ID -> callback(can_id, data, timestamp) for canopen's Network.subscribe."""
-        table: dict[int, FrameHandler] = {}
-        for cob in self._tpdo1:
-            table[cob] = self._on_drive_tpdo1
-        for cob in self._tpdo2:
-            table[cob] = self._on_drive_tpdo2
-        for cob in self._sensor:
-            table[cob] = self._on_sensor
-        for nid in p.ALL_IDS:
+        # bound methods: canopen calls them faster than a callable instance
+        table: dict[int, FrameHandler] = {cob: d.on_frame for cob, d in self._decoders.items()}
+        for nid in self.all_ids:
             table[p.HEARTBEAT_BASE + nid] = self._on_heartbeat
             table[p.EMCY_BASE + nid] = self._on_emcy
-        self._known = set(table) | {p.SYNC_COB_ID}
-        self._known |= {p.SDO_TX_BASE + n for n in p.ALL_IDS}
-        self._known |= {p.SDO_RX_BASE + n for n in p.ALL_IDS}
-        self._known |= {p.drive_rpdo1(n).cob_id for n in p.DRIVE_IDS}
-        self._known |= {p.drive_rpdo2(n).cob_id for n in p.DRIVE_IDS}
+        self._known = set(table) | {self.sync_cob_id}
+        self._known |= {p.SDO_TX_BASE + n for n in self.all_ids}
+        self._known |= {p.SDO_RX_BASE + n for n in self.all_ids}
+        self._known |= self._rpdo_cob_ids
         self._known.add(0x000)  # NMT
-        master_hb = p.HEARTBEAT_BASE + p.MASTER_NODE_ID
+        master_hb = p.HEARTBEAT_BASE + self.master_node_id
         self._known.add(master_hb)
-        watched = {p.SYNC_COB_ID, 0x000}
-        watched |= {p.drive_rpdo1(n).cob_id for n in p.DRIVE_IDS}
-        watched |= {p.drive_rpdo2(n).cob_id for n in p.DRIVE_IDS}
+        watched = {self.sync_cob_id, 0x000} | self._rpdo_cob_ids
         for cob in watched:
             self._watched[cob] = 1
-        self._own = watched | {p.SDO_RX_BASE + n for n in p.ALL_IDS} | {master_hb}
+        self._own = watched | {p.SDO_RX_BASE + n for n in self.all_ids} | {master_hb}
         return table
 
     def count_sent(self, cob_id: int) -> None:
@@ -196,7 +409,7 @@ class BusCache:
 
     def arm_nmt(self) -> None:
         """The master has started the nodes: supervise their NMT state from now on."""
-        for nid in p.ALL_IDS:
+        for nid in self.all_ids:
             self.seen_operational[nid] = False
             self.nmt_fault[nid] = ""
         self.nmt_armed = True
@@ -243,40 +456,7 @@ class BusCache:
 
         return _Monitor()
 
-    # --- decoders (receive thread) ------------------------------------------------------------
-    def _on_drive_tpdo1(self, can_id: int, data: bytearray, timestamp: float) -> None:
-        nid = self._tpdo1[can_id]
-        if len(data) != self._codec_tpdo1.size:
-            self.malformed += 1
-            return
-        sw, torque, vel = self._codec_tpdo1.unpack(data)
-        slot = self.drives[nid]
-        slot.statusword, slot.torque_permille, slot.velocity_mrad_s = sw, torque, vel
-        slot.status_sync = self.sync_index
-
-    def _on_drive_tpdo2(self, can_id: int, data: bytearray, timestamp: float) -> None:
-        nid = self._tpdo2[can_id]
-        if len(data) != self._codec_tpdo2.size:
-            self.malformed += 1
-            return
-        slot = self.drives[nid]
-        slot.position_counts = self._codec_tpdo2.unpack(data)[0]
-        slot.position_sync = self.sync_index
-
-    def _on_sensor(self, can_id: int, data: bytearray, timestamp: float) -> None:
-        nid = self._sensor[can_id]
-        layout = p.SENSOR_TPDOS[nid]
-        if len(data) != layout.length:
-            self.malformed += 1
-            return
-        raw = layout.codec.unpack(data)
-        values = _scale(nid, raw)
-        if values is None:
-            self.implausible += 1
-            return
-        self.sensor_values[nid] = values
-        self.sensor_sync[nid] = self.sync_index
-
+    # --- decoders (receive thread): DriveDecoder / SensorDecoder per TPDO, and these ----------
     def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         nid = can_id - p.HEARTBEAT_BASE
         if len(data) != 1:
@@ -311,21 +491,3 @@ class BusCache:
         with self._lock:
             if len(self.emcy_events) < 1000:
                 self.emcy_events.append((nid, code))
-
-
-def _scale(nid: int, raw: tuple[int, ...]) -> tuple[float, ...] | None:
-    """Physical values (degrees, N, m) of a sensor TPDO, or None when impossible."""
-    if nid == p.INCLINOMETER_ID:
-        tx, ty = raw[0] * p.ANGLE_SCALE_DEG, raw[1] * p.ANGLE_SCALE_DEG
-        return (tx, ty) if abs(tx) <= 90.0 and abs(ty) <= 180.0 else None
-    if nid == p.LOAD_CELL_ID:
-        vals = tuple(v * p.LOAD_SCALE_N for v in raw)
-        return vals if min(vals) > -100.0 else None
-    if nid == p.SHIP_MOTION_ID:
-        vals = tuple(v * p.SHIP_SCALE_DEG for v in raw)
-        return vals if abs(vals[0]) <= 90.0 and abs(vals[1]) <= 90.0 else None
-    if nid == p.CRANE_ENCODER_ID:
-        hoist = raw[0] * p.HOIST_SCALE_M
-        vals = (hoist, raw[1] * p.CRANE_ANGLE_SCALE_DEG, raw[2] * p.CRANE_ANGLE_SCALE_DEG)
-        return vals if hoist > 0.0 else None
-    return None

@@ -1,9 +1,13 @@
-"""The rig's CANopen profile: node ids, objects, PDO layouts and scaling, in one place.
+"""CANopen constants (CiA 301 / CiA 402) and the scale rig's own profile: node ids, objects,
+PDO layouts and scaling.
 
-Both sides of the bus use this module: the controller's CAN backend (``hal.canopen.backend``)
-and the emulated devices of the software rig (``sim_plant.devices``); the EDS files in
-``config/bus/eds/`` are generated from it (``python -m hal.canopen.make_eds``) and a test
-checks that they agree. Values on the bus are integers in the units given here; every scale is
+The controller's CAN backend (``hal.canopen.backend``) takes everything node- and PDO-specific
+from the compiled bus file (``hal.canopen.bus_layout``) and only the standard's constants
+(COB-ID bases, NMT, controlword and statusword, object indices, modes) from here. The scale
+rig's layout below is what ``config/bus/scale_rig.yaml`` describes (a test checks that they
+agree); the emulated devices of the software rig (``sim_plant.devices``) use it, and the EDS
+files in ``config/bus/eds/`` are generated from it (``python -m hal.canopen.make_eds``; a test
+checks that they agree). Values on the bus are integers in the units given here; every scale is
 "physical unit per count".
 
 Frames per control cycle (SYNC-driven, CiA 301 synchronous PDOs): SYNC, one RPDO per drive,

@@ -592,10 +592,10 @@ def _cob_id_problems(bus: BusFile) -> list[str]:
     for name, node in bus.nodes.items():
         for group, tx in (("tpdos", True), ("rpdos", False)):
             for i, pdo in enumerate(node.tpdos if tx else node.rpdos):
-                cob = pdo_cob_id(pdo, node.node_id, tx)
-                if cob is not None:
+                pdo_cob = pdo_cob_id(pdo, node.node_id, tx)
+                if pdo_cob is not None:
                     what = f"node {name} {'TPDO' if tx else 'RPDO'}{pdo.number}"
-                    claim(cob, what, f"nodes.{name}.{group}[{i}].cob_id")
+                    claim(pdo_cob, what, f"nodes.{name}.{group}[{i}].cob_id")
     return out
 
 

@@ -548,7 +548,8 @@ def load_rig(path: str | Path) -> Rig:
     """Load and validate a rig file for the daemon: the schema, then :func:`run_problems`.
 
     A ``kind: overlay`` file (a base rig with a few keys changed, see ``ppcdm_ctrl.model.overlay``)
-    is accepted too and validated merged.
+    is accepted too and validated merged. A relative ``hal.bus_file`` is made absolute,
+    relative to *path*.
 
     :raises ConfigError: on any problem, naming file, key path and value.
     """
@@ -567,4 +568,15 @@ def load_rig(path: str | Path) -> Rig:
     problems = run_problems(rig)
     if problems:
         raise ConfigError(path, problems)
-    return rig
+    return _bus_file_resolved(rig, path)
+
+
+def _bus_file_resolved(rig: Rig, path: str | Path) -> Rig:
+    """*rig* with ``hal.bus_file`` made absolute (it is relative to the rig file), so whoever
+    builds the backend from the ``Rig`` alone finds the same file."""
+    bus_file = rig.hal.bus_file
+    if bus_file is None or Path(bus_file).is_absolute():
+        return rig
+    absolute = str(Path(path).resolve().parent / bus_file)
+    hal = rig.hal.model_copy(update={"bus_file": absolute})
+    return rig.model_copy(update={"hal": hal})

@@ -207,23 +207,30 @@ def test_sdo_writes_are_checked(tmp_path: Path) -> None:
     node["sdo"] = [
         {"index": 0x2000, "value": 1},
         {"index": 0x1018, "sub": 1, "value": 5},
-        {"index": 0x6007, "value": 40000},
-        {"index": p.QUICK_STOP_DECELERATION, "value": 5000, "name": "decel"},
+        {"index": p.MODES_OF_OPERATION, "value": 300},
+        {"index": p.ABORT_CONNECTION_OPTION, "value": 1},
+        {"index": p.QUICK_STOP_DECELERATION, "value": 5000},
+        {"index": p.RATED_TORQUE, "value": 9500, "name": "rated torque"},
     ]
     text = _problems(tmp_path, data)
     assert "nodes.winch-1.sdo[0]: object 0x2000:0 is not in winch_drive.eds" in text
     assert "nodes.winch-1.sdo[1]: object 0x1018:1 (Vendor-ID) is ro in winch_drive.eds" in text
     assert (
-        "nodes.winch-1.sdo[2].value: value 40000 is not allowed: 0x6007:0 (Abort connection "
-        "option code) holds -32768..32767" in text
+        "nodes.winch-1.sdo[2].value: value 300 is not allowed: 0x6060:0 (Modes of operation) "
+        "holds -128..127" in text
     )
-    assert "sdo[3]" not in text
-    node["sdo"] = node["sdo"][3:]
+    assert (
+        "nodes.winch-1.sdo[3]: object 0x6007:0 is written by the drive fail-safe set-up "
+        "(failsafe.abort_connection_option sets it): not allowed here" in text
+    )
+    assert "nodes.winch-1.sdo[4]: object 0x6085:0 is written by the drive fail-safe" in text
+    assert "sdo[5]" not in text
+    node["sdo"] = node["sdo"][5:]
     layout = compile_bus(load_bus_file(write_bus(tmp_path / "ok.yaml", data)), tmp_path / "x")
     writes = layout.drives[0].sdo_writes
     assert [(w.index, w.sub, w.value, w.name) for w in writes] == [
         (0x1017, 0, 50, "producer heartbeat"),
-        (p.QUICK_STOP_DECELERATION, 0, 5000, "decel"),
+        (p.RATED_TORQUE, 0, 9500, "rated torque"),
     ]
 
 
@@ -288,7 +295,7 @@ def test_the_heartbeat_timeout_must_cover_the_drives_heartbeat(tmp_path: Path) -
 def shared_eds() -> Path:
     found = shared_eds_dir()
     if found is None:
-        pytest.skip("no ../shared/eds beside the checkout (set PPCDM_SHARED_EDS)")
+        pytest.skip("no ../shared/eds/ beside the checkout (set PPCDM_SHARED_EDS)")
     return found
 
 

@@ -11,13 +11,17 @@ import pytest
 
 from hal.canopen import profile as p
 from hal.canopen.backend import SDO_RESPONSE_QUEUE, BoundedSdoClient, CanBackend
+from hal.canopen.bus_layout import load_bus_layout
 from hal.canopen.cache import BusCache, StandardFrameListener, sensor_emcy_hard
 from hal.errors import HalConfigurationError
 from hal.types import SensorSnapshot
+from ppcdm_ctrl.model.bus_schema import default_bus_file
+
+SCALE_RIG = load_bus_layout(default_bus_file())
 
 
 def _cache() -> BusCache:
-    cache = BusCache()
+    cache = BusCache(SCALE_RIG)
     cache.handlers()
     return cache
 

@@ -39,7 +39,7 @@ def write_bus(path: Path, data: dict[str, Any]) -> Path:
 
 
 def shared_eds_dir() -> Path | None:
-    """``../shared/eds`` of the checkout (or of the directory holding the worktree), or None."""
+    """``../shared/eds/`` of the checkout (or of the directory holding the worktree), or None."""
     env = os.environ.get("PPCDM_SHARED_EDS")
     candidates = [Path(env)] if env else [REPO.parent / "shared" / "eds"]
     if not env:

@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 import pytest
+import yaml
 from bus_files import SCALE_RIG_BUS, scale_rig_bus, write_bus
 
 from ppcdm_ctrl.model.bus_schema import (
@@ -19,6 +20,7 @@ from ppcdm_ctrl.model.bus_schema import (
     pdo_cob_id,
 )
 from ppcdm_ctrl.model.config_loader import ConfigError
+from ppcdm_ctrl.model.params import load_rig
 
 
 def _problems(tmp_path: Path, data: dict) -> str:
@@ -254,3 +256,14 @@ def test_the_bus_file_of_a_rig_file(tmp_path: Path) -> None:
     assert bus_file_of(rig, None) == default_bus_file()
     assert bus_file_of(rig, "bus/mine.yaml") == (tmp_path / "rigs" / "bus" / "mine.yaml")
     assert bus_file_of(rig, "/abs/bus.yaml") == Path("/abs/bus.yaml")
+
+
+def test_load_rig_makes_the_bus_file_absolute(tmp_path: Path, rig_yaml: dict) -> None:
+    rig_yaml["hal"]["bus_file"] = "bus/mine.yaml"
+    (tmp_path / "rigs").mkdir()
+    path = tmp_path / "rigs" / "rig.yaml"
+    path.write_text(yaml.safe_dump(rig_yaml))
+    assert load_rig(path).hal.bus_file == str(tmp_path / "rigs" / "bus" / "mine.yaml")
+    rig_yaml["hal"]["bus_file"] = "/abs/bus.yaml"
+    path.write_text(yaml.safe_dump(rig_yaml))
+    assert load_rig(path).hal.bus_file == "/abs/bus.yaml"
