@@ -469,7 +469,9 @@ def bus_problems(bus: BusFile) -> list[str]:
     out += _role_problems(bus)
     for name, node in bus.nodes.items():
         out += _signal_problems(name, node)
-    out += _cob_id_problems(bus)
+    # a node whose id another has: its COB-IDs clash with that node's, already said above
+    twins = {name for name, node in bus.nodes.items() if ids[node.node_id] != name}
+    out += _cob_id_problems(bus, twins)
     return out
 
 
@@ -572,7 +574,7 @@ def _scale_problems(key: str, obj: MappedObject, sig: Signal) -> list[str]:
     return []
 
 
-def _cob_id_problems(bus: BusFile) -> list[str]:
+def _cob_id_problems(bus: BusFile, skip: set[str]) -> list[str]:
     out: list[str] = []
     used: dict[int, str] = {0x000: "NMT", bus.sync_cob_id: "SYNC"}
     used.setdefault(0x700 + bus.master_node_id, "the master's heartbeat")
@@ -586,10 +588,11 @@ def _cob_id_problems(bus: BusFile) -> list[str]:
         else:
             used[cob] = what
 
-    for name, node in bus.nodes.items():
+    nodes = {name: node for name, node in bus.nodes.items() if name not in skip}
+    for name, node in nodes.items():
         for cob, what in node_cob_ids(node.node_id).items():
             claim(cob, f"node {name} {what}", f"nodes.{name}.node_id")
-    for name, node in bus.nodes.items():
+    for name, node in nodes.items():
         for group, tx in (("tpdos", True), ("rpdos", False)):
             for i, pdo in enumerate(node.tpdos if tx else node.rpdos):
                 pdo_cob = pdo_cob_id(pdo, node.node_id, tx)

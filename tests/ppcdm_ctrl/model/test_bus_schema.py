@@ -69,6 +69,7 @@ def test_a_duplicate_node_id_is_refused(tmp_path: Path) -> None:
         "nodes.ship-motion.node_id: value 10 is not allowed: node inclinometer has it already"
         in text
     )
+    assert len(text.splitlines()) == 1, text  # not again for each of its COB-IDs
 
 
 def test_a_duplicate_cob_id_is_refused(tmp_path: Path) -> None:
