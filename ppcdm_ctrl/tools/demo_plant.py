@@ -37,13 +37,12 @@ import numpy as np
 import yaml
 
 from hal.base import RigInterface
-from hal.canopen import profile as p
 from hal.canopen.backend import open_bus
 from hal.errors import HalConfigurationError
 from hal.registry import create_backend
 from ppcdm_ctrl.control.supervisor import State, Supervisor
 from ppcdm_ctrl.model.params import Rig
-from sim_plant.devices.emulated_rig import EmulatedRig
+from sim_plant.devices.emulated_rig import EmulatedRig, rig_bus_layout
 from sim_plant.metrics import compute_metrics
 from sim_plant.scenario import load_scenario
 
@@ -79,10 +78,15 @@ class PlantProcess:
             raise ValueError("the rig config has no 'plant' section")
         self.group = group
         self.port = port
+        # the nodes of the rig's bus file, which the child emulates and we wait for
+        self.node_ids = rig_bus_layout(rig).node_ids
         self._dir = Path(tempfile.mkdtemp(prefix="ppcdm-plant-"))
         self.record_path = self._dir / "truth.npy"
         config = self._dir / "rig.yaml"
-        config.write_text(yaml.safe_dump(rig.model_dump(mode="json"), sort_keys=False))
+        data = rig.model_dump(mode="json")
+        if rig.hal.bus_file is not None:  # the copy lives elsewhere: name the bus file absolute
+            data["hal"]["bus_file"] = str(Path(rig.hal.bus_file).resolve())
+        config.write_text(yaml.safe_dump(data, sort_keys=False))
         cmd = [
             sys.executable,
             "-m",
@@ -121,7 +125,7 @@ class PlantProcess:
         :raises HalConfigurationError: the child exited first, or the time ran out.
         """
         t0 = time.monotonic()
-        missing = set(p.ALL_IDS)
+        missing = set(self.node_ids)
         while missing:
             if self.proc.poll() is not None:
                 raise HalConfigurationError(

@@ -2,7 +2,9 @@
 
     ppcdm plant --config config/rig.yaml --scenario table4-5deg --bus socketcan:vcan0 [--rate HZ]
 
-Runs :class:`~sim_plant.devices.emulated_rig.EmulatedRig` with ``clocking="realtime"`` until
+The devices are those of the rig file's bus file (``hal.bus_file``, relative to the rig file;
+without it the shipped scale rig's), with their node ids, EDS, PDOs and scaling. Runs
+:class:`~sim_plant.devices.emulated_rig.EmulatedRig` with ``clocking="realtime"`` until
 SIGINT / SIGTERM or the scenario's end (or, with ``--until-stdin-closes``, the end of standard
 input: the parent that started it has closed the pipe or died), with a one-line status on
 stderr every few seconds and a line for every change of a drive's CiA 402 state (with its
@@ -202,7 +204,9 @@ def run(args: argparse.Namespace) -> int:
     import can
     import canopen
 
+    from hal.canopen.bus_layout import load_bus_layout
     from hal.canopen.udp_bus import open_udp_multicast
+    from ppcdm_ctrl.model.bus_schema import bus_file_of
     from ppcdm_ctrl.model.params import load_rig
     from sim_plant.devices.emulated_rig import NOTIFIER_CYCLE_S, EmulatedRig
     from sim_plant.plant import PlantError
@@ -210,6 +214,8 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         rig = load_rig(args.config)
+        # the rig file's bus file (hal.bus_file, relative to the rig file), compiled with its EDS
+        layout = load_bus_layout(bus_file_of(args.config, rig.hal.bus_file))
         scenario = load_scenario(args.scenario)
         bus_args = parse_bus(args.bus)
     except (ConfigError, ValueError) as exc:
@@ -233,7 +239,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         network.connect()
         try:
-            emulated = EmulatedRig(network, rig, scenario, 1.0 / rate, clocking=args.clocking)
+            emulated = EmulatedRig(
+                network, rig, scenario, 1.0 / rate, clocking=args.clocking, layout=layout
+            )
         except (PlantError, ValueError) as exc:
             print(f"ppcdm plant: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT

@@ -1,5 +1,11 @@
 """An emulated CiA 402 winch drive on the rig's bus, driving one of the plant's winches.
 
+Which objects carry the drive's signals, and in what units, is the bus file's (its
+``NodeLayout``): the drive counts as the bus file's scaling says, e.g. velocity in rpm at the
+motor behind a gearbox, torque in per mille of the motor's rated torque (the drive's own 0x6076
+where the file reads it ``from_device``, else the file's number), position in encoder counts of
+the motor. Below, "per mille", "mrad/s" and "counts" stand for whatever the bus file says.
+
 The controlword walks the CiA 402 state machine (shutdown, switch on, enable operation, disable
 voltage, quick stop, fault reset on the rising edge of bit 7); the statusword reports the state
 with the profile's bits (plus voltage enabled, bit 4, and remote, bit 9). Modes of operation 9
@@ -35,6 +41,7 @@ from canopen.objectdictionary import ObjectDictionary, ODVariable
 from canopen.sdo import SdoAbortedError
 
 from hal.canopen import profile as p
+from hal.canopen.bus_layout import NodeLayout, load_od
 from sim_plant.cables import velocity_loop_torque
 from sim_plant.devices.node import (
     ABORT_VALUE_RANGE,
@@ -42,6 +49,7 @@ from sim_plant.devices.node import (
     STALE_PERIODS,
     DeviceNode,
     Key,
+    saturator,
 )
 from sim_plant.payload import DRIVE_TORQUE, PP_DRIVE_MODE
 from sim_plant.plant import Plant
@@ -70,7 +78,8 @@ STATUSWORD = {
     QUICK_STOP_ACTIVE: p.SW_QUICK_STOP_ACTIVE | SW_VOLTAGE_ENABLED,
     FAULT: p.SW_FAULT,
 }
-SUPPORTED_MODES = (p.MODE_CSV, p.MODE_CST)
+EMULATED_MODES = (p.MODE_CSV, p.MODE_CST)  # what the emulation implements
+SUPPORTED_DRIVE_MODES = 0x6502  # CiA 402: bit (mode - 1) set per supported mode
 SUPPORTED_ABORT_OPTIONS = (
     p.ABORT_NO_ACTION,
     p.ABORT_FAULT,
@@ -127,31 +136,59 @@ def cia402_next(state: str, controlword: int, previous: int, fault_active: bool)
     return state
 
 
-class DriveNode(DeviceNode):
-    """One winch drive (CiA 402) on the bus, node id in ``profile.DRIVE_IDS``."""
+# signals the drive measures (TPDO) and receives (RPDO); CiA 402 objects it reports besides
+TX_SIGNALS = ("statusword", "position", "velocity", "torque")
+RX_SIGNALS = ("controlword", "mode", "target_torque", "target_velocity")
+STATUS_OBJECTS = (p.MODES_DISPLAY, p.ERROR_CODE)
 
-    image_keys = frozenset(
-        (i, 0)
-        for i in (
-            p.STATUSWORD,
-            p.MODES_DISPLAY,
-            p.POSITION_ACTUAL,
-            p.VELOCITY_ACTUAL,
-            p.TORQUE_ACTUAL,
-            p.ERROR_CODE,
-        )
-    )
+
+class _Scaled:
+    """One scaled signal of the drive: its object and the bus file's SI <-> count conversion."""
+
+    __slots__ = ("factor", "inverse", "key", "offset", "saturate", "scaling")
+
+    def __init__(self, layout: NodeLayout, signal: str) -> None:
+        entry = layout.signals[signal].entry
+        self.key: Key = (entry.index, entry.sub)
+        self.scaling = entry.scaling
+        self.offset = entry.scaling.offset if entry.scaling is not None else 0.0
+        self.saturate = saturator(entry.code)
+        self.factor = self.inverse = 1.0
+        self.rescale(None)
+
+    def rescale(self, rated_torque_n_m: float | None) -> None:
+        """SI per count (a per-mille torque read ``from_device``: of *rated_torque_n_m*)."""
+        sc = self.scaling
+        if sc is None:
+            return
+        self.factor = sc.factor(rated_torque_n_m if sc.rated_torque_from_device else None)
+        self.inverse = 1.0 / self.factor
+
+    def count(self, si: float) -> int | float:
+        """The device's count for an SI value (saturating)."""
+        return self.saturate((si - self.offset) * self.inverse)
+
+    def si(self, count: float) -> float:
+        return count * self.factor + self.offset
+
+
+class DriveNode(DeviceNode):
+    """One winch drive (CiA 402) on the bus: the bus file's ``winch_drive`` node of a cable."""
 
     def __init__(
         self,
-        node_id: int,
+        layout: NodeLayout,
         plant: Plant,
         lock: threading.RLock,
         od: ObjectDictionary | None = None,
     ) -> None:
-        if node_id not in p.DRIVE_IDS:
-            raise ValueError(f"node {node_id} is not a drive ({p.DRIVE_IDS})")
-        self.axis = p.DRIVE_IDS.index(node_id)
+        if layout.role != "winch_drive" or layout.cable is None:
+            raise ValueError(f"{layout.label} is not a winch drive")
+        self.axis = layout.cable - 1
+        self.scaled = {
+            s: _Scaled(layout, s) for s in (*TX_SIGNALS, *RX_SIGNALS) if s in layout.signals
+        }
+        self._rx = {self.scaled[s].key: s for s in RX_SIGNALS if s in self.scaled}
         self.drum_radius_m = plant.cable.drum_radius_m
         self.torque_limit_n_m = plant.rig.winch.torque_limit_n_m
         self.encoder = plant.sensors["winch_encoder"]
@@ -170,8 +207,35 @@ class DriveNode(DeviceNode):
         self._qs_t0 = 0.0  # plant time and cable speed on entering QUICK STOP ACTIVE
         self._qs_v0 = 0.0
         self.transitions: list[tuple[float, float, str, str]] = []  # (wall, plant t, state, why)
-        super().__init__(node_id, plant, lock, od)
+        if od is None:
+            od = load_od(layout.eds_path, layout.node_id)
+        status = [(i, 0) for i in STATUS_OBJECTS if i in od]
+        self.image_keys = frozenset(
+            [self.scaled[s].key for s in TX_SIGNALS if s in self.scaled] + status
+        )
+        self._status_keys = tuple(status)
+        self.supported_modes = self._supported_modes(od)
+        super().__init__(layout, plant, lock, od)
         self.reset_application()
+
+    @staticmethod
+    def _supported_modes(od: ObjectDictionary) -> tuple[int, ...]:
+        """The emulated modes the dictionary's 0x6502 lists (all of them without 0x6502)."""
+        var = od.get(SUPPORTED_DRIVE_MODES)
+        bits = getattr(var, "value", None)
+        if bits is None:
+            bits = getattr(var, "default", None)
+        if not isinstance(bits, int):
+            return EMULATED_MODES
+        return tuple(m for m in EMULATED_MODES if bits & (1 << (m - 1)))
+
+    @property
+    def rated_torque_n_m(self) -> float:
+        return self.rated_torque_mnm / 1000.0
+
+    def _rescale(self) -> None:
+        for sc in self.scaled.values():
+            sc.rescale(self.rated_torque_n_m)
 
     # --- state machine ---------------------------------------------------------------------
     @property
@@ -221,13 +285,16 @@ class DriveNode(DeviceNode):
     def actuate(self) -> None:
         """Give the plant what the drive does now (under the lock)."""
         i = self.axis
-        if self.state == OPERATION_ENABLED:
+        if self.state == OPERATION_ENABLED and self.mode in self.supported_modes:
             if self.mode == p.MODE_CST:
-                value = self.target_torque * self.rated_torque_mnm * 1e-6
+                sc = self.scaled.get("target_torque")
+                value = sc.si(self.target_torque) if sc is not None else 0.0
                 self.plant.set_drive(i, "torque", value)
                 self.applied = ("torque", value)
             else:
-                value = self.target_velocity * p.VELOCITY_SCALE_RAD_S * self.drum_radius_m
+                sc = self.scaled.get("target_velocity")
+                drum = sc.si(self.target_velocity) if sc is not None else 0.0
+                value = drum * self.drum_radius_m
                 self.plant.set_drive(i, "velocity", value)
                 self.applied = ("velocity", value)
         elif self.state == QUICK_STOP_ACTIVE:
@@ -240,32 +307,36 @@ class DriveNode(DeviceNode):
 
     def _take(self, values: list[tuple[Key, int]]) -> None:
         word = None
-        for (index, _), value in values:
-            if index == p.CONTROLWORD:
+        rx = self._rx
+        for key, value in values:
+            signal = rx.get(key)
+            if signal == "controlword":
                 word = value
-            elif index == p.TARGET_TORQUE:
+            elif signal == "target_torque":
                 self.target_torque = value
-            elif index == p.TARGET_VELOCITY:
+            elif signal == "target_velocity":
                 self.target_velocity = value
-            elif index == p.MODES_OF_OPERATION:
+            elif signal == "mode":
                 self.mode = value
         if word is not None:  # after the targets: enabling uses the new ones
             self.set_controlword(word)
 
     # --- DeviceNode hooks ------------------------------------------------------------------
     def check_values(self, values: list[tuple[Key, int]]) -> bool:
-        return all(
-            value in SUPPORTED_MODES
-            for (index, _), value in values
-            if index == p.MODES_OF_OPERATION
-        )
+        mode_key = self._mode_key
+        return all(value in self.supported_modes for key, value in values if key == mode_key)
+
+    @property
+    def _mode_key(self) -> Key:
+        sc = self.scaled.get("mode")
+        return sc.key if sc is not None else (p.MODES_OF_OPERATION, 0)
 
     def apply_values(self, values: list[tuple[Key, int]]) -> None:
         self._take(values)
         self.actuate()
 
     def write_app(self, index: int, subindex: int, value) -> None:
-        if index == p.MODES_OF_OPERATION and value not in SUPPORTED_MODES:
+        if (index, subindex) == self._mode_key and value not in self.supported_modes:
             raise SdoAbortedError(ABORT_VALUE_RANGE)
         if index == p.ABORT_CONNECTION_OPTION:
             if value not in SUPPORTED_ABORT_OPTIONS:
@@ -283,6 +354,7 @@ class DriveNode(DeviceNode):
             if value <= 0:
                 raise SdoAbortedError(ABORT_VALUE_TOO_LOW)
             self.rated_torque_mnm = value
+            self._rescale()
         else:
             self._take([((index, subindex), value)])
         self.actuate()
@@ -309,12 +381,17 @@ class DriveNode(DeviceNode):
         self.controlword = 0
         self.target_torque = 0
         self.target_velocity = 0
-        self.mode = self._default(p.MODES_OF_OPERATION)
-        self.rated_torque_mnm = self._default(p.RATED_TORQUE)
-        self.abort_option = self._default(p.ABORT_CONNECTION_OPTION)
-        self.quick_stop_option = self._default(p.QUICK_STOP_OPTION)
+        self.mode = self._default(self._mode_key[0], p.MODE_CSV)
+        self.rated_torque_mnm = self._default(p.RATED_TORQUE, p.RATED_TORQUE_MNM)
+        self._rescale()
+        # a drive without 0x6007 / 0x605A / 0x6085: its built-in reaction (here: FAULT on a
+        # lost master; the quick-stop ramp of CiA 402's default option 2)
+        self.abort_option = self._default(p.ABORT_CONNECTION_OPTION, p.ABORT_FAULT)
+        self.quick_stop_option = self._default(p.QUICK_STOP_OPTION, p.QUICK_STOP_RAMP_THEN_DISABLED)
         self.quick_stop_decel_m_s2 = (
-            self._default(p.QUICK_STOP_DECELERATION) * 1e-3 * self.drum_radius_m
+            self._default(p.QUICK_STOP_DECELERATION, p.QUICK_STOP_DECEL_MRAD_S2)
+            * 1e-3
+            * self.drum_radius_m
         )
         if self.emergency_code:
             self.state = FAULT
@@ -324,15 +401,24 @@ class DriveNode(DeviceNode):
             self.error_code = 0
         self.actuate()
 
-    def _default(self, index: int) -> int:
-        """The default (power-on value) of the drive's variable *index* in its dictionary.
+    def _default(self, index: int, absent: int) -> int:
+        """The power-on value of the drive's variable *index*: its DCF ParameterValue or EDS
+        default; *absent* when the dictionary has no such object.
 
-        :raises ValueError: the dictionary has no variable with a default there.
+        :raises ValueError: the object is there without a value (its file is incomplete).
         """
+        if index not in self.object_dictionary:
+            return absent
         var = self.object_dictionary[index]
-        if not isinstance(var, ODVariable) or var.default is None:
-            raise ValueError(f"drive {self.id}: object 0x{index:04X} has no default in its EDS")
-        return var.default
+        value = var.value if isinstance(var, ODVariable) and var.value is not None else None
+        if value is None and isinstance(var, ODVariable):
+            value = var.default
+        if not isinstance(value, int):
+            raise ValueError(
+                f"{self.layout.label}: object 0x{index:04X} has no default value in "
+                f"{self.layout.eds_path.name}"
+            )
+        return value
 
     def on_emergency(self, code: int) -> None:
         self._set_state(FAULT, f"emergency 0x{code:04X}")
@@ -356,17 +442,18 @@ class DriveNode(DeviceNode):
             )
         lim = self.torque_limit_n_m
         tau = -lim if tau < -lim else (lim if tau > lim else tau)
-        image[(p.STATUSWORD, 0)] = self.statusword
-        image[(p.MODES_DISPLAY, 0)] = self.mode
-        image[(p.ERROR_CODE, 0)] = self.error_code
-        image[(p.TORQUE_ACTUAL, 0)] = p.saturate_i16(tau / (self.rated_torque_mnm * 1e-6))
-        image[(p.VELOCITY_ACTUAL, 0)] = p.saturate_i32(
-            l_dot / self.drum_radius_m / p.VELOCITY_SCALE_RAD_S
-        )
+        sc = self.scaled
+        image[sc["statusword"].key] = self.statusword
+        for key in self._status_keys:
+            image[key] = self.mode if key[0] == p.MODES_DISPLAY else self.error_code
+        if "torque" in sc:
+            image[sc["torque"].key] = sc["torque"].count(tau)
+        if "velocity" in sc:
+            image[sc["velocity"].key] = sc["velocity"].count(l_dot / self.drum_radius_m)
         r = self.encoder.latest()
-        key = (p.POSITION_ACTUAL, 0)
+        pos = sc["position"]
         if r is None or pl.t - r.t_sample_s > self.stale_after_s or not math.isfinite(r.values[i]):
-            self.stale = {key}
+            self.stale = {pos.key}
         else:
-            image[key] = p.saturate_i32(r.values[i] / (2 * math.pi) * p.ENCODER_COUNTS_PER_REV)
+            image[pos.key] = pos.count(r.values[i])
             self.stale = set()

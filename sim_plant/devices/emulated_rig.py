@@ -1,8 +1,11 @@
 """The software rig as CANopen devices on a bus: the plant behind three drives and four sensors.
 
 ``EmulatedRig(network, rig, scenario, control_period_s, clocking)`` builds the plant (cables
-attached, drives braked until enabled), one :class:`~sim_plant.devices.drive.DriveNode` per
-winch and one :class:`~sim_plant.devices.sensor_nodes.SensorNode` per sensor node, all on the
+attached, drives braked until enabled), and the devices of the rig's bus file (``hal.bus_file``,
+else the shipped scale rig's; or the compiled ``layout`` given): one
+:class:`~sim_plant.devices.drive.DriveNode` per winch drive and one
+:class:`~sim_plant.devices.sensor_nodes.SensorNode` per sensor node, each with the node id,
+object dictionary (its EDS or DCF), PDOs and scaling the file gives it, all on the
 given canopen ``Network`` (or python-can bus), boots them (boot-up frame, PRE-OPERATIONAL,
 heartbeat) and answers every SYNC: pending synchronous RPDOs take effect, then (``clocking=
 "sync"``) the physics advances by ``control_period_s``, then the due TPDOs go out. The plant's
@@ -34,13 +37,15 @@ from __future__ import annotations
 import contextlib
 import threading
 import time
+from pathlib import Path
 from typing import Literal
 
 import can
 import canopen
 import numpy as np
 
-from hal.canopen import profile as p
+from hal.canopen.bus_layout import BusLayout, load_bus_layout
+from ppcdm_ctrl.model.bus_schema import default_bus_file
 from ppcdm_ctrl.model.params import Rig
 from sim_plant.devices.drive import DriveNode
 from sim_plant.devices.node import DeviceNode
@@ -58,6 +63,16 @@ SUPERVISE_PERIOD_S = 0.01  # the devices' communication supervision (heartbeat, 
 STALL_S = 0.03  # a supervision cycle this late: the process stalled, restart the deadlines
 
 
+def rig_bus_layout(rig: Rig) -> BusLayout:
+    """The compiled bus file of *rig*: ``hal.bus_file`` (absolute, as ``load_rig`` leaves it;
+    a relative one is taken from the working directory), else the shipped scale rig's.
+
+    :raises ConfigError: the bus file or one of its EDS files is not valid.
+    """
+    f = rig.hal.bus_file
+    return load_bus_layout(default_bus_file() if f is None else Path(f))
+
+
 class EmulatedRig:
     """The rig's seven CANopen devices around one plant.
 
@@ -66,6 +81,7 @@ class EmulatedRig:
     :param control_period_s: the SYNC period; ``sync`` clocking advances the physics this much
         per SYNC.
     :param record: keep the truth of every physics step (:meth:`record`).
+    :param layout: the compiled bus to emulate (default: :func:`rig_bus_layout` of *rig*).
     """
 
     def __init__(
@@ -76,6 +92,7 @@ class EmulatedRig:
         control_period_s: float,
         clocking: Clocking = "sync",
         record: bool = True,
+        layout: BusLayout | None = None,
     ) -> None:
         if clocking not in ("sync", "sync-wall", "realtime"):
             raise ValueError(
@@ -83,10 +100,12 @@ class EmulatedRig:
             )
         if not control_period_s > 0:
             raise ValueError(f"control_period_s must be > 0, not {control_period_s!r}")
-        bad = [f for f in scenario.device_faults if f.node is not None and f.node not in p.ALL_IDS]
+        self.layout = layout if layout is not None else rig_bus_layout(rig)
+        ids = self.layout.node_ids
+        bad = [f for f in scenario.device_faults if f.node is not None and f.node not in ids]
         if bad:
             nodes = ", ".join(str(f.node) for f in bad)
-            raise ValueError(f"device_faults name node(s) {nodes} not on the bus {p.ALL_IDS}")
+            raise ValueError(f"device_faults name node(s) {nodes} not on the bus {ids}")
         self._own_network = isinstance(network, can.BusABC)
         if isinstance(network, can.BusABC):
             network = canopen.Network(network)
@@ -106,14 +125,14 @@ class EmulatedRig:
             drive_mode="velocity",
             chunk_steps=REALTIME_CHUNK_STEPS,  # a device answers SYNC within a few ms
         )
-        for i in range(len(p.DRIVE_IDS)):
+        for i in range(len(self.layout.drives)):
             self.plant.set_drive(i, "brake", 0.0)
         self.dt = scenario.physics_dt_s
         self._record = TruthRecord(scenario.duration_s, self.dt) if record else None
         self._append()
         self._t_target = self.plant.t
-        self.drives = [DriveNode(nid, self.plant, self.lock) for nid in p.DRIVE_IDS]
-        self.sensors = [SensorNode(nid, self.plant, self.lock) for nid in p.SENSOR_IDS]
+        self.drives = [DriveNode(d, self.plant, self.lock) for d in self.layout.drives]
+        self.sensors = [SensorNode(n, self.plant, self.lock) for n in self.layout.sensors.values()]
         self.nodes: dict[int, DeviceNode] = {n.id: n for n in (*self.drives, *self.sensors)}
         if clocking == "sync":
             for node in self.nodes.values():
@@ -135,7 +154,7 @@ class EmulatedRig:
         self.stall_restarts: list[tuple[float, float]] = []  # (monotonic, stall s), bounded
         for node in self.nodes.values():
             self.network.add_node(node)
-        self.network.subscribe(p.SYNC_COB_ID, self._on_sync)
+        self.network.subscribe(self.layout.sync_cob_id, self._on_sync)
         with self.lock:
             self._check_faults()
         for node in self.nodes.values():
@@ -330,7 +349,7 @@ class EmulatedRig:
         try:
             return self.nodes[node_id]
         except KeyError:
-            raise ValueError(f"node {node_id} is not on the bus {p.ALL_IDS}") from None
+            raise ValueError(f"node {node_id} is not on the bus {self.layout.node_ids}") from None
 
     def silence(self, node_id: int) -> None:
         """The node falls silent: no PDO, no heartbeat, no SDO answer; it hears nothing."""
@@ -381,7 +400,7 @@ class EmulatedRig:
         self._supervisor.join(5.0)
         net = self.network
         with contextlib.suppress(KeyError, ValueError):
-            net.unsubscribe(p.SYNC_COB_ID, self._on_sync)
+            net.unsubscribe(self.layout.sync_cob_id, self._on_sync)
         for node_id in list(self.nodes):
             self.nodes[node_id].shutdown()
             if node_id in net:

@@ -2,15 +2,24 @@
 
 :class:`DeviceNode` is a canopen ``LocalNode`` (so SDO upload/download, NMT commands, boot-up
 and heartbeat are canopen's own protocol code) with what ``LocalNode`` lacks for a device on a
-SYNC-driven bus (docs/architecture.md, the emulated devices):
+SYNC-driven bus (docs/architecture.md, the emulated devices). What the device is comes from one
+node of a compiled bus file (:class:`~hal.canopen.bus_layout.NodeLayout`): its node id, its
+object dictionary read from the node's EDS or DCF (the vendor's objects included, so an SDO
+read of any of them answers with its default), its PDOs as that file defines them (every
+0x1400/0x1600 and 0x1800/0x1A00 pair present, with their default COB-IDs, transmission types
+and mappings), and which signal each mapped object carries (the subclasses encode the plant's
+values with the bus file's scaling).
 
 * synchronous TPDOs: the rig calls :meth:`DeviceNode.sync_apply` and
   :meth:`DeviceNode.sync_frames` on every SYNC; a TPDO goes out only in NMT OPERATIONAL, on
   every n-th SYNC of its transmission type (1..240; the first SYNC after the node became
-  operational sends), packed with the profile's struct codec when its mapping is the
-  profile's (any other mapping written over SDO is packed object by object);
+  operational sends), packed with a ``struct`` codec built from the mapped objects' data types
+  whenever the mapping changes (a mapping of objects ``struct`` cannot pack is packed object by
+  object);
 * PDO settings written over SDO (COB-ID, valid bit, transmission type, mapping) take effect at
   once; mapping entries are checked (mappable object, <= 64 bits) and refused with an SDO abort;
+  a mapping the EDS gives as read-only (a fixed mapping) is refused as a real device refuses it,
+  abort 0x06010002 (attempt to write a read-only object: canopen's SDO server);
 * RPDOs: decoded in OPERATIONAL only (otherwise counted as ignored), a wrong length is counted
   and dropped (never raised); the values are written to ``data_store`` too, so an SDO read sees
   them; synchronous RPDOs (type <= 240) take effect at the next SYNC, event ones at once;
@@ -50,8 +59,7 @@ from canopen.objectdictionary import ObjectDictionary, ODVariable
 from canopen.sdo import SdoAbortedError
 
 from hal.canopen import profile as p
-from hal.canopen.make_eds import load_node_od, rpdo_layouts, tpdo_layouts
-from hal.canopen.profile import PdoLayout
+from hal.canopen.bus_layout import STRUCT_CODES, NodeLayout, load_od
 from sim_plant.plant import Plant
 
 log = logging.getLogger(__name__)
@@ -67,9 +75,28 @@ STALE_PERIODS = 2.0  # a sample older than delay + this many periods: the sensor
 NAN = float("nan")
 
 
-def saturator(bits: int) -> Callable[[float], int]:
-    """The profile's saturating rounding for a signed value of *bits* bits."""
-    return p.saturate_i16 if bits <= 16 else p.saturate_i32
+MAX_PDOS = 512  # CiA 301: 0x1400..0x15FF / 0x1800..0x19FF
+
+
+def saturator(code: str) -> Callable[[float], int | float]:
+    """Rounding to the ``struct`` type *code* of a mapped object, saturating instead of
+    wrapping (a non-finite value: 0); REAL32/64 (``f``, ``d``) pass through."""
+    if code == "h":
+        return p.saturate_i16
+    if code == "i":
+        return p.saturate_i32
+    if code in "fd":
+        return lambda x: x if math.isfinite(x) else 0.0
+    bits = 8 * struct.calcsize("<" + code)
+    lo, hi = (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1) if code.islower() else (0, 2**bits - 1)
+
+    def saturate(x: float) -> int:
+        if not math.isfinite(x):
+            return 0
+        v = round(x)
+        return lo if v < lo else (hi if v > hi else v)
+
+    return saturate
 
 
 def error_register_for(code: int) -> int:
@@ -152,7 +179,7 @@ class PdoChannel:
     trans_type: int
     objects: tuple[tuple[int, int, int], ...]
     length: int  # bytes
-    codec: struct.Struct | None  # the profile's codec when the mapping is the profile's
+    codec: struct.Struct | None  # the mapped objects' types; None: packed object by object
     keys: tuple[Key, ...]
     counter: int = 0
     deadline_s: float = 0.0  # RPDO: event timer (sub 5) as a timeout; 0: not monitored
@@ -169,9 +196,12 @@ class PdoChannel:
 class DeviceNode(LocalNode):
     """One emulated device: a canopen ``LocalNode`` that keeps the rig's bus protocol.
 
-    Subclasses fill :attr:`image` (the measured values by (index, subindex)) in :meth:`refresh`,
-    list the keys of values that are unavailable now in :attr:`stale`, and take written values
-    in :meth:`apply_values` / :meth:`write_app`.
+    Subclasses fill :attr:`image` (the measured values by (index, subindex), in the device's
+    counts) in :meth:`refresh`, list the keys of values that are unavailable now in
+    :attr:`stale`, and take written values in :meth:`apply_values` / :meth:`write_app`.
+
+    :param layout: the node in the compiled bus file (node id, EDS, signals and scaling).
+    :param od: its object dictionary (default: read from ``layout.eds_path`` for this node).
     """
 
     image_keys: frozenset[Key] = frozenset()
@@ -179,17 +209,22 @@ class DeviceNode(LocalNode):
 
     def __init__(
         self,
-        node_id: int,
+        layout: NodeLayout,
         plant: Plant,
         lock: threading.RLock,
         od: ObjectDictionary | None = None,
     ) -> None:
-        super().__init__(node_id, od if od is not None else load_node_od(node_id))
+        if od is None:
+            od = load_od(layout.eds_path, layout.node_id)
+        super().__init__(layout.node_id, od)
+        self.layout = layout
         self.plant = plant
         self.lock = lock
-        self.rpdo_layouts: tuple[PdoLayout, ...] = rpdo_layouts(node_id)
-        self.tpdo_layouts: tuple[PdoLayout, ...] = tpdo_layouts(node_id)
-        self.image: dict[Key, int] = dict.fromkeys(self.image_keys, 0)
+        # the PDOs the dictionary defines: numbers (1-based) with a communication and a mapping
+        # parameter (a vendor's file may define more than the bus file uses)
+        self.rpdo_numbers = self._pdo_numbers(0x1400, 0x1600)
+        self.tpdo_numbers = self._pdo_numbers(0x1800, 0x1A00)
+        self.image: dict[Key, int | float] = dict.fromkeys(self.image_keys, 0)
         self.stale: set[Key] = set()
         self.silenced = False
         self.quiet = False
@@ -207,6 +242,7 @@ class DeviceNode(LocalNode):
         self._pending: dict[int, list[tuple[Key, int]]] = {}
         self.rpdos: list[PdoChannel] = []
         self.tpdos: list[PdoChannel] = []
+        self._rpdo_by_number: dict[int, PdoChannel] = {}
         self._rpdo_by_cob: dict[int, PdoChannel] = {}
         self._subscribed: set[int] = set()
         # heartbeat consumer (0x1016): node id -> consumer time (s); last heartbeat (monotonic)
@@ -508,7 +544,7 @@ class DeviceNode(LocalNode):
             self._pending = {}
             now = self.rpdo_clock()
             for number, values in pending.items():
-                self.rpdos[number - 1].last_wall = now
+                self._rpdo_by_number[number].last_wall = now
                 self.apply_values(values)
             self._connection_back(p.EMCY_RPDO_TIMEOUT)
         self.after_sync_apply()
@@ -538,7 +574,7 @@ class DeviceNode(LocalNode):
     def _pack(self, ch: PdoChannel) -> bytes:
         image = self.image
         if ch.codec is not None:
-            return ch.codec.pack(*[image[k] for k in ch.keys])
+            return ch.codec.pack(*[image[k] if k in image else self._held(k) for k in ch.keys])
         out = bytearray()
         for index, sub, bits in ch.objects:
             n = bits // 8
@@ -587,6 +623,13 @@ class DeviceNode(LocalNode):
                 self.apply_values(values)
                 self._connection_back(p.EMCY_RPDO_TIMEOUT)
 
+    def _held(self, key: Key) -> int | float:
+        """A mapped value the device does not measure: what its dictionary holds (0 if none)."""
+        try:
+            return self._value(*key)
+        except (SdoAbortedError, ValueError, TypeError, struct.error):
+            return 0
+
     def _unpack(self, ch: PdoChannel, data: bytes) -> list[tuple[Key, int]]:
         if ch.codec is not None:
             return list(zip(ch.keys, ch.codec.unpack(data), strict=True))
@@ -608,19 +651,47 @@ class DeviceNode(LocalNode):
             return obj.decode_raw(override[2])
         return obj.decode_raw(self.get_data(index, sub))
 
+    def _mapped_entry(self, index: int, sub: int, override=None) -> int:
+        """A mapping entry (0x16xx / 0x1Axx sub n); one a vendor's file leaves without a value
+        (no DefaultValue, no ParameterValue) is empty (0)."""
+        try:
+            return self._value(index, sub, override)
+        except SdoAbortedError:
+            return 0
+
     def _store(self, index: int, sub: int, value: int) -> None:
         obj = self._find_object(index, sub)
         self.data_store.setdefault(index, {})[sub] = obj.encode_raw(value)
 
-    def _channel(
-        self, k: int, com: int, mapping: int, layout: PdoLayout, override=None
-    ) -> PdoChannel:
+    def _pdo_numbers(self, com: int, mapping: int) -> tuple[int, ...]:
+        od = self.object_dictionary
+        return tuple(n + 1 for n in range(MAX_PDOS) if com + n in od and mapping + n in od)
+
+    def _codec(self, objects: tuple[tuple[int, int, int], ...]) -> struct.Struct | None:
+        """The payload's ``struct`` from the mapped objects' data types (dummy entries: pad
+        bytes); None when one of them is not a type ``struct`` packs at its mapped size."""
+        codes = []
+        for index, sub, bits in objects:
+            if index < 0x1000:
+                codes.append("x" * (bits // 8))
+                continue
+            try:
+                var = self._find_object(index, sub)
+            except SdoAbortedError:
+                return None
+            code = STRUCT_CODES.get(var.data_type or 0)
+            if code is None or 8 * struct.calcsize("<" + code) != bits:
+                return None
+            codes.append(code)
+        return struct.Struct("<" + "".join(codes))
+
+    def _channel(self, k: int, com: int, mapping: int, override=None) -> PdoChannel:
         cob = self._value(com + k, 1, override)
         tt = self._value(com + k, 2, override)
         n = self._value(mapping + k, 0, override)
         objects = []
         for s in range(1, n + 1):
-            e = self._value(mapping + k, s, override)
+            e = self._mapped_entry(mapping + k, s, override)
             objects.append((e >> 16, (e >> 8) & 0xFF, e & 0xFF))
         objects_t = tuple(objects)
         bits = sum(b for _, _, b in objects_t)
@@ -638,7 +709,7 @@ class DeviceNode(LocalNode):
             trans_type=tt,
             objects=objects_t,
             length=bits // 8,
-            codec=layout.codec if objects_t == layout.objects else None,
+            codec=self._codec(objects_t) if valid else None,
             keys=keys,
             deadline_s=deadline_ms / 1000.0,
         )
@@ -647,16 +718,11 @@ class DeviceNode(LocalNode):
 
     def _load_pdo_config(self, override=None) -> None:
         armed = {ch.number: ch.last_wall for ch in self.rpdos}
-        self.rpdos = [
-            self._channel(k, 0x1400, 0x1600, lay, override)
-            for k, lay in enumerate(self.rpdo_layouts)
-        ]
+        self.rpdos = [self._channel(n - 1, 0x1400, 0x1600, override) for n in self.rpdo_numbers]
         for ch in self.rpdos:  # a new timeout applies from the last RPDO on
             ch.last_wall = armed.get(ch.number, NAN)
-        self.tpdos = [
-            self._channel(k, 0x1800, 0x1A00, lay, override)
-            for k, lay in enumerate(self.tpdo_layouts)
-        ]
+        self._rpdo_by_number = {ch.number: ch for ch in self.rpdos}
+        self.tpdos = [self._channel(n - 1, 0x1800, 0x1A00, override) for n in self.tpdo_numbers]
 
     def _resubscribe_rpdos(self) -> None:
         self._rpdo_by_cob = {ch.cob_id: ch for ch in self.rpdos if ch.valid}
@@ -678,7 +744,7 @@ class DeviceNode(LocalNode):
                 raise SdoAbortedError(ABORT_VALUE_RANGE)
             total = 0
             for s in range(1, value + 1):
-                total += self._value(index, s) & 0xFF
+                total += self._mapped_entry(index, s) & 0xFF
             if total > 64:
                 raise SdoAbortedError(ABORT_PDO_TOO_LONG)
             return

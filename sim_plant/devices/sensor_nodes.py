@@ -1,9 +1,11 @@
-"""The rig's four emulated sensor nodes (inclinometer, load cells, ship motion, crane encoders).
+"""The rig's emulated sensor nodes (inclinometer, load cells, ship motion, crane encoders).
 
-Sensor nodes report ``plant.sensors[name].latest()`` in the profile's units, saturating. A sensor
-whose newest sample is older than its delay plus two sample periods (a ``dropout`` fault: the
-sensor produces nothing) is not reported: its TPDO is left out, so the controller sees the
-data age instead of a frozen value.
+A sensor node reports ``plant.sensors[name].latest()`` in the counts the bus file's scaling
+gives each of its signals (``count = (SI - offset) / (SI per count)``, saturating to the mapped
+object's data type), wherever the file maps them: which load-cell channel measures which cable,
+say, is which channel's object carries ``tension_1``. A sensor whose newest sample is older than
+its delay plus two sample periods (a ``dropout`` fault: the sensor produces nothing) is not
+reported: its TPDO is left out, so the controller sees the data age instead of a frozen value.
 """
 
 from __future__ import annotations
@@ -13,47 +15,63 @@ import threading
 
 from canopen.objectdictionary import ObjectDictionary
 
-from hal.canopen import profile as p
-from sim_plant.devices.node import STALE_PERIODS, DeviceNode, saturator
+from hal.canopen.bus_layout import NodeLayout
+from sim_plant.devices.node import STALE_PERIODS, DeviceNode, Key, saturator
 from sim_plant.plant import Plant
 from sim_plant.sensors import Reading
 
-SENSOR_SOURCE = {  # node id -> the plant sensor it reports (values in the layout's order)
-    p.INCLINOMETER_ID: "swing_angle",
-    p.LOAD_CELL_ID: "load_cell",
-    p.SHIP_MOTION_ID: "ship_motion",
-    p.CRANE_ENCODER_ID: "crane_encoder",
-}
-SENSOR_SCALE = {  # physical unit per count of each mapped value (deg, N, m, deg/s)
-    p.INCLINOMETER_ID: (p.ANGLE_SCALE_DEG, p.ANGLE_SCALE_DEG),
-    p.LOAD_CELL_ID: (p.LOAD_SCALE_N,) * 4,
-    p.SHIP_MOTION_ID: (p.SHIP_SCALE_DEG,) * 4,
-    p.CRANE_ENCODER_ID: (p.HOIST_SCALE_M, p.CRANE_ANGLE_SCALE_DEG, p.CRANE_ANGLE_SCALE_DEG),
+DEG = math.pi / 180.0
+# role -> the plant sensor it reports, and per signal: its position in the sensor's values and
+# the SI value of one of the sensor's units (the plant's sensors give deg, deg/s, N and m)
+SENSOR_SOURCE: dict[str, tuple[str, dict[str, tuple[int, float]]]] = {
+    "inclinometer": ("swing_angle", {"theta_x": (0, DEG), "theta_y": (1, DEG)}),
+    "load_cell": (
+        "load_cell",
+        {
+            "tension_1": (0, 1.0),
+            "tension_2": (1, 1.0),
+            "tension_3": (2, 1.0),
+            "lift_tension": (3, 1.0),
+        },
+    ),
+    "ship_motion": (
+        "ship_motion",
+        {"roll": (0, DEG), "pitch": (1, DEG), "roll_rate": (2, DEG), "pitch_rate": (3, DEG)},
+    ),
+    "crane_encoder": ("crane_encoder", {"hoist": (0, 1.0), "slew": (1, DEG), "luff": (2, DEG)}),
 }
 
 
 class SensorNode(DeviceNode):
-    """A sensor node: one plant sensor, one synchronous TPDO in the profile's units."""
+    """A sensor node: one plant sensor, its signals in the bus file's objects and units."""
 
     def __init__(
         self,
-        node_id: int,
+        layout: NodeLayout,
         plant: Plant,
         lock: threading.RLock,
         od: ObjectDictionary | None = None,
     ) -> None:
-        if node_id not in SENSOR_SOURCE:
-            raise ValueError(f"node {node_id} is not a sensor node ({tuple(SENSOR_SOURCE)})")
-        layout = p.SENSOR_TPDOS[node_id]
-        self.image_keys = frozenset((i, s) for i, s, _ in layout.objects)
-        self.sensor_name = SENSOR_SOURCE[node_id]
+        if layout.role not in SENSOR_SOURCE:
+            raise ValueError(f"{layout.label} is not a sensor node ({', '.join(SENSOR_SOURCE)})")
+        self.sensor_name, signals = SENSOR_SOURCE[layout.role]
         self.sensor = plant.sensors[self.sensor_name]
-        self._keys = tuple((i, s) for i, s, _ in layout.objects)
-        self._scales = SENSOR_SCALE[node_id]
-        self._saturate = tuple(saturator(b) for *_, b in layout.objects)
+        keys: list[Key] = []
+        # per mapped value: (key, position in the sensor's values, SI per sensor unit,
+        # counts per SI unit, SI offset, saturation)
+        self._encode = []
+        for signal, (position, si) in signals.items():
+            entry = layout.signals[signal].entry
+            key = (entry.index, entry.sub)
+            keys.append(key)
+            self._encode.append(
+                (key, position, si, 1.0 / entry.scale, entry.offset, saturator(entry.code))
+            )
+        self._keys = tuple(keys)
+        self.image_keys = frozenset(keys)
         self.stale_after_s = self.sensor.delay_s + STALE_PERIODS * self.sensor.period_s + 1e-9
         self._last_reading: Reading | None = None
-        super().__init__(node_id, plant, lock, od)
+        super().__init__(layout, plant, lock, od)
         self.stale = set(self._keys)
 
     def refresh(self) -> None:
@@ -65,12 +83,12 @@ class SensorNode(DeviceNode):
             return
         self._last_reading = r
         image = self.image
+        values = r.values
         ok = True
-        for key, v, scale, sat in zip(
-            self._keys, r.values, self._scales, self._saturate, strict=True
-        ):
+        for key, position, si, inverse, offset, sat in self._encode:
+            v = values[position]
             if math.isfinite(v):
-                image[key] = sat(v / scale)
+                image[key] = sat((v * si - offset) * inverse)
             else:
                 ok = False
         self.stale = set() if ok else set(self._keys)
