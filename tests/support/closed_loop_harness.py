@@ -53,6 +53,7 @@ class BackendRun:
     modes: list[DriveMode] = field(default_factory=list)
     stats: dict = field(default_factory=dict)
     wall_s: float = 0.0
+    node_ids: tuple[int, ...] = ()  # the emulated rig's nodes (() for direct)
 
 
 def run_backend(
@@ -95,7 +96,8 @@ def run_backend(
         "unknown": can.cache.unknown,
         "emulated": keep["emulated"].stats(),
     }
-    return BackendRun(backend, run, np.array(torques), modes, stats, wall)
+    nodes = tuple(sorted(keep["emulated"].nodes))
+    return BackendRun(backend, run, np.array(torques), modes, stats, wall, nodes)
 
 
 def metrics(rig: Rig, run: ClosedLoopRun) -> dict:
