@@ -29,7 +29,7 @@ NO_NUL = r"^[^\x00]+$"  # a path or name handed to the OS: a NUL in it would rai
 # The anti-swing laws, by name: the one place the names are written. Each is the module
 # ppcdm_ctrl.control.laws.<name> (the control layer, above this one, builds its table of laws
 # from this list), with its gains in the section of the same name under ``controller``.
-LawName = Literal["acat", "hold"]
+LawName = Literal["acat", "hold", "pretension"]
 LAW_NAMES: tuple[LawName, ...] = get_args(LawName)
 
 UDP_MULTICAST_PORT = 43113  # python-can's default for its udp_multicast interface

@@ -141,7 +141,7 @@ def test_idle_disables_the_drives(law: str) -> None:
 def test_unknown_law_is_refused() -> None:
     with pytest.raises(
         ValueError,
-        match=re.escape("controller.law: value 'pid' is not allowed: use one of acat, hold"),
+        match=re.escape("controller.law: value 'pid' is not allowed: use one of acat, hold, pretension"),
     ):
         Controller(RIG, "pid")
     with pytest.raises(ValueError, match="value 'pid' is not allowed"):
@@ -261,7 +261,11 @@ def test_non_finite_angle_holds_with_finite_torques(law: str, bad: dict) -> None
 NAN_VIEW = EstimateView(math.nan, math.nan, math.nan, math.nan, math.nan, math.nan)
 
 
-@pytest.mark.parametrize("law", LAWS)
+# the laws that read the swing estimate (pretension puts no demand on the cables at all)
+ESTIMATE_LAWS = [name for name in LAWS if name != "pretension"]
+
+
+@pytest.mark.parametrize("law", ESTIMATE_LAWS)
 def test_non_finite_estimate_in_active_faults_with_finite_torques(law: str, monkeypatch) -> None:
     d = Driver(law)
     d.to_active()
