@@ -141,7 +141,9 @@ def test_idle_disables_the_drives(law: str) -> None:
 def test_unknown_law_is_refused() -> None:
     with pytest.raises(
         ValueError,
-        match=re.escape("controller.law: value 'pid' is not allowed: use one of acat, hold, pretension"),
+        match=re.escape(
+            "controller.law: value 'pid' is not allowed: use one of acat, hold, pretension"
+        ),
     ):
         Controller(RIG, "pid")
     with pytest.raises(ValueError, match="value 'pid' is not allowed"):

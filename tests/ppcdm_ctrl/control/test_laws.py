@@ -67,8 +67,8 @@ def test_check_config_refuses_an_unknown_law(capsys, tmp_path: Path) -> None:
     assert rc == EXIT_BAD_INPUT
     assert out == ""
     assert (
-        f"{path}: controller.law: value 'pd' is not allowed: Input should be 'acat', 'hold' or 'pretension'"
-        in err
+        f"{path}: controller.law: value 'pd' is not allowed: "
+        "Input should be 'acat', 'hold' or 'pretension'" in err
     )
 
 
