@@ -107,4 +107,5 @@ daemon:
   state_dir: null                    # latch, run marker, lock; null: the record_dir
   realtime: {enabled: true, priority: 80, cpu: null}
   duration_s: null
+  stream_hz: 25.0                    # live-stream rows a second to `ppcdm view` (events: all)
 plant: null                            # the rig has no plant; see config/demo.yaml

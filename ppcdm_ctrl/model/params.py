@@ -409,6 +409,13 @@ class DaemonSettings(Section):
     duration_s: float | None = Field(
         None, gt=0, le=1e7, description="stop safely after this long (demo runs); none: forever"
     )
+    stream_hz: float = Field(
+        25.0,
+        gt=0,
+        le=100,
+        description="rows a second sent to live-stream subscribers (`ppcdm view`); every "
+        "event is sent as it happens",
+    )
 
 
 class PlantSettings(Section):

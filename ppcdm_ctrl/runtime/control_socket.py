@@ -2,12 +2,14 @@
 
 One request per connection: the client sends one JSON line ``{"command": NAME}`` and reads one
 JSON line back. ``status`` returns the status document; ``arm``, ``stop``, ``reset`` and
-``reload`` return ``{"ok": bool, "message": str}``. Who may ask what is decided by the peer's
-credentials (``SO_PEERCRED``), not by the socket file's mode:
+``reload`` return ``{"ok": bool, "message": str}``. ``subscribe`` keeps the connection open and
+hands it to the live stream (:mod:`ppcdm_ctrl.runtime.stream`): it holds none of the
+``MAX_CLIENTS`` slots, so subscribers never keep an operator's command out. Who may ask what is
+decided by the peer's credentials (``SO_PEERCRED``), not by the socket file's mode:
 
 * root and the daemon's own user: everything;
-* ``status``: anyone, or, when ``daemon.status_group`` is set, that group's members (and the
-  operators);
+* ``status`` and ``subscribe``: anyone, or, when ``daemon.status_group`` is set, that group's
+  members (and the operators);
 * commands: the members of ``daemon.operator_group`` (none when it is unset).
 
 A path that holds anything but a stale socket of ours is refused: an existing live socket means
@@ -35,6 +37,8 @@ MAX_REQUEST_BYTES = 4096
 MAX_CLIENTS = 8
 REQUEST_TIMEOUT_S = 2.0
 STATUS = "status"
+SUBSCRIBE = "subscribe"  # the live stream (ppcdm_ctrl.runtime.stream)
+READS = (STATUS, SUBSCRIBE)
 COMMANDS = ("arm", "stop", "reset", "reload")
 
 
@@ -112,7 +116,7 @@ class Authoriser:
         if peer.uid in (0, self.own_uid):
             return True
         operator = self.operator_group is not None and in_group(peer, self.operator_group)
-        if command == STATUS:
+        if command in READS:
             return operator or self.status_group is None or in_group(peer, self.status_group)
         return operator
 
@@ -142,18 +146,26 @@ def prepare_path(path: Path) -> None:
 
 
 Handler = Callable[[str, Peer], dict]
+#: takes a connection over as a stream subscriber (None), or says why not (the answer)
+Subscribe = Callable[[socket.socket, Peer], dict | None]
 
 
 class ControlServer:
     """Serves the status document and the operator commands on *path*."""
 
     def __init__(
-        self, path: str | Path, status: Callable[[], dict], handle: Handler, auth: Authoriser
+        self,
+        path: str | Path,
+        status: Callable[[], dict],
+        handle: Handler,
+        auth: Authoriser,
+        subscribe: Subscribe | None = None,
     ) -> None:
         self.path = Path(path)
         self.status = status
         self.handle = handle
         self.auth = auth
+        self.subscribe = subscribe
         self.errors = 0
         self.refused = 0
         self._sock: socket.socket | None = None
@@ -190,29 +202,41 @@ class ControlServer:
             ).start()
 
     def _answer(self, conn: socket.socket) -> None:
+        kept = False  # handed over to the stream
         try:
-            with conn:
-                conn.settimeout(REQUEST_TIMEOUT_S)
-                reply = self._reply(conn)
+            conn.settimeout(REQUEST_TIMEOUT_S)
+            peer = peer_of(conn)
+            command = _read_request(conn)
+            reply = self._reply(peer, command)
+            if reply is None and self.subscribe is not None:
+                reply = self.subscribe(conn, peer)
+                kept = reply is None
+            if not kept:
                 conn.sendall(json.dumps(reply, default=str).encode() + b"\n")
         except Exception:  # a client must never take the daemon down
             self.errors += 1
         finally:
+            if not kept:
+                conn.close()
             self._slots.release()
 
-    def _reply(self, conn: socket.socket) -> dict:
-        peer = peer_of(conn)
-        command = _read_request(conn)
+    def _known(self) -> tuple[str, ...]:
+        return (STATUS, *((SUBSCRIBE,) if self.subscribe is not None else ()), *COMMANDS)
+
+    def _reply(self, peer: Peer, command: str | None) -> dict | None:
+        """The answer to *command*; None for an authorised ``subscribe``."""
         if command is None:
             return {"ok": False, "message": 'bad request: send one JSON line {"command": ...}'}
-        if command != STATUS and command not in COMMANDS:
-            known = ", ".join((STATUS, *COMMANDS))
+        if command not in self._known():
+            known = ", ".join(self._known())
             return {"ok": False, "message": f"unknown command {command[:40]!r}; known: {known}"}
         if not self.auth.allows(peer, command):
-            who = self.auth.operator_group if command != STATUS else self.auth.status_group
+            who = self.auth.operator_group if command not in READS else self.auth.status_group
             return {"ok": False, "message": f"{peer.user} may not {command} (group {who})"}
         if command == STATUS:
             return self.status()
+        if command == SUBSCRIBE:
+            return None
         return self.handle(command, peer)
 
     def close(self) -> None:

@@ -18,6 +18,9 @@ in real time until told to stop; arm, stop and reset on an operator's command.
 * SIGHUP or ``ppcdm reload``: reload the tuning (:mod:`ppcdm_ctrl.runtime.reload`).
 * One daemon per rig (an exclusive lock in the state directory); the status/command socket is
   authorised by peer credentials (:mod:`ppcdm_ctrl.runtime.control_socket`).
+* The live stream (``subscribe`` on that socket, :mod:`ppcdm_ctrl.runtime.stream`): the tick
+  leaves its row for a publisher thread, which sends every ``daemon.stream_hz``-th of a second's
+  newest row and every event to the subscribers (``ppcdm view``).
 """
 
 from __future__ import annotations
@@ -63,6 +66,7 @@ from ppcdm_ctrl.runtime.loop import FixedRateLoop
 from ppcdm_ctrl.runtime.realtime import freeze_gc, setup_realtime, thaw_gc
 from ppcdm_ctrl.runtime.reload import Reloader
 from ppcdm_ctrl.runtime.sdnotify import SystemdNotifier
+from ppcdm_ctrl.runtime.stream import StreamPublisher
 from ppcdm_ctrl.runtime.transitions import TransitionReporter
 
 if TYPE_CHECKING:  # imported where used: pyarrow and python-can load only when recording
@@ -82,6 +86,7 @@ RECORD_COLUMNS = list(TICK_SCHEMA.names)
 RECORD_STRING_COLUMNS = TICK_SCHEMA.string_names
 ARMED_STATES = (State.PRETENSION, State.ACTIVE, State.HOLD, State.STOPPING)
 COMMAND_TIMEOUT_S = 20.0  # how long a command waits for the tick to carry it out
+STREAM_STATS_TICKS = 2048  # the stream's loop percentiles: the newest ticks (10 s at 200 Hz)
 
 
 class BackendProvider(Protocol):
@@ -129,6 +134,7 @@ class Daemon:
             lambda: self.rig,
             on_start=lambda: self.notifier.reloading(),
             on_refused=lambda: self.notifier.ready("reload refused"),
+            on_verdict=self._reload_verdict,
         )
         self.stop_signals = 0
         self.stop_cause = ""
@@ -141,6 +147,7 @@ class Daemon:
         self.controller: Controller | None = None
         self.loop: FixedRateLoop | None = None
         self.reporter: TransitionReporter | None = None
+        self.stream: StreamPublisher | None = None
         self.snap = SensorSnapshot()
         self.base_z_m = 0.0
         self.run_id = ""
@@ -233,11 +240,20 @@ class Daemon:
         # everything that can fail on config comes before the drives are enabled
         self.controller = Controller(rig, base_z_m=self.base_z_m)
         self.loop = FixedRateLoop(1.0 / rig.controller.rate_hz, MonotonicClock(), self._tick)
+        self.stream = StreamPublisher(
+            d.stream_hz,
+            self.controller.supervisor,
+            lambda: self._t0,
+            self._stream_hello,
+            lambda: self.status_document(STREAM_STATS_TICKS),
+        )
+        stream = self.stream
         server = ControlServer(
             d.status_socket,
             self.status_document,
             self.handle_command,
             Authoriser(d.status_group, d.operator_group),
+            subscribe=lambda conn, peer: stream.subscribe(conn, peer.user),
         )
         try:
             server.start()
@@ -248,6 +264,7 @@ class Daemon:
             self.controller.supervisor, lambda: self._t0, self._latch_transition
         ).start()
         self.reloader.start()
+        self.stream.start()
         threading.Thread(target=self._hal_worker, name="ppcdm-drives", daemon=True).start()
         try:
             log.info("configuring the HAL (%s)", rig.hal.backend)
@@ -265,6 +282,7 @@ class Daemon:
         finally:
             thaw_gc()
             self.reporter.stop()
+            self.stream.stop()
             self._shutdown(server)
         return self.exit_code
 
@@ -298,6 +316,23 @@ class Daemon:
             cause=t.cause, state=t.target.name, utc=utc_now(), run_id=self.run_id, pid=os.getpid()
         )
         self.state_dir.write_latch(self.latch)
+        if self.stream is not None:
+            self.stream.publish("latch", state=t.target.name, cause=t.cause)
+
+    def _reload_verdict(self, ok: bool, message: str) -> None:
+        """A reload validated or refused (from the thread that validated it)."""
+        if self.stream is not None:
+            self.stream.publish("reload", ok=ok, message=message)
+
+    def _stream_hello(self) -> dict:
+        """What a subscriber needs to read the stream: the columns, rates and the config."""
+        return {
+            "columns": RECORD_COLUMNS,
+            "units": [TICK_SCHEMA.units[c] for c in RECORD_COLUMNS],
+            "rate_hz": self.rig.controller.rate_hz,
+            "run_id": self.run_id,
+            "rig": self.rig.model_dump(mode="json"),
+        }
 
     def _start_recording(self) -> None:
         d = self.rig.daemon
@@ -369,7 +404,8 @@ class Daemon:
             self.ready_sent = True
             self.notifier.ready(state.name if self.armed else "disarmed")
         self._feed_watchdog(now, state)
-        if self.recorder is not None:
+        stream = self.stream
+        if self.recorder is not None or (stream is not None and stream.active):
             self._record(now, dt, snap, cmd, events, meta)
         if self.stop_signals:
             if state == State.IDLE:
@@ -440,6 +476,8 @@ class Daemon:
             with self._command_lock:
                 ok, message = getattr(self, f"_cmd_{command}")(peer)
         log.log(logging.INFO if ok else logging.WARNING, "command %s: %s", command, message)
+        if self.stream is not None:
+            self.stream.publish("command", command=command, user=peer.user, ok=ok, message=message)
         sup = self.controller.supervisor if self.controller is not None else None
         return {
             "ok": ok,
@@ -538,12 +576,12 @@ class Daemon:
         events: int,
         meta: dict[str, str] | None,
     ) -> None:
-        """Hand this tick's row to the recorder: one tuple of the values already in memory (the
-        snapshot is the one the tick read, the command the one it produced), built by the tick
-        schema; the first tick under a reloaded config starts a new file carrying that config
-        (*meta*)."""
+        """Hand this tick's row to the recorder and the stream: one tuple of the values already
+        in memory (the snapshot is the one the tick read, the command the one it produced),
+        built by the tick schema; the first tick under a reloaded config starts a new file
+        carrying that config (*meta*). The stream gets a reference to the same tuple."""
         loop, ctl, recorder = self.loop, self.controller, self.recorder
-        assert loop is not None and ctl is not None and recorder is not None  # the tick runs
+        assert loop is not None and ctl is not None  # the tick runs
         n = loop.ticks  # this tick's index (the loop counts it when it returns)
         if n:
             i = (n - 1) % len(loop._latency_s)
@@ -551,6 +589,10 @@ class Daemon:
         else:
             latency = compute = math.nan
         row = build_row(now, dt, snap, cmd, ctl.last, n, latency, compute, events)
+        if self.stream is not None:
+            self.stream.latest = row
+        if recorder is None:
+            return
         if meta is None:
             recorder.put(row)
         else:
@@ -619,7 +661,9 @@ class Daemon:
             return sup.cause
         return None
 
-    def status_document(self) -> dict:
+    def status_document(self, last_ticks: int | None = None) -> dict:
+        """The status document; with *last_ticks*, the loop's percentiles over those newest
+        ticks only (``loop_window_ticks`` says over how many)."""
         ctl = self.controller
         loop = self.loop
         latch = self.latch
@@ -632,7 +676,7 @@ class Daemon:
         }
         if ctl is None or loop is None:
             return {"state": "STARTING", **base}
-        st = loop.stats()
+        st = loop.stats(last_ticks)
         sup = ctl.supervisor
         s = self.snap
         us = 1e6
@@ -648,6 +692,7 @@ class Daemon:
             "ticks": st.ticks,
             "overruns": st.overruns,
             "skipped_cycles": st.skipped_cycles,
+            "loop_window_ticks": st.window,
             "latency_us": {
                 "p50": st.latency_p50_s * us,
                 "p99": st.latency_p99_s * us,
@@ -679,6 +724,10 @@ class Daemon:
             "written": self.recorder.written if self.recorder else 0,
             "dropped": self.recorder.dropped if self.recorder else 0,
             "reloads": {"applied": self.reloader.applied, "refused": self.reloader.refused},
+            "stream": {
+                "subscribers": self.stream.subscribers if self.stream else 0,
+                "dropped_subscribers": self.stream.dropped_subscribers if self.stream else 0,
+            },
         }
 
 

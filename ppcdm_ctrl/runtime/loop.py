@@ -140,10 +140,27 @@ class FixedRateLoop:
         """Compute times (s) of the ticks in the window, oldest first (a copy)."""
         return self._window(self._compute_s)
 
-    def stats(self) -> LoopStats:
-        """Percentiles, maxima and counts; allocates, so call it outside the tick."""
-        lat = self.latencies_s()
-        comp = self.compute_times_s()
+    def _recent(self, buf: np.ndarray, n: int) -> np.ndarray:
+        """The newest *n* entries of *buf* (fewer before that many ticks), oldest first."""
+        cap = buf.shape[0]
+        count = min(self.ticks, cap, n)
+        end = self.ticks % cap
+        start = end - count
+        if start >= 0:
+            return buf[start:end].copy()
+        return np.concatenate((buf[start:], buf[:end]))
+
+    def stats(self, last: int | None = None) -> LoopStats:
+        """Percentiles, maxima and counts; allocates, so call it outside the tick.
+
+        *last*: the percentiles over the newest *last* ticks only (the live stream's once a
+        second figures: a percentile of the whole window holds the GIL for milliseconds)."""
+        if last is None:
+            lat = self.latencies_s()
+            comp = self.compute_times_s()
+        else:
+            lat = self._recent(self._latency_s, last)
+            comp = self._recent(self._compute_s, last)
         if lat.size:
             lp = np.percentile(lat, (50.0, 99.0, 99.9))
             cp = np.percentile(comp, (50.0, 99.0, 99.9))

@@ -34,11 +34,13 @@ class Reloader:
         current: Callable[[], Rig],
         on_start: Callable[[], object] = lambda: None,
         on_refused: Callable[[], object] = lambda: None,
+        on_verdict: Callable[[bool, str], object] = lambda ok, message: None,
     ) -> None:
         self.config_path = config_path
         self.current = current
         self.on_start = on_start  # e.g. systemd's RELOADING=1
         self.on_refused = on_refused  # e.g. READY=1 again, the running config kept
+        self.on_verdict = on_verdict  # every verdict (validated or refused), e.g. to the stream
         self.applied = 0
         self.refused = 0
         self._lock = threading.Lock()
@@ -76,13 +78,17 @@ class Reloader:
         with self._lock:
             self._pending = pending
         log.info("reload validated; applying between two ticks")
-        return True, "reload validated; applied between two ticks"
+        message = "reload validated; applied between two ticks"
+        self.on_verdict(True, message)
+        return True, message
 
     def _refuse(self, why: str) -> tuple[bool, str]:
         self.refused += 1
         log.error("reload refused, running config kept: %s", why)
         self.on_refused()
-        return False, f"reload refused, running config kept: {why}"
+        message = f"reload refused, running config kept: {why}"
+        self.on_verdict(False, message)
+        return False, message
 
     @property
     def has_pending(self) -> bool:

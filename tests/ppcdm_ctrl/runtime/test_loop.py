@@ -146,6 +146,20 @@ def test_stats_consistent_and_ring_wraps() -> None:
         assert vals == sorted(vals)
 
 
+@pytest.mark.parametrize("ticks", [5, 16, 20, 50])
+def test_stats_over_the_newest_ticks_only(ticks: int) -> None:
+    wake = [1e-5 * ((5 * n) % 13) for n in range(ticks)]
+    clock = SimulatedClock(wake_latency_s=lambda n: wake[n])
+    loop = FixedRateLoop(PERIOD_S, clock, Recorder(), history=16)
+    loop.run(max_ticks=ticks)
+    for last in (1, 7, 16, 100):
+        s = loop.stats(last=last)
+        newest = wake[-min(last, 16, ticks) :]
+        assert s.window == len(newest)
+        assert s.latency_p50_s == pytest.approx(float(np.median(newest)), abs=1e-12)
+        assert s.latency_max_s == pytest.approx(max(wake), abs=1e-12)  # maxima: every tick
+
+
 def test_tick_path_does_not_grow_memory() -> None:
     """Buffers are preallocated: running 20x more ticks keeps the same footprint."""
     clock = SimulatedClock()
