@@ -13,6 +13,7 @@ from __future__ import annotations
 EXTRAS: dict[str, tuple[str, tuple[str, ...]]] = {
     "sim": ("the simulator", ("numba", "llvmlite", "tqdm")),
     "report": ("the report tools", ("matplotlib", "jinja2")),
+    "view": ("the live view's web server", ("aiohttp",)),
     "tune": (
         "the sweep tools",
         ("dask", "distributed", "matplotlib", "numba", "llvmlite", "tqdm"),
@@ -27,6 +28,7 @@ COMMAND_EXTRA = {
     "tune": "tune",
     "operability": "tune",
     "report": "report",
+    "view": "view",
 }
 
 

@@ -34,6 +34,7 @@ ANALYSIS_COMMANDS = (
         "residual swing over a grid of wave height and period",
     ),
     ("replay", "ppcdm_ctrl.cli.replay_command", "rerun the controller over a recording and diff"),
+    ("view", "ppcdm_ctrl.cli.view_command", "the live operator page (local web server)"),
 )
 
 

@@ -1,0 +1,1 @@
+"""``ppcdm view``: the live operator page, served from the daemon's stream (``docs/view.md``)."""
