@@ -34,6 +34,16 @@ def listen_address(text: str) -> tuple[str, int]:
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "recordings",
+        nargs="*",
+        metavar="RECORDING",
+        help="play a recording instead of following the daemon: file(s) of one run "
+        "(ticks-*.arrows) or a directory holding them, read as `ppcdm replay` reads them",
+    )
+    p.add_argument(
+        "--run", metavar="ID", help="with RECORDING: the run to play (an id, a prefix, 'latest')"
+    )
     p.add_argument("--socket", metavar="PATH", help="the daemon's socket (default: from --config)")
     from ppcdm_ctrl.model.shipped import default_rig_file
 
@@ -52,13 +62,33 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Exit 0 when stopped, 1 when it cannot serve, 2 for a recording ``ppcdm replay`` would
+    refuse too."""
+    import sys
+
     from ppcdm_ctrl.tools.view.app import run_view
 
+    host, port = args.listen
+    if args.recordings:
+        from ppcdm_ctrl.tools.replay import RecordingError
+        from ppcdm_ctrl.tools.view.playback import load_recording
+
+        if args.socket:
+            print("ppcdm view: give RECORDING or --socket, not both", file=sys.stderr)
+            return 2
+        try:
+            recording = load_recording(args.recordings, run=args.run)
+        except RecordingError as exc:
+            print(f"ppcdm view: {exc}", file=sys.stderr)
+            return 2
+        return run_view("", host, port, True, recording)
+    if args.run:
+        print("ppcdm view: --run is for a RECORDING", file=sys.stderr)
+        return 2
     if args.socket:
         path = args.socket
     else:
         from ppcdm_ctrl.model.params import load_rig
 
         path = load_rig(args.config).daemon.status_socket
-    host, port = args.listen
     return run_view(str(path), host, port, args.read_only)

@@ -8,9 +8,13 @@ import errno
 import signal
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ppcdm_ctrl.tools.view.server import Hub, serve
 from ppcdm_ctrl.tools.view.token import TokenFileError, new_token, token_dir, write_token
+
+if TYPE_CHECKING:
+    from ppcdm_ctrl.tools.view.playback import Recording
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
@@ -20,10 +24,12 @@ def url_host(host: str) -> str:
     return f"[{host}]" if ":" in host and not host.startswith("[") else host
 
 
-def run_view(socket_path: str, host: str, port: int, read_only: bool) -> int:
+def run_view(
+    socket_path: str, host: str, port: int, read_only: bool, recording: Recording | None = None
+) -> int:
     """Serve the view until SIGINT/SIGTERM; 0, or 1 with one line on stderr (port in use, the
-    token file cannot be written)."""
-    token = None if read_only else new_token()
+    token file cannot be written). A *recording* is played back (no commands, no token)."""
+    token = None if read_only or recording is not None else new_token()
     token_file: Path | None = None
     if token is not None:
         where, why = token_dir()
@@ -35,7 +41,7 @@ def run_view(socket_path: str, host: str, port: int, read_only: bool) -> int:
             return EXIT_FAILURE
     hub = Hub(socket_path, read_only)
     try:
-        return asyncio.run(_main(hub, token, host, port, token_file))
+        return asyncio.run(_main(hub, token, host, port, token_file, recording))
     except OSError as exc:
         why = (
             "address already in use" if exc.errno == errno.EADDRINUSE else str(exc.strerror or exc)
@@ -48,9 +54,16 @@ def run_view(socket_path: str, host: str, port: int, read_only: bool) -> int:
                 token_file.unlink()
 
 
-async def _main(hub: Hub, token: str | None, host: str, port: int, token_file: Path | None) -> int:
+async def _main(
+    hub: Hub,
+    token: str | None,
+    host: str,
+    port: int,
+    token_file: Path | None,
+    recording: Recording | None,
+) -> int:
     ready = asyncio.Event()
-    task = asyncio.ensure_future(serve(hub, token, host, port, ready))
+    task = asyncio.ensure_future(serve(hub, token, host, port, ready, recording))
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, task.cancel)
@@ -60,6 +73,18 @@ async def _main(hub: Hub, token: str | None, host: str, port: int, token_file: P
         waiter.cancel()
         task.result()
     base = f"http://{url_host(host)}:{port}/"
+    if recording is not None:
+        print(
+            f"ppcdm view: {base} (playing run {recording.run_id}, "
+            f"{recording.duration_s:.1f} s, {len(recording.rows)} ticks; no commands)",
+            flush=True,
+        )
+        for note in recording.notes:
+            print(f"ppcdm view: {note}", flush=True)
+        print("ppcdm view: Ctrl-C stops", flush=True)
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+        return EXIT_OK
     if token is None:
         print(f"ppcdm view: {base} (read-only: no commands)", flush=True)
     else:

@@ -26,6 +26,7 @@ import logging
 import time
 from collections.abc import Awaitable, Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from aiohttp import WSMsgType, web
 
@@ -33,6 +34,9 @@ from ppcdm_ctrl.runtime.control_socket import request
 from ppcdm_ctrl.runtime.stream import SUBSCRIBE, clean
 from ppcdm_ctrl.tools.view.derive import RowReader, page_config
 from ppcdm_ctrl.tools.view.token import matches
+
+if TYPE_CHECKING:
+    from ppcdm_ctrl.tools.view.playback import Recording
 
 log = logging.getLogger("ppcdm.view")
 
@@ -189,8 +193,11 @@ def _host_ok(req: web.Request, listen_host: str) -> bool:
     return name in (listen_host.strip("[]"), *LOOPBACK_NAMES)
 
 
-def make_app(hub: Hub, token: str | None, listen_host: str) -> web.Application:
-    """The page, its assets, the WebSocket and the commands (None *token*: read-only)."""
+def make_app(
+    hub: Hub, token: str | None, listen_host: str, recording: Recording | None = None
+) -> web.Application:
+    """The page, its assets, the WebSocket and the commands (None *token*: read-only); with a
+    *recording*, each page plays it back instead of following the daemon."""
 
     @web.middleware
     async def guard(
@@ -214,13 +221,20 @@ def make_app(hub: Hub, token: str | None, listen_host: str) -> web.Application:
             return web.json_response({"ok": False, "message": "cross-origin"}, status=403)
         ws = web.WebSocketResponse(heartbeat=10.0, max_msg_size=4096)
         await ws.prepare(req)
-        await hub.page(ws)
+        if recording is not None:
+            from ppcdm_ctrl.tools.view.playback import play
+
+            await play(ws, recording)
+        else:
+            await hub.page(ws)
         return ws
 
     async def command(req: web.Request) -> web.StreamResponse:
         name = req.match_info["name"]
         if name not in COMMANDS:
             return _refuse(404, f"no command {name[:20]!r}; the page's commands: {COMMANDS}")
+        if recording is not None:
+            return _refuse(403, "this view plays a recording: no commands")
         if token is None:
             return _refuse(403, "this view is read-only (ppcdm view --read-only)")
         if not _origin_ok(req):
@@ -251,16 +265,21 @@ def _refuse(status: int, message: str) -> web.Response:
 
 
 async def serve(
-    hub: Hub, token: str | None, host: str, port: int, ready: asyncio.Event | None = None
+    hub: Hub,
+    token: str | None,
+    host: str,
+    port: int,
+    ready: asyncio.Event | None = None,
+    recording: Recording | None = None,
 ) -> None:
-    """Serve until cancelled.
+    """Serve until cancelled (following the daemon, or playing *recording*).
 
     :raises OSError: the address cannot be bound (in use, not this host's).
     """
-    app = make_app(hub, token, host)
+    app = make_app(hub, token, host, recording)
     runner = web.AppRunner(app, access_log=None, handle_signals=False)
     await runner.setup()
-    follower = asyncio.ensure_future(hub.follow())
+    follower = asyncio.ensure_future(hub.follow() if recording is None else asyncio.sleep(0))
     try:
         site = web.TCPSite(runner, host, port, reuse_address=False)
         await site.start()

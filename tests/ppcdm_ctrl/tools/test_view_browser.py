@@ -63,13 +63,15 @@ def _scenario(tmp_path: Path) -> str:
 
 
 class View:
-    """``ppcdm view`` as a process; ``url`` carries the token it printed."""
+    """``ppcdm view`` as a process; ``url`` carries the token it printed. *source*: the
+    daemon's socket (``--socket``), or a recording directory to play."""
 
-    def __init__(self, sock: Path, tmp_path: Path, *extra: str) -> None:
+    def __init__(self, source: Path, tmp_path: Path, *extra: str, recording: bool = False) -> None:
         self.port = _free_port()
+        what = [str(source)] if recording else ["--socket", str(source)]
         self.proc = subprocess.Popen(
             [
-                *(sys.executable, "-m", "ppcdm_ctrl.cli", "view", "--socket", str(sock)),
+                *(sys.executable, "-m", "ppcdm_ctrl.cli", "view", *what),
                 *("--listen", f"127.0.0.1:{self.port}", *extra),
             ],
             stdout=subprocess.PIPE,
@@ -231,7 +233,35 @@ def test_the_live_view_in_chromium(tmp_path, browser):
     finally:
         view.close()
         if daemon is not None:
+            daemon.proc.terminate()  # a clean stop: the recording is complete
+            daemon.wait(60.0)
             daemon.close()
+
+    # the same run, played back from its recording through the same page
+    played = View(tmp_path / "rec", tmp_path, recording=True)
+    try:
+        page = browser.new_page(viewport={"width": 1400, "height": 1250})
+        problems = _watch_console(page)
+        page.goto(played.url)
+        page.wait_for_selector("#playback:not([hidden])", timeout=10_000)
+        assert page.is_hidden("#commands")
+        first = page.text_content("#pb-time")
+        page.select_option("#pb-speed", "10")
+        page.wait_for_function(
+            f"() => document.getElementById('pb-time').textContent !== {json.dumps(first)}",
+            timeout=10_000,
+        )
+        page.evaluate(
+            "() => { const s = document.getElementById('pb-slider'); s.value = '1000';"
+            " s.dispatchEvent(new Event('change')); }"
+        )
+        _wait_state(page, "IDLE", 10.0)  # where the run ended: stopped
+        events = page.text_content("#events")
+        assert "FAULT" in events and "SAFE" in events and "emergency" in events.lower(), events
+        assert problems == [], problems
+        page.close()
+    finally:
+        played.close()
 
 
 def test_a_read_only_view_hides_and_refuses_the_commands(tmp_path, browser):

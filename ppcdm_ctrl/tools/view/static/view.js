@@ -13,7 +13,8 @@ const COMMAND_TEXT = {
 
 const view = {
   config: {}, status: null, daemon: { up: false, why: "connecting" }, ticks: [], events: [],
-  last: null, delays: [], dirty: false, socketUp: false,
+  last: null, delays: [], dirty: false, socketUp: false, ws: null,
+  playback: null, dragging: false,
 };
 window.ppcdmView = view; // read by the browser tests and handy in the console
 
@@ -44,9 +45,10 @@ function handle(msg) {
       renderConfig(); renderDaemon(); renderStatus(); renderEvents(); renderTick();
       break;
     case "tick": {
-      const arrival = Date.now() / 1000;
-      view.delays.push(arrival - msg.wall_s);
-      if (view.delays.length > 1000) view.delays.shift();
+      if (!view.config.playback) {
+        view.delays.push(Date.now() / 1000 - msg.wall_s);
+        if (view.delays.length > 1000) view.delays.shift();
+      }
       view.ticks.push(msg);
       view.last = msg;
       trimTicks();
@@ -60,6 +62,7 @@ function handle(msg) {
       renderEvents(); renderState();
       break;
     case "daemon": view.daemon = msg; renderDaemon(); break;
+    case "playback": view.playback = msg; renderPlayback(); break;
   }
   view.dirty = true;
 }
@@ -71,6 +74,7 @@ function trimTicks() {
 
 function connect() {
   const ws = new WebSocket(`ws://${location.host}/ws`);
+  view.ws = ws;
   ws.onopen = () => { view.socketUp = true; renderDaemon(); };
   ws.onmessage = (e) => handle(JSON.parse(e.data));
   ws.onclose = () => {
@@ -108,9 +112,19 @@ function lastTransition(state) {
   return null;
 }
 
+// the page's "now": the wall clock live, the position's time in a recording
+function nowWall() {
+  if (view.config.playback) return view.last ? view.last.wall_s : NaN;
+  return Date.now() / 1000;
+}
+
 function renderTimeInState() {
   const t = lastTransition(currentState());
-  $("in-state").textContent = t ? `${fmt(Date.now() / 1000 - t.wall_s, 1)} s` : "since start";
+  $("in-state").textContent = t ? `${fmt(nowWall() - t.wall_s, 1)} s` : "since start";
+  if (view.config.playback) {
+    $("delay").textContent = "– (a recording)";
+    return;
+  }
   const d = view.delays.slice(-250);
   $("delay").textContent = d.length
     ? `p50 ${fmt(percentile(d, 50) * 1000, 0)} ms, p99 ${fmt(percentile(d, 99) * 1000, 0)} ms`
@@ -186,6 +200,36 @@ function renderConfig() {
   $("law").textContent = c.law ? `law ${c.law} ·` : "";
   $("run-id").textContent = c.run_id || "–";
   $("commands").hidden = !!c.read_only;
+  $("playback").hidden = !c.playback;
+  if (c.playback) {
+    const sel = $("pb-speed");
+    sel.replaceChildren(...c.speeds.map((x) => new Option(`${x}×`, String(x), x === 1, x === 1)));
+    $("pb-notes").textContent = (c.notes || []).join("; ");
+  }
+}
+
+function renderPlayback() {
+  const p = view.playback;
+  $("pb-play").textContent = p.playing ? "Pause" : "Play";
+  if (!view.dragging) $("pb-slider").value = String(Math.round((1000 * p.position_s) / (p.duration_s || 1)));
+  $("pb-time").textContent = `${fmt(p.position_s, 1)} / ${fmt(p.duration_s, 1)} s`;
+  $("pb-speed").value = String(p.speed);
+}
+
+function sendControl(msg) {
+  if (view.ws && view.ws.readyState === WebSocket.OPEN) view.ws.send(JSON.stringify(msg));
+}
+
+function setUpPlayback() {
+  $("pb-play").addEventListener("click", () => sendControl({ type: view.playback && view.playback.playing ? "pause" : "play" }));
+  $("pb-speed").addEventListener("change", (e) => sendControl({ type: "speed", speed: Number(e.target.value) }));
+  const slider = $("pb-slider");
+  slider.addEventListener("input", () => { view.dragging = true; });
+  slider.addEventListener("change", () => {
+    view.dragging = false;
+    const d = view.playback ? view.playback.duration_s : 0;
+    sendControl({ type: "seek", position_s: (Number(slider.value) / 1000) * d });
+  });
 }
 
 function renderDaemon() {
@@ -206,6 +250,7 @@ function renderStatus() {
   const s = view.status;
   if (!s || !s.latency_us) return;
   const h = s.health || {};
+  if (view.config.playback) h.bus_healthy = undefined;
   if (s.run_id) $("run-id").textContent = s.run_id; // the hello may predate the recording
   const kv = [
     ["rate", `${fmt(s.rate_hz, 0)} Hz, ${s.ticks} ticks`],
@@ -221,6 +266,10 @@ function renderStatus() {
   const summary = $("bus-summary");
   summary.textContent = h.bus_healthy ? "bus healthy" : "BUS NOT HEALTHY";
   summary.className = h.bus_healthy ? "good" : "bad";
+  if (view.config.playback) {
+    summary.textContent = "bus health is not recorded";
+    summary.className = "muted";
+  }
   if (bus.another_master) summary.textContent += ` · ${bus.another_master}`;
   if (bus.frames) summary.textContent += " · " + Object.entries(bus.frames).map(([k, v]) => `${k.replace(/_/g, " ")} ${v}`).join(", ");
   const body = $("nodes").tBodies[0];
@@ -245,6 +294,7 @@ function eventText(e) {
     case "command": return `${e.command} by ${e.user}: ${e.ok ? "done" : "refused"} — ${e.message}`;
     case "reload": return `reload ${e.ok ? "validated" : "refused"}: ${e.message}`;
     case "latch": return `latched (${e.state}): ${e.cause}`;
+    case "recorded": return e.message;
     default: return `${e.kind}: ${JSON.stringify(e)}`;
   }
 }
@@ -400,6 +450,7 @@ function setUpCommands() {
 
 takeToken();
 setUpCommands();
+setUpPlayback();
 connect();
 setInterval(renderTimeInState, 200);
 requestAnimationFrame(frame);
