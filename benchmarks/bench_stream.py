@@ -9,6 +9,14 @@ come from the daemon's own recording (every tick's ``latency_s`` and ``compute_s
 the phases' start and end times (the loop's clock is this host's monotonic clock); the first
 ``--settle`` seconds of each phase are left out. Ratios are to the 0-subscriber phases.
 
+The phases compare like with like only while the rig stays ACTIVE (a SAFE tick costs
+differently): the states each phase saw are printed, and a phase that left ACTIVE is flagged.
+The emulated rig runs a copy of ``table4-5deg`` that lasts the whole run (the scenario's own
+60 s would end the rig mid-run). As in the tests that run the daemon
+(tests/support/daemon_harness.py), the supervisor gets more slack than the demo's (sensor
+staleness 0.5 s, drive heartbeat 1 s): what is measured here is the stream's cost to the loop,
+not the supervisor.
+
 Run: .venv/bin/python benchmarks/bench_stream.py [--seconds 20] [--rounds 2] [--stream-hz 25]
      [--json out.json]
 """
@@ -26,16 +34,19 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests" / "support"))
 
 from daemon_harness import DaemonProcess, demo_config, write_config  # noqa: E402
 
+from ppcdm_ctrl.control.supervisor import State  # noqa: E402
 from ppcdm_ctrl.recording.writer import read_recording  # noqa: E402
 from ppcdm_ctrl.runtime.stream import read_lines, subscribe  # noqa: E402
 
 COUNTS = (0, 1, 5)
+HEARTBEAT_TIMEOUT_S = 1.0
 
 
 class Reader(threading.Thread):
@@ -87,7 +98,13 @@ def main() -> int:
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-stream-"))
     cfg = demo_config(tmp, duration_s=None, autostart=True, stream_hz=args.stream_hz)
-    cfg["plant"]["scenario"] = "table4-5deg"
+    # the scenario's own duration (60 s) would end the emulated rig mid-run (drive heartbeats
+    # lost: SAFE): a copy that lasts the whole run
+    scenario = yaml.safe_load((REPO / "config" / "scenarios" / "table4-5deg.yaml").read_text())
+    scenario["duration_s"] = 3 * args.rounds * (args.seconds + 1.0) + 120.0
+    (tmp / "scenario.yaml").write_text(yaml.safe_dump(scenario))
+    cfg["plant"]["scenario"] = str(tmp / "scenario.yaml")
+    cfg["hal"]["heartbeat_timeout_s"] = HEARTBEAT_TIMEOUT_S
     config = write_config(tmp / "rig.yaml", cfg)
     period = 1.0 / cfg["controller"]["rate_hz"]
     sock = str(tmp / "status.sock")
@@ -121,6 +138,7 @@ def main() -> int:
     lat = table.column("latency_s").to_numpy()
     comp = table.column("compute_s").to_numpy()
     dt = table.column("dt_s").to_numpy()
+    state = table.column("state").to_numpy()
     out: dict[str, dict] = {}
     for n in COUNTS:
         mask = np.zeros(t.size, dtype=bool)
@@ -131,6 +149,8 @@ def main() -> int:
         out[str(n)] = figures(lat[ok], comp[ok], dt[ok], period)
         arr = [p for k, _, _, p in phases if k == n and np.isfinite(p)]
         out[str(n)]["arrival_p99_ms"] = max(arr) * 1e3 if arr else float("nan")
+        seen = sorted({State(int(x)).name for x in state[mask] if np.isfinite(x)})
+        out[str(n)]["states"] = seen
     base = out["0"]
     print(
         f"bench_stream: {args.rounds} rounds x {args.seconds:g} s per phase, stream "
@@ -152,6 +172,10 @@ def main() -> int:
             f"{n} subscribers: skipped cycles {f['skipped_cycles']}, tick -> reader arrival "
             f"p99 {f['arrival_p99_ms']:.1f} ms"
         )
+    for n in COUNTS:
+        seen = out[str(n)]["states"]
+        flag = "" if seen == ["ACTIVE"] else "  <- left ACTIVE: not comparable"
+        print(f"{n} subscribers: states {', '.join(seen)}{flag}")
     for line in daemon_lines:
         print("daemon:", line.split("ppcdm: ", 1)[1])
     if args.json:
