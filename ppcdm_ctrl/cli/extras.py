@@ -14,6 +14,7 @@ EXTRAS: dict[str, tuple[str, tuple[str, ...]]] = {
     "sim": ("the simulator", ("numba", "llvmlite", "tqdm")),
     "report": ("the report tools", ("matplotlib", "jinja2")),
     "view": ("the live view's web server", ("aiohttp",)),
+    "foxglove": ("foxglove-sdk (the Foxglove server and MCAP export)", ("foxglove",)),
     "tune": (
         "the sweep tools",
         ("dask", "distributed", "matplotlib", "numba", "llvmlite", "tqdm"),
@@ -29,6 +30,7 @@ COMMAND_EXTRA = {
     "operability": "tune",
     "report": "report",
     "view": "view",
+    "export": "foxglove",
 }
 
 

@@ -35,6 +35,7 @@ ANALYSIS_COMMANDS = (
     ),
     ("replay", "ppcdm_ctrl.cli.replay_command", "rerun the controller over a recording and diff"),
     ("view", "ppcdm_ctrl.cli.view_command", "the live operator page (local web server)"),
+    ("export", "ppcdm_ctrl.cli.export_command", "a recording as MCAP (Foxglove, PlotJuggler)"),
 )
 
 

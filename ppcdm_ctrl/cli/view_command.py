@@ -9,6 +9,7 @@ import argparse
 import ipaddress
 
 DEFAULT_LISTEN = "127.0.0.1:8050"
+DEFAULT_FOXGLOVE = "127.0.0.1:8765"
 
 
 def listen_address(text: str) -> tuple[str, int]:
@@ -58,6 +59,19 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--read-only", action="store_true", help="no operator commands (a control-room screen)"
     )
+    p.add_argument(
+        "--foxglove",
+        action="store_true",
+        help="also publish the stream through foxglove-sdk's WebSocket server (the 'foxglove' "
+        "extra), for Foxglove and PlotJuggler",
+    )
+    p.add_argument(
+        "--foxglove-listen",
+        type=listen_address,
+        default=listen_address(DEFAULT_FOXGLOVE),
+        metavar="HOST:PORT",
+        help=f"where the Foxglove server listens (default: {DEFAULT_FOXGLOVE})",
+    )
     p.set_defaults(handler=run)
 
 
@@ -76,6 +90,13 @@ def run(args: argparse.Namespace) -> int:
         if args.socket:
             print("ppcdm view: give RECORDING or --socket, not both", file=sys.stderr)
             return 2
+        if args.foxglove:
+            print(
+                "ppcdm view: --foxglove follows the daemon; for a recording: "
+                "ppcdm export --mcap OUT RECORDING",
+                file=sys.stderr,
+            )
+            return 2
         try:
             recording = load_recording(args.recordings, run=args.run)
         except RecordingError as exc:
@@ -91,4 +112,5 @@ def run(args: argparse.Namespace) -> int:
         from ppcdm_ctrl.model.params import load_rig
 
         path = load_rig(args.config).daemon.status_socket
-    return run_view(str(path), host, port, args.read_only)
+    fox = args.foxglove_listen if args.foxglove else None
+    return run_view(str(path), host, port, args.read_only, foxglove=fox)

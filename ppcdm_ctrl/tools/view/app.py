@@ -25,10 +25,43 @@ def url_host(host: str) -> str:
 
 
 def run_view(
-    socket_path: str, host: str, port: int, read_only: bool, recording: Recording | None = None
+    socket_path: str,
+    host: str,
+    port: int,
+    read_only: bool,
+    recording: Recording | None = None,
+    foxglove: tuple[str, int] | None = None,
 ) -> int:
     """Serve the view until SIGINT/SIGTERM; 0, or 1 with one line on stderr (port in use, the
-    token file cannot be written). A *recording* is played back (no commands, no token)."""
+    token file cannot be written). A *recording* is played back (no commands, no token).
+    *foxglove* (host, port): the stream also through foxglove-sdk's WebSocket server."""
+    hub = Hub(socket_path, read_only)
+    fox = None
+    if foxglove is not None:
+        from ppcdm_ctrl.tools.view.foxglove_out import EVENT_TOPIC, TICK_TOPIC, FoxgloveServer
+
+        try:
+            fox = FoxgloveServer(*foxglove)
+        except Exception as exc:  # foxglove-sdk's error for a port in use is a RuntimeError
+            where = f"{url_host(foxglove[0])}:{foxglove[1]}"
+            print(
+                f"ppcdm view: cannot start the Foxglove server on {where}: {exc}", file=sys.stderr
+            )
+            return EXIT_FAILURE
+        hub.sinks.append(fox)
+        print(
+            f"ppcdm view: Foxglove WebSocket on ws://{url_host(foxglove[0])}:{fox.port} "
+            f"(topics {TICK_TOPIC}, {EVENT_TOPIC})",
+            flush=True,
+        )
+    try:
+        return _run_view(hub, host, port, read_only, recording)
+    finally:
+        if fox is not None:
+            fox.stop()
+
+
+def _run_view(hub: Hub, host: str, port: int, read_only: bool, recording: Recording | None) -> int:
     token = None if read_only or recording is not None else new_token()
     token_file: Path | None = None
     if token is not None:
@@ -39,7 +72,6 @@ def run_view(
         except TokenFileError as exc:
             print(f"ppcdm view: {exc}", file=sys.stderr)
             return EXIT_FAILURE
-    hub = Hub(socket_path, read_only)
     try:
         return asyncio.run(_main(hub, token, host, port, token_file, recording))
     except OSError as exc:

@@ -70,6 +70,7 @@ class Hub:
         self.pages: dict[web.WebSocketResponse, asyncio.Queue] = {}
         self.reader: RowReader | None = None
         self._closing: set[asyncio.Future] = set()  # closes of pages that fell behind
+        self.sinks: list[Callable[[dict], None]] = []  # e.g. Foxglove: every tick and event
 
     # --- the daemon's side ---------------------------------------------------------------
     async def follow(self) -> None:
@@ -126,12 +127,21 @@ class Hub:
             tick = self.reader.tick(message)
             self.ticks.append(tick)
             self.broadcast(tick)
+            self._sink(tick)
         elif kind == "status":
             self.status = message.get("doc")
             self.broadcast({"type": "status", "doc": self.status})
         elif kind == "event":
             self.events.append(message)
             self.broadcast(message)
+            self._sink(message)
+
+    def _sink(self, message: dict) -> None:
+        for sink in self.sinks:
+            try:
+                sink(message)
+            except Exception as exc:  # a sink must not stop the page's stream
+                log.error("view: %s: %s", type(exc).__name__, exc)
 
     def snapshot(self) -> dict:
         """What a page starts from."""
