@@ -26,6 +26,7 @@ no controller knows it before it acts (``preview_push``).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +34,7 @@ import numpy as np
 from ppcdm_ctrl.tools.bound.pendulum import IdealPendulum
 from ppcdm_ctrl.tools.bound.solver import osqp_module, sparse_module
 from ppcdm_ctrl.tools.bound.world import World
+from sim_plant.cables import COULOMB_SMOOTHING_RAD_S
 
 MM = 1000.0  # the QP's state is in mm and mm/s (weights of order one)
 NX, NU = 4, 3
@@ -46,7 +48,7 @@ class PreviewSettings:
     horizon_steps: int = 100
     substeps: int = 4
     position_weight: float = 1.0
-    velocity_weight: float = 0.01
+    velocity_weight: float = 0.3
     terminal_factor: float = 10.0
     tension_weight: float = 1e-5
     tension_step_weight: float = 1e-4
@@ -284,10 +286,22 @@ def balanced_pretension(a_matrix: np.ndarray, t_pre_n: float) -> np.ndarray:
     return t_pre_n * n / n.min()
 
 
+def drive_force(
+    world: World, tensions_n: np.ndarray, rates: np.ndarray, accels: np.ndarray
+) -> np.ndarray:
+    """What each drive must give at the drum, as a cable force (N; its torque / drum radius):
+    the tension less the winch's inertia and friction (``sim_plant.cables`` winch law), for
+    cable pay-out *rates* (m/s) and their *accels* (m/s^2)."""
+    w = world.rig.winch
+    r = w.drum_radius_m
+    friction = (w.viscous_friction_n_m_s / r**2) * rates + (w.coulomb_friction_n_m / r) * np.tanh(
+        rates / (r * COULOMB_SMOOTHING_RAD_S)
+    )
+    return tensions_n - world.limits.winch_mass_kg * accels - friction
+
+
 def preview_bound(world: World, settings: PreviewSettings | None = None) -> PreviewRun:
     """Run the preview bound over *world*'s scenario."""
-    import time
-
     cfg = settings or PreviewSettings()
     qp = PreviewQP(world, cfg)
     dt = cfg.step_s / cfg.substeps
@@ -303,9 +317,6 @@ def preview_bound(world: World, settings: PreviewSettings | None = None) -> Prev
     solve_s = 0.0
     obs = pend.observe(0, x, v, u_prev)
     rec.add(0.0, obs)
-    winch = world.rig.winch
-    r = winch.drum_radius_m
-    visc, coul = winch.viscous_friction_n_m_s / r**2, winch.coulomb_friction_n_m / r
     prev_rates = obs.length_rates_m_s
     k = 0
     for j in range(n_ctrl):
@@ -330,11 +341,8 @@ def preview_bound(world: World, settings: PreviewSettings | None = None) -> Prev
             k += 1
             obs = pend.observe(k, x, v, u)
             rates = obs.length_rates_m_s
-            l_ddot = (rates - prev_rates) / dt
+            rec.add(k * dt, obs, drive_force(world, u, rates, (rates - prev_rates) / dt))
             prev_rates = rates
-            drive = u - world.limits.winch_mass_kg * l_ddot - visc * rates
-            drive = drive - coul * np.tanh(rates / (r * 0.05))
-            rec.add(k * dt, obs, drive)
     return rec.run(cmd_t, cmd, failures, solve_s)
 
 

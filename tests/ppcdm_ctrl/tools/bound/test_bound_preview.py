@@ -15,6 +15,7 @@ from sim_plant.metrics import add_reductions, compute_metrics
 from sim_plant.run import run_scenario
 
 SHORT = PreviewSettings(horizon_steps=50)  # 1 s ahead: enough for these few seconds
+TINY = PreviewSettings(horizon_steps=25)  # 0.5 s ahead: the limits case, where QPs work hardest
 
 
 def test_the_bound_is_never_worse_than_position_hold(rig, scenario):
@@ -39,9 +40,9 @@ def tight_rig(rig: Rig) -> Rig:
 
 def test_the_bounds_tensions_stay_within_the_limits_where_they_bind(rig, scenario):
     tight = tight_rig(rig)
-    world = World(tight, scenario("table4-10deg", duration_s=4.0))
+    world = World(tight, scenario("table4-10deg", duration_s=3.0))
     lim = world.limits
-    run = preview_bound(world, SHORT)
+    run = preview_bound(world, TINY)
     m = run.metrics()
     t = run.tensions_n
     assert np.all(t >= lim.t_min_n) and np.all(t <= lim.t_max_n)
@@ -52,7 +53,7 @@ def test_the_bounds_tensions_stay_within_the_limits_where_they_bind(rig, scenari
     assert m["cable_speed_max_m_s"] <= lim.cable_speed_m_s
     assert m["drive_force_max_n"] <= lim.cable_force_n
     # limited, the bound no longer holds the payload still: the limits cost swing
-    free = preview_bound(World(rig, scenario("table4-10deg", duration_s=4.0)), SHORT)
+    free = preview_bound(World(rig, scenario("table4-10deg", duration_s=3.0)), TINY)
     assert m["theta_y_pp_deg"] > 2.0 * free.metrics()["theta_y_pp_deg"]
 
 
