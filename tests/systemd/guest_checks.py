@@ -9,7 +9,7 @@ so that each check passes or fails on its own and prints its journal.
 One daemon serves the checks in this order (each leaves it as the next expects): start (a),
 reload (b), operator access, second instance (f), stop (c); then one each for the SAFE state
 (d) and kill -9 (e); then the sandbox's exposure, the rig's unit without the demo drop-in, and
-with the rig's can0 drop-in.
+with the rig's can0 drop-in; last the read-only view's unit beside a running daemon.
 """
 
 from __future__ import annotations
@@ -40,6 +40,8 @@ NUMBA_CACHE_DIR = "/var/cache/ppcdm/numba"  # as the demo's drop-in sets it
 # the plant's scenario runs this long (plant time): longer than any daemon run here, so that the
 # emulated rig never reaches its end under a check; its truth record grows with it (~0.25 MB/s)
 SCENARIO_S = 240.0
+VIEW_UNIT = "ppcdm-view"
+VIEW_URL = "http://127.0.0.1:8050"
 FAULT_NODE = 1  # drive 1 falls silent under check (d): heartbeat lost -> FAULT -> SAFE
 FAULT_START_S = 4.0
 FAULT_DURATION_S = 3.0
@@ -449,6 +451,76 @@ def check_rig_can0(rec: dict) -> None:
         sh("systemctl", "daemon-reload")
 
 
+def _http(method: str, url: str, headers: dict[str, str] | None = None) -> dict:
+    """One HTTP request on loopback: status, the first bytes of the body, or the error."""
+    import urllib.error
+    import urllib.request
+
+    req = urllib.request.Request(
+        url, method=method, headers=headers or {}, data=b"" if method == "POST" else None
+    )
+    try:
+        with urllib.request.urlopen(req, timeout=5.0) as r:
+            return {"status": r.status, "body": r.read(4096).decode(errors="replace")}
+    except urllib.error.HTTPError as exc:
+        return {"status": exc.code, "body": exc.read(4096).decode(errors="replace")}
+    except OSError as exc:
+        return {"status": None, "body": repr(exc)}
+
+
+def _view_messages(seconds: float) -> list[str]:
+    """What the view's WebSocket sends a page in *seconds* (the daemon's stream, derived)."""
+    from websockets.sync.client import connect
+
+    got: list[str] = []
+    end = time.monotonic() + seconds
+    with connect(VIEW_URL.replace("http", "ws") + "/ws", open_timeout=5.0) as ws:
+        while time.monotonic() < end:
+            try:
+                msg = ws.recv(timeout=max(0.05, end - time.monotonic()))
+            except TimeoutError:
+                break
+            got.append(msg if isinstance(msg, str) else msg.decode(errors="replace"))
+    return got
+
+
+def check_view_unit(rec: dict) -> None:
+    """systemd/ppcdm-view.service installed as its header says, beside the demo daemon: it
+    serves the page on loopback, streams the daemon's state to a page, refuses commands
+    (read-only), runs as its own unprivileged user; and its sandbox's exposure."""
+    repo = Path(sys.argv[1])
+    sh(
+        "useradd",
+        "--system",
+        "--no-create-home",
+        "--home-dir",
+        "/nonexistent",
+        "--shell",
+        "/usr/sbin/nologin",
+        VIEW_UNIT,
+    )
+    unit = Path(f"/etc/systemd/system/{VIEW_UNIT}.service")
+    unit.write_text((repo / "systemd/ppcdm-view.service").read_text())
+    sh("systemctl", "daemon-reload")
+    fresh_start(rec)
+    rec["view_start"] = sh("systemctl", "start", VIEW_UNIT, timeout=60)
+    rec["page"] = wait_for(
+        lambda: (r := _http("GET", VIEW_URL + "/"))["status"] == 200 and r, 30.0
+    ) or _http("GET", VIEW_URL + "/")
+    rec["messages"] = _view_messages(4.0)
+    rec["arm"] = _http("POST", VIEW_URL + "/api/command/arm", {"Origin": VIEW_URL})
+    rec["daemon_status"] = status()
+    out = sh("systemctl", "show", VIEW_UNIT, "-p", "ActiveState,User,MainPID,NRestarts")["out"]
+    rec["show"] = dict(line.split("=", 1) for line in out.splitlines() if "=" in line)
+    pid = rec["show"].get("MainPID", "0")
+    rec["uid"] = sh("ps", "-o", "user=", "-p", pid)["out"].strip()
+    r = sh("systemd-analyze", "security", "--no-pager", f"{VIEW_UNIT}.service")
+    rec["security"] = {"report": r, "exposure": _exposure(r["out"])}
+    sh("journalctl", "--sync")
+    rec["view_journal"] = sh("journalctl", "-u", VIEW_UNIT, "--no-pager")["out"]
+    sh("systemctl", "stop", VIEW_UNIT, timeout=30)
+
+
 CHECKS = {
     "start": check_start,
     "reload": check_reload,
@@ -460,6 +532,7 @@ CHECKS = {
     "security": check_security,
     "rig_unit": check_rig_unit,
     "rig_can0": check_rig_can0,
+    "view_unit": check_view_unit,
 }
 
 

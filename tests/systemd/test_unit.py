@@ -251,3 +251,26 @@ def test_rig_unit_with_the_can0_drop_in_waits_for_can0(guest: dict) -> None:
     started = "ExecMainStartTimestampMonotonic"  # the last start of its process: unchanged
     assert rec["show"][started] == rec["show_before"][started], f"the daemon ran: {rec}\n{text}"
     assert "configuring the HAL" not in text and "ppcdm[" not in text, text
+
+
+# --- the live view's unit -----------------------------------------------------------------------
+def test_view_unit_serves_the_live_page_read_only_as_its_own_user(guest: dict) -> None:
+    """systemd/ppcdm-view.service beside the demo daemon: the page on loopback, the daemon's
+    state on its WebSocket, commands refused (read-only), its own unprivileged user."""
+    rec = _check(guest, "view_unit")
+    text = rec["view_journal"]
+    assert rec["view_start"]["rc"] == 0, _ran(rec["view_start"]) + text
+    assert rec["page"]["status"] == 200 and "<html" in rec["page"]["body"].lower(), (
+        f"{rec['page']}\n{text}"
+    )
+    joined = "\n".join(rec["messages"])
+    assert rec["messages"] and rec["daemon_status"].get("state") in joined, (
+        f"{rec['daemon_status'].get('state')} not on the page's stream: {joined[:2000]}\n{text}"
+    )
+    assert rec["arm"]["status"] == 403 and "read-only" in rec["arm"]["body"], f"{rec['arm']}"
+    assert (rec["show"]["ActiveState"], rec["uid"]) == ("active", "ppcdm-view"), (
+        f"{rec['show']} {rec['uid']}\n{text}"
+    )
+    exposure = rec["security"]["exposure"]
+    print(f"ppcdm-view.service exposure {exposure}")
+    assert exposure is not None and exposure <= EXPOSURE_MAX, rec["security"]["report"]["out"]
