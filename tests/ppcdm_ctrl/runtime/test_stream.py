@@ -206,9 +206,11 @@ def test_a_demo_daemon_streams_ticks_transitions_and_commands(tmp_path):
             (ticks if m["type"] == "tick" else events).append(m)
             if time.monotonic() - start > 2.0 and any(e.get("kind") == "command" for e in events):
                 break
-        elapsed = time.monotonic() - start
-        rate = len(ticks) / elapsed
-        assert 10.0 < rate < 30.0, f"{len(ticks)} ticks in {elapsed:.2f} s at stream_hz 20"
+        # the rate in the daemon's own time (the rows' t_s): a reader slowed by a busy machine
+        # finds lines queued in the socket, so its wall clock would count them too fast
+        span = ticks[-1]["t_s"] - ticks[0]["t_s"]
+        rate = (len(ticks) - 1) / span
+        assert 10.0 < rate < 30.0, f"{len(ticks)} ticks over {span:.2f} s of loop time at 20 Hz"
         i_state = hello["columns"].index("state")
         assert all(t["v"][i_state] == float(State.ACTIVE.value) for t in ticks)
         t = [x["t_s"] for x in ticks]

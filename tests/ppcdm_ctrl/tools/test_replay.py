@@ -107,10 +107,28 @@ def _run_demo(tmp: Path) -> tuple[Path, str]:
     return tmp / "rec", log
 
 
+def _left_active_early(log: str) -> list[str]:
+    """Transitions out of ACTIVE other than the run's end (duration reached): a busy machine can
+    stall the demo's plant into HOLD or SAFE, and then the reload's tuning acts on nothing."""
+    return [
+        line
+        for line in log.splitlines()
+        if "ACTIVE -> " in line and "ACTIVE -> STOPPING: duration" not in line
+    ]
+
+
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory) -> Path:
-    rec, _ = _run_demo(tmp_path_factory.mktemp("replay-demo"))
-    return rec
+    """A recording the replay tests can rely on: ACTIVE from the reload to the end (the tests
+    edit and compare it; they test the replay, not the daemon under load). A run that left
+    ACTIVE early is made again, at most three times, and said."""
+    for attempt in range(3):
+        rec, log = _run_demo(tmp_path_factory.mktemp("replay-demo"))
+        early = _left_active_early(log)
+        if not early:
+            return rec
+        print(f"replay fixture: run {attempt + 1} left ACTIVE early, again: {early}")
+    pytest.fail(f"three demo runs left ACTIVE before their end: {early}")
 
 
 @pytest.fixture
