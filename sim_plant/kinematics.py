@@ -4,7 +4,8 @@ The ship's motion and the crane's joints are prescribed by the scenario (the pay
 act back on a 6500 t ship), so the boom tip E, the arm tips N1..N3 and the hoist length H are
 evaluated vectorised over a whole chunk of the half-step time grid that RK4 needs, and the hot
 loop then reads plain floats. Inertial motion of a ship-fixed point p(t) (docs/model.md, frames):
-x = Q p, x' = Q' p + Q p', x'' = Q'' p + 2 Q' p' + Q p''.
+x = Q p + d, x' = Q' p + Q p' + d', x'' = Q'' p + 2 Q' p' + Q p'' + d'', where d is the sway
+centre's translation (surge, sway, heave; zero unless the ship is ``six_dof``).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from ppcdm_ctrl.model.geometry import ArmGeometry, crane_points
 from ppcdm_ctrl.model.rotation import deck_rotation
 from sim_plant.crane import JointTrajectory
 from sim_plant.scenario import Push
+from sim_plant.ship_translation import WaveTranslation
 
 OUT_COLUMNS = [
     "Q00",
@@ -59,6 +61,12 @@ OUT_COLUMNS = [
     "Esdx",
     "Esdy",
     "Esdz",
+    "dx",
+    "dy",
+    "dz",
+    "ddx",
+    "ddy",
+    "ddz",
 ]
 FD_STEP_S = 1e-4  # central-difference step for the ship-frame velocity of moving crane points
 
@@ -127,8 +135,10 @@ class Kinematics:
         slew: JointTrajectory,
         luff: JointTrajectory,
         push: Push | None,
+        translation: WaveTranslation | None = None,
     ) -> None:
         self.ship = ship
+        self.translation = translation
         self.geometry = geometry
         self.base_z_m = base_z_m
         self.hoist = hoist
@@ -177,6 +187,13 @@ class Kinematics:
             + 2.0 * np.einsum("mij,mj->mi", Qd, pd[:, 0])
             + np.einsum("mij,mj->mi", Q, pdd[:, 0])
         )
+        if self.translation is not None:
+            d, dd, ddd = self.translation.motion(t)
+            x = x + d[:, None, :]
+            xd = xd + dd[:, None, :]
+            e_dd = e_dd + ddd
+        else:
+            d = dd = np.zeros((t.shape[0], 3))
         H, Hd, Hdd = self.hoist.evaluate(t)
         f_ship = self.push_force(t)
         f_inertial = np.einsum("mij,mj->mi", Q, f_ship)
@@ -206,6 +223,8 @@ class Kinematics:
                 ),
                 p.reshape(-1, 12),
                 pd[:, 0],
+                d,
+                dd,
             ),
             axis=1,
         )[::2]

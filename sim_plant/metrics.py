@@ -37,6 +37,9 @@ class Metrics(TypedDict):
     lift_tension_range_n: list[float]
     lift_tension_over_weight_max: float
     lifting_cable_slack: bool
+    lift_slack_events: int
+    lift_slack_s: float
+    lift_slack_times_s: list[float]
     max_constraint_error_m: float
     L1_range_m: list[float]
     L1_rate_range_m_s: list[float]
@@ -72,6 +75,21 @@ def _slack_events(tension: np.ndarray) -> int:
     return int(np.count_nonzero(slack[1:] & ~slack[:-1]))
 
 
+MAX_SLACK_TIMES = 50  # slack onsets listed in the metrics; the count covers all of them
+
+
+def _slack_onsets(t: np.ndarray, tension: np.ndarray) -> tuple[list[float], float]:
+    """When a cable goes slack (its first sample, or a taut-to-slack step) and how long it is
+    slack in all (s). For the rigid lifting rod, a tension <= 0 means the rod pushes: where a
+    rope would have gone slack."""
+    slack = tension <= SLACK_TENSION_N
+    onset = np.flatnonzero(slack[1:] & ~slack[:-1]) + 1
+    if slack[0]:
+        onset = np.concatenate(([0], onset))
+    dt = np.diff(t, append=t[-1])
+    return [float(t[i]) for i in onset], float(np.sum(dt[slack]))
+
+
 def compute_metrics(
     record: np.ndarray, weight_n: float, cables_attached: bool, t_from_s: float = 0.0
 ) -> Metrics:
@@ -88,6 +106,7 @@ def compute_metrics(
     t_lift = rec[:, ix["T_lift_N"]]
     lengths = rec[:, [ix["L1_m"], ix["L2_m"], ix["L3_m"]]]
     rates = rec[:, [ix["L1_rate_m_s"], ix["L2_rate_m_s"], ix["L3_rate_m_s"]]]
+    lift_onsets, lift_slack_s = _slack_onsets(rec[:, ix["t_s"]], t_lift)
     out: Metrics = {
         "duration_s": float(rec[-1, ix["t_s"]] - rec[0, ix["t_s"]]),
         "theta_x_range_deg": _range(tx),
@@ -103,7 +122,10 @@ def compute_metrics(
         "pitch_range_deg": _range(rec[:, ix["pitch_rad"]] * DEG),
         "lift_tension_range_n": _range(t_lift),
         "lift_tension_over_weight_max": float(np.max(t_lift) / weight_n),
-        "lifting_cable_slack": bool(np.min(t_lift) < 0.0),
+        "lifting_cable_slack": bool(lift_onsets),
+        "lift_slack_events": len(lift_onsets),
+        "lift_slack_s": lift_slack_s,
+        "lift_slack_times_s": lift_onsets[:MAX_SLACK_TIMES],
         "max_constraint_error_m": float(np.max(np.abs(rec[:, ix["constraint_m"]]))),
         "L1_range_m": _range(lengths[:, 0]),
         "L1_rate_range_m_s": _range(rates[:, 0]),

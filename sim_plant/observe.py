@@ -71,18 +71,21 @@ def observe(t, row, out, s, torques, pp, cp, base_z):
     """True observables at time t; *row* is the kinematic row, *out* the output row."""
     res = np.empty(N_TRUTH)
     work = np.empty(N_WORK)
-    # ship-frame position and velocity of the payload: s = Q^T x, s' = Q^T v + Q'^T x
+    # ship-frame position and velocity of the payload: s = Q^T (x - d), s' = Q^T (v - d') +
+    # Q'^T (x - d), d the sway centre's translation (out[40:43], its rate out[43:46])
     ps = np.empty(3)
     vs = np.empty(3)
+    x0, x1, x2 = s[0] - out[40], s[1] - out[41], s[2] - out[42]
+    v0, v1, v2 = s[3] - out[43], s[4] - out[44], s[5] - out[45]
     for i in range(3):
-        ps[i] = out[i] * s[0] + out[3 + i] * s[1] + out[6 + i] * s[2]
+        ps[i] = out[i] * x0 + out[3 + i] * x1 + out[6 + i] * x2
         vs[i] = (
-            out[i] * s[3]
-            + out[3 + i] * s[4]
-            + out[6 + i] * s[5]
-            + out[9 + i] * s[0]
-            + out[12 + i] * s[1]
-            + out[15 + i] * s[2]
+            out[i] * v0
+            + out[3 + i] * v1
+            + out[6 + i] * v2
+            + out[9 + i] * x0
+            + out[12 + i] * x1
+            + out[15 + i] * x2
         )
     rx, ry, rz = ps[0] - out[25], ps[1] - out[26], ps[2] - out[27]
     rdx, rdy, rdz = vs[0] - out[37], vs[1] - out[38], vs[2] - out[39]

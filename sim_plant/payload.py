@@ -9,6 +9,11 @@ C = |r|^2 - H^2, r = x - E. With w = v - E' and F the applied forces (gravity, a
     m v' = F - T r/|r|,
     T = (m/|r|) [ w.w + r.F/m - r.E'' - H'^2 - H H'' + a C' + a^2 C / 2 ],  C' = 2 r.w - 2 H H'.
 
+With ``payload.lift_cable.model: elastic`` (PP_LIFT_ELASTIC) the lifting cable is instead a
+unilateral spring-damper of unstretched length H: T = (EA/H)(|r| - H) + c (d|r|/dt - H') while
+that is positive, else 0 (slack: the payload flies free until the rope snaps taut again). The
+rigid rod's T can go negative (it pushes); the metrics report that as a slack event.
+
 Integrated by classic RK4 on a fixed step; row 2k of the kinematic table (see
 ``kinematics.COLUMNS``) holds E, N_i, H and the push at the start of step k, row 2k+1 its middle.
 Compiled with numba: the plant must run 50 times faster than real time at a 1 kHz step, and
@@ -33,9 +38,10 @@ BAUMGARTE_RATE_S = 10.0
 N_STATE = 15
 N_WORK = 12  # size of the work array applied_forces writes (callers must allocate this much)
 
-# Layout of the payload parameter vector.
+# Layout of the payload parameter vector (PP_DRIVE_MODE + i is the mode of drive i, 0..2).
 PP_MASS, PP_G, PP_AIR, PP_ATTACHED, PP_BAUMGARTE, PP_DRIVE_MODE = range(6)
-N_PAYLOAD_PARAMS = 8  # PP_DRIVE_MODE + i is the mode of drive i (0..2)
+PP_LIFT_ELASTIC, PP_LIFT_EA, PP_LIFT_DAMP = 8, 9, 10  # the lifting cable (1.0: elastic)
+N_PAYLOAD_PARAMS = 11
 DRIVE_TORQUE = 0.0  # commands are motor torques, N m, + hauls in
 DRIVE_VELOCITY = 1.0  # commands are cable pay-out speeds, m/s, + pays out
 
@@ -47,8 +53,12 @@ def payload_vector(
     cables_attached: bool,
     baumgarte_rate_s: float = BAUMGARTE_RATE_S,
     drive_mode: float = DRIVE_VELOCITY,
+    lift_elastic: bool = False,
+    lift_ea_n: float = 1.0e6,
+    lift_damping_n_s_m: float = 0.0,
 ) -> np.ndarray:
-    """The payload parameter vector the compiled dynamics take."""
+    """The payload parameter vector the compiled dynamics take (lift_*: the elastic lifting
+    cable's EA and damping, used only with *lift_elastic*)."""
     p = np.empty(N_PAYLOAD_PARAMS)
     p[PP_MASS] = mass_kg
     p[PP_G] = gravity_m_s2
@@ -56,6 +66,9 @@ def payload_vector(
     p[PP_ATTACHED] = 1.0 if cables_attached else 0.0
     p[PP_BAUMGARTE] = baumgarte_rate_s
     p[PP_DRIVE_MODE : PP_DRIVE_MODE + 3] = drive_mode
+    p[PP_LIFT_ELASTIC] = 1.0 if lift_elastic else 0.0
+    p[PP_LIFT_EA] = lift_ea_n
+    p[PP_LIFT_DAMP] = lift_damping_n_s_m
     return p
 
 
@@ -102,11 +115,20 @@ def applied_forces(row, s, cmd, pp, cp, out):
 
 @njit(cache=True)
 def lift_tension(row, s, pp, fx, fy, fz):
-    """Lifting-cable tension T (N, positive pulling) that keeps |x - E| = H (Baumgarte)."""
+    """Lifting-cable tension T (N, positive pulling): the rigid rod's force that keeps
+    |x - E| = H (Baumgarte; may be negative), or the elastic rope's (>= 0)."""
     rx, ry, rz = s[0] - row[0], s[1] - row[1], s[2] - row[2]
     wx, wy, wz = s[3] - row[3], s[4] - row[4], s[5] - row[5]
     H, Hd, Hdd = row[9], row[10], row[11]
     r2 = rx * rx + ry * ry + rz * rz
+    if pp[PP_LIFT_ELASTIC] != 0.0:
+        rn = math.sqrt(r2)
+        stretch = rn - H
+        if stretch <= 0.0:
+            return 0.0
+        rn_dot = (rx * wx + ry * wy + rz * wz) / rn
+        t = pp[PP_LIFT_EA] * stretch / H + pp[PP_LIFT_DAMP] * (rn_dot - Hd)
+        return t if t > 0.0 else 0.0
     C = r2 - H * H
     Cd = 2.0 * (rx * wx + ry * wy + rz * wz) - 2.0 * H * Hd
     m, a = pp[PP_MASS], pp[PP_BAUMGARTE]

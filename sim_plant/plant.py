@@ -27,7 +27,7 @@ from sim_plant.payload import (
 )
 from sim_plant.scenario import Scenario
 from sim_plant.sensors import SampledSensor
-from sim_plant.ship_factory import build_ship
+from sim_plant.ship_factory import build_ship, build_translation
 
 CHUNK_STEPS = 1000  # kinematics evaluated ahead per chunk (~12 ms each)
 REALTIME_CHUNK_STEPS = 250  # smaller chunks for a plant paced by the wall clock (~3 ms each)
@@ -66,23 +66,29 @@ class Plant:
         if h_min < 0.1:
             raise PlantError(f"crane_motion.hoist takes H down to {h_min:.3f} m (minimum 0.1 m)")
         self.base = (0.0, 0.0, scenario.base_height_m)
+        ship = build_ship(scenario.ship, scenario.seed)
         self.kinematics = Kinematics(
-            build_ship(scenario.ship, scenario.seed),
+            ship,
             self.geometry,
             scenario.base_height_m,
             hoist,
             slew,
             luff,
             scenario.push,
+            build_translation(scenario.ship, ship),
         )
         self.cable = CableWinchModel.from_params(rig.cable, rig.winch)
         self.cable_params = self.cable.vector()
+        lift = rig.payload.lift_cable
         self.payload_params = payload_vector(
             rig.payload.mass_kg,
             rig.gravity_m_s2,
             rig.payload.air_damping_n_s_m,
             cables_attached,
             drive_mode=DRIVE_VELOCITY if drive_mode == "velocity" else DRIVE_TORQUE,
+            lift_elastic=lift.model == "elastic",
+            lift_ea_n=lift.axial_stiffness_n,
+            lift_damping_n_s_m=lift.damping_n_s_m,
         )
         self.step_index = 0
         self._chunk: KinematicChunk = self.kinematics.chunk(0.0, chunk_steps, self.dt)
@@ -96,16 +102,19 @@ class Plant:
 
         s = rig.sensors
         faults = scenario.faults
+        errs = scenario.sensor_errors
         self.sensors = {
             "swing_angle": SampledSensor(
-                "swing_angle", 2, s.swing_angle, _rng(seeds[0]), faults, clock
+                "swing_angle", 2, s.swing_angle, _rng(seeds[0]), faults, clock, errs
             ),
-            "load_cell": SampledSensor("load_cell", 4, s.load_cell, _rng(seeds[1]), faults, clock),
+            "load_cell": SampledSensor(
+                "load_cell", 4, s.load_cell, _rng(seeds[1]), faults, clock, errs
+            ),
             "ship_motion": SampledSensor(
-                "ship_motion", 4, s.ship_motion, _rng(seeds[2]), faults, clock
+                "ship_motion", 4, s.ship_motion, _rng(seeds[2]), faults, clock, errs
             ),
             "crane_encoder": SampledSensor(
-                "crane_encoder", 3, s.crane_encoder, _rng(seeds[3]), faults, clock
+                "crane_encoder", 3, s.crane_encoder, _rng(seeds[3]), faults, clock, errs
             ),
             "winch_encoder": SampledSensor(
                 "winch_encoder",
@@ -121,6 +130,7 @@ class Plant:
                 _rng(seeds[4]),
                 faults,
                 clock,
+                errs,
             ),
         }
         self._sensor_list = list(self.sensors.values())
@@ -168,9 +178,12 @@ class Plant:
         ini = self.scenario.initial
         tx, ty = math.radians(ini.theta_x_deg), math.radians(ini.theta_y_deg)
         u = np.array([math.sin(tx), math.cos(tx) * math.sin(ty), -math.cos(tx) * math.cos(ty)])
+        lift = self.rig.payload.lift_cable
+        if lift.model == "elastic":  # start on the static stretch, not slack and dropping
+            H = H * (1.0 + self.rig.weight_n / lift.axial_stiffness_n)
         s_ship = out[25:28] + H * u
-        x = Q @ s_ship
-        v = Qd @ s_ship + Q @ out[37:40]
+        x = Q @ s_ship + out[40:43]
+        v = Qd @ s_ship + Q @ out[37:40] + out[43:46]
         row = self._chunk.rows[0]
         lengths = [float(np.linalg.norm(row[12 + 3 * i : 15 + 3 * i] - x)) for i in range(3)]
         t0 = self.rig.cable.initial_tension_n

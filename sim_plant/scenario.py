@@ -34,6 +34,21 @@ class RegularShipSpec(Section):
     pitch: bool = Field(True, description="apply the pitch component")
 
 
+class ShipTranslation(Section):
+    """Surge, sway and heave from RAOs (``dof: six_dof``; sim_plant/ship_translation.py)."""
+
+    heave_period_s: float = Field(6.0, gt=1, le=60, description="heave natural period")
+    heave_damping: float = Field(0.2, ge=0, le=2, description="heave damping ratio")
+    beam_m: float = Field(16.0, gt=0, le=200, description="ship beam (B) for the beam-sea RAOs")
+    length_m: float = Field(109.0, gt=0, le=500, description="ship length (L, Table 2)")
+
+
+DOF_DESCRIPTION = (
+    "roll_pitch: the paper's ship, turning about a fixed sway centre (the default); "
+    "six_dof: that ship also surging, swaying and heaving (yaw not modelled)"
+)
+
+
 START_DESCRIPTION = (
     "rest: upright and still at t = 0 (a roll transient of ~17 s); "
     "steady: on the waves' steady-state motion from t = 0"
@@ -71,6 +86,10 @@ class WaveShipSpec(Section):
     )
     pitch_model: Literal["ship", "roll"] = Field("ship", description="pitch equation")
     start: Literal["rest", "steady"] = Field("rest", description=START_DESCRIPTION)
+    dof: Literal["roll_pitch", "six_dof"] = Field("roll_pitch", description=DOF_DESCRIPTION)
+    translation: ShipTranslation = Field(
+        default_factory=ShipTranslation, description="RAO parameters (six_dof only)"
+    )
 
 
 class RegularWaveShipSpec(Section):
@@ -81,6 +100,10 @@ class RegularWaveShipSpec(Section):
     wave_period_s: float = Field(12.5, gt=0.5, le=60, description="wave period")
     pitch_model: Literal["ship", "roll"] = Field("ship", description="pitch equation")
     start: Literal["rest", "steady"] = Field("rest", description=START_DESCRIPTION)
+    dof: Literal["roll_pitch", "six_dof"] = Field("roll_pitch", description=DOF_DESCRIPTION)
+    translation: ShipTranslation = Field(
+        default_factory=ShipTranslation, description="RAO parameters (six_dof only)"
+    )
 
 
 ShipSpec = Annotated[
@@ -134,6 +157,46 @@ class Fault(Section):
     magnitude: float = Field(0.0, description="spike size in the channel's unit (deg, N, m)")
 
 
+# Channels of each sensor, in the order the plant offers them (sim_plant/plant.py).
+SENSOR_CHANNELS: dict[str, tuple[str, ...]] = {
+    "swing_angle": ("theta_x", "theta_y"),
+    "load_cell": ("cable_1", "cable_2", "cable_3", "lift"),
+    "ship_motion": ("roll", "pitch", "roll_rate", "pitch_rate"),
+    "crane_encoder": ("hoist", "slew", "luff"),
+    "winch_encoder": ("drum_1", "drum_2", "drum_3"),
+}
+
+
+class SensorError(Section):
+    """A sensor's systematic error, from t = 0: reading = scale × truth + bias + drift × t.
+
+    In the channel's unit (deg, deg/s, N, m; rad for the winch encoders), before noise and
+    quantisation. ``channels`` names the channels (`SENSOR_CHANNELS`); empty: all of them.
+    """
+
+    sensor: SensorName
+    channels: list[str] = Field(default_factory=list, description="channels; empty: all")
+    scale: float = Field(1.0, gt=0, le=10, description="gain error: 1.05 reads 5 % high")
+    bias: float = Field(0.0, ge=-1e3, le=1e3, description="constant offset, channel unit")
+    drift_per_s: float = Field(0.0, ge=-10, le=10, description="offset growing with time")
+
+    @model_validator(mode="after")
+    def _known_channels(self) -> SensorError:
+        known = SENSOR_CHANNELS[self.sensor]
+        for ch in self.channels:
+            if ch not in known:
+                raise ValueError(
+                    f"channels: value {ch!r} is not allowed for sensor {self.sensor!r}: "
+                    f"allowed {', '.join(known)}"
+                )
+        return self
+
+    def channel_mask(self) -> list[bool]:
+        """Per channel of the sensor, whether this error applies to it."""
+        known = SENSOR_CHANNELS[self.sensor]
+        return [not self.channels or ch in self.channels for ch in known]
+
+
 class DeviceFault(Section):
     """A CAN device fault on demand (hardware-in-the-loop runs): a node falls silent (no PDOs,
     no heartbeat, no SDO answers), a drive raises an emergency and leaves Operation enabled,
@@ -169,6 +232,9 @@ class Scenario(Section):
     push: Push | None = None
     initial: InitialSwing = Field(default_factory=InitialSwing)
     faults: list[Fault] = Field(default_factory=list)
+    sensor_errors: list[SensorError] = Field(
+        default_factory=list, description="bias, drift and scale errors of the sensors"
+    )
     device_faults: list[DeviceFault] = Field(default_factory=list)
 
     @model_validator(mode="after")

@@ -2,7 +2,9 @@
 
 A :class:`SampledSensor` is offered the true values at every physics step; when its next sample
 is due it takes one (noise from a pre-drawn block of a seeded generator, then quantisation, then
-any active fault), and the sample becomes readable ``delay_s`` later. Faults: ``dropout`` (no new
+any active fault), and the sample becomes readable ``delay_s`` later. Systematic errors
+(``scenario.sensor_errors``: scale, bias, drift) act on the truth before the noise. Faults:
+``dropout`` (no new
 samples), ``freeze`` (the last good value repeats, with fresh timestamps, as a stuck sensor
 does), ``spike`` (one sample offset by ``magnitude``).
 """
@@ -17,7 +19,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ppcdm_ctrl.model.params import SensorSpec
-from sim_plant.scenario import Fault
+from sim_plant.scenario import Fault, SensorError
 
 NOISE_BLOCK = 4096
 TIME_EPS_S = 1e-9  # times closer than this are the same instant (physics steps are >= 10 us)
@@ -41,8 +43,25 @@ class SampledSensor:
         rng: np.random.Generator,
         faults: Sequence[Fault] = (),
         clock: Callable[[], float] | None = None,
+        errors: Sequence[SensorError] = (),
     ) -> None:
         self.name = name
+        self._scale = [1.0] * n_channels
+        self._bias = [0.0] * n_channels
+        self._drift = [0.0] * n_channels
+        self.has_errors = False
+        for e in errors:
+            if e.sensor != name:
+                continue
+            mask = e.channel_mask()
+            if len(mask) != n_channels:
+                raise ValueError(f"sensor {name!r} has {n_channels} channels, not {len(mask)}")
+            for i, on in enumerate(mask):
+                if on:  # several errors on one channel compose: scale multiplies, offsets add
+                    self._scale[i] *= e.scale
+                    self._bias[i] = self._bias[i] * e.scale + e.bias
+                    self._drift[i] = self._drift[i] * e.scale + e.drift_per_s
+                    self.has_errors = True
         # with a clock, deliveries happen when someone reads (latest()), not on every offer:
         # the plant then only calls the sensor at its sample times
         self._clock = clock
@@ -110,6 +129,11 @@ class SampledSensor:
     def _sample(self, t: float, truth: Sequence[float]) -> None:
         if self.faults and self._active(t, "dropout") is not None:
             return
+        if self.has_errors:
+            truth = [
+                k * v + b + d * t
+                for v, k, b, d in zip(truth, self._scale, self._bias, self._drift, strict=True)
+            ]
         if self.noise > 0.0:
             values = [v + e for v, e in zip(truth, self._noise_row(), strict=True)]
         else:

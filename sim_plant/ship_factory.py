@@ -12,6 +12,7 @@ from sim_plant.scenario import (
     WaveShipSpec,
 )
 from sim_plant.ship import RegularCompoundMotion, ShipMotion, StillShip, WaveDrivenShip
+from sim_plant.ship_translation import WaveTranslation
 
 
 def build_ship(spec: ShipSpec, seed: int) -> ShipMotion:
@@ -44,3 +45,25 @@ def build_ship(spec: ShipSpec, seed: int) -> ShipMotion:
             start=spec.start,
         )
     raise TypeError(f"unknown ship spec {type(spec).__name__}")  # pragma: no cover
+
+
+def build_translation(spec: ShipSpec, ship: ShipMotion) -> WaveTranslation | None:
+    """Surge, sway and heave for a wave-driven *spec* with ``dof: six_dof``, else None.
+
+    *ship* is `build_ship`'s result for the same spec: the translation uses its wave components
+    and phases, so angles and translation come from one sea.
+    """
+    if not isinstance(spec, WaveShipSpec | RegularWaveShipSpec) or spec.dof != "six_dof":
+        return None
+    assert isinstance(ship, WaveDrivenShip)  # what build_ship makes of these specs
+    tr = spec.translation
+    return WaveTranslation(
+        ship.omega,
+        ship.slope_amplitudes,
+        ship.roll_phases,
+        ship.pitch_phases,
+        heave_period_s=tr.heave_period_s,
+        heave_damping=tr.heave_damping,
+        ship_length_m=tr.length_m,
+        ship_beam_m=tr.beam_m,
+    )

@@ -85,6 +85,7 @@ def format_table(rows: dict[str, dict[str, object]]) -> str:
         ("cable_tension_min_n", "min cable T [N]"),
         ("cable_tension_max_n", "max cable T [N]"),
         ("slack_events", "slack events"),
+        ("lift_slack_events", "lift slack events"),
         ("eta_theta_x", "eta theta_x [%]"),
         ("eta_theta_y", "eta theta_y [%]"),
         ("eta_space", "eta space [%]"),
@@ -112,6 +113,18 @@ def format_table(rows: dict[str, dict[str, object]]) -> str:
                 cells.append(f"{float(v):.2f}")
         lines.append(f"{label:22}" + "".join(f"{c:>{width}}" for c in cells))
     return "\n".join(lines)
+
+
+def _slack_summary(m: dict[str, object]) -> str:
+    """One line on the lifting cable's slack events: how many, how long, the first onsets."""
+    times = m.get("lift_slack_times_s")
+    onsets = [float(t) for t in times] if isinstance(times, list) else []
+    n = m.get("lift_slack_events")
+    total = m.get("lift_slack_s")
+    more = " ..." if isinstance(n, int) and n > 5 else ""
+    at = ", ".join(f"{t:.3f}" for t in onsets[:5]) + more
+    secs = float(total) if isinstance(total, SupportsFloat) else float("nan")
+    return f"the lifting cable went slack {n} times, {secs:.3f} s in all (at {at} s)"
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
@@ -160,8 +173,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
         for name, m in metrics.items():
             for line in m.get("transitions", []):
                 print(f"[{name}] {line}")
-        if any(m.get("lifting_cable_slack") for m in metrics.values()):
-            print("SLACK(invalid): the lifting cable went slack; the run is outside the model")
+        for name, m in metrics.items():
+            if m.get("lifting_cable_slack"):
+                print(f"[{name}] SLACK: {_slack_summary(m)}")
         for path in written:
             print(f"wrote {args.out if path == Path(args.out) else path}")
     return 0

@@ -84,7 +84,9 @@ def _estimator_noise(cfg: ControllerParams) -> tuple[float, float, float]:
 class Controller:
     """The ACAT controller's per-tick computation (the loop shell calls :meth:`tick`)."""
 
-    def __init__(self, rig: Rig, law: str | None = None, base_z_m: float = 0.0) -> None:
+    def __init__(self, rig: Rig, law: str | None = None, base_z_m: float | None = None) -> None:
+        """*base_z_m*: the crane base's height above the sway axis; default: the rig file's
+        ``ship.base_above_sway_axis_m`` (the lever of the deck feed-forward and cable model)."""
         c = rig.controller
         self.rig = rig
         self.law = law or c.law
@@ -97,6 +99,8 @@ class Controller:
                 sigma_meas_rad=sigma, q_accel_rad2_s3=q, gate_sigma=gate, max_dt_s=MAX_DT_S
             )
         )
+        if base_z_m is None:
+            base_z_m = rig.ship.base_above_sway_axis_m
         self.cables = CableModel(ArmGeometry.from_params(rig.crane), base_z_m)
         self.supervisor = Supervisor(c.limits, SensorRanges.from_rig(rig))
         self.shaper = TargetShaper(c)

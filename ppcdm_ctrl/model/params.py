@@ -73,12 +73,29 @@ class CraneGeometry(Section):
         return math.radians(self.luff_deg)
 
 
+class LiftCable(Section):
+    """The lifting cable (boom tip E to the payload) as the plant models it.
+
+    ``rigid`` (the paper's model and the default): a rod of length H; a negative rod force (the
+    rod pushing, where a rope would go slack) is reported as a slack event, not prevented.
+    ``elastic``: a unilateral spring-damper of unstretched length H that goes slack (zero
+    tension, payload in free flight) when |r| < H, and reports every slack event.
+    """
+
+    model: Literal["rigid", "elastic"] = Field("rigid", description="lifting-cable model")
+    axial_stiffness_n: float = Field(
+        1.0e6, gt=0, le=1e9, description="EA (elastic): k = EA / H; 1e6 N ~ a 4 mm steel rope"
+    )
+    damping_n_s_m: float = Field(200.0, ge=0, le=1e6, description="axial damping while taut")
+
+
 class Payload(Section):
-    """Hook and payload as one point mass on a rigid lifting cable."""
+    """Hook and payload as one point mass on the lifting cable (rigid or elastic: lift_cable)."""
 
     mass_kg: float = Field(20.0, gt=0, le=1e6, description="m: hook + payload mass")
     hoist_length_m: float = Field(1.0, gt=0.05, le=200, description="H: boom tip to payload")
     air_damping_n_s_m: float = Field(0.0, ge=0, le=1e5, description="c_air: linear air drag")
+    lift_cable: LiftCable = Field(default_factory=LiftCable, description="lifting-cable model")
 
 
 class Cable(Section):
@@ -520,6 +537,20 @@ class PlantSettings(Section):
     )
 
 
+class ShipMount(Section):
+    """Where the crane stands on its ship: the lever of the deck's rotation at the crane.
+
+    The controller's deck feed-forward (``hold``) and its cable model need the crane base G's
+    height above the ship's sway (roll/pitch) axis: at sea-state 3 with the full ship's 8.28 m
+    the lever's part of the deck-plane demand is ~10 N of ~55 N. On a motion platform whose
+    rotation axis is at the crane base, 0.
+    """
+
+    base_above_sway_axis_m: float = Field(
+        0.0, ge=0, le=100, description="r_RG z: crane base G above the ship's sway axis"
+    )
+
+
 class Rig(Section):
     """One rig: the crane, payload, cables, winches and sensors (``kind: rig``)."""
 
@@ -527,6 +558,7 @@ class Rig(Section):
     name: str = Field("rig", min_length=1, description="label for reports")
     gravity_m_s2: float = Field(9.81, gt=0, le=30, description="g")
     crane: CraneGeometry = Field(default_factory=CraneGeometry)
+    ship: ShipMount = Field(default_factory=ShipMount, description="the crane on its ship")
     payload: Payload = Field(default_factory=Payload)
     cable: Cable = Field(default_factory=Cable)
     winch: Winch = Field(default_factory=Winch)
@@ -549,6 +581,12 @@ class Rig(Section):
     @property
     def weight_n(self) -> float:
         return self.payload.mass_kg * self.gravity_m_s2
+
+    def on_ship(self, base_above_sway_axis_m: float) -> Rig:
+        """This rig with its crane base *base_above_sway_axis_m* above the ship's sway axis
+        (a simulation installs the rig where its scenario puts the crane)."""
+        ship = self.ship.model_copy(update={"base_above_sway_axis_m": base_above_sway_axis_m})
+        return self.model_copy(update={"ship": ShipMount.model_validate(ship.model_dump())})
 
     @model_validator(mode="after")
     def _load_cells_cover_the_limits(self) -> Rig:

@@ -86,10 +86,11 @@ COMMAND_TIMEOUT_S = 20.0  # how long a command waits for the tick to carry it ou
 
 class BackendProvider(Protocol):
     """What the daemon needs of the world it drives: the backend, and the crane base's height
-    above the sway axis. The composition root (``ppcdm run``) passes the demo's emulated rig
-    here; the rig itself uses :class:`RegistryBackends`."""
+    above the sway axis when the world fixes it (an emulated rig's scenario; None: the rig
+    file's ``ship.base_above_sway_axis_m``). The composition root (``ppcdm run``) passes the
+    demo's emulated rig here; the rig itself uses :class:`RegistryBackends`."""
 
-    base_z_m: float
+    base_z_m: float | None
 
     def create_backend(self, rig: Rig) -> RigInterface: ...
 
@@ -99,13 +100,21 @@ class BackendProvider(Protocol):
 class RegistryBackends:
     """The real rig: the configured backend from the registry, nothing beside it."""
 
-    base_z_m = 0.0
+    base_z_m: float | None = None  # the rig file's ship.base_above_sway_axis_m
 
     def create_backend(self, rig: Rig) -> RigInterface:
         return create_backend(rig.hal.backend, rig)
 
     def close(self, supervisor: Supervisor, t0: float) -> None:
         """Nothing runs beside the backend."""
+
+
+def sway_lever_m(rig: Rig, provider: BackendProvider) -> float:
+    """The crane base's height above the sway axis the controller uses: the emulated world's
+    when the provider fixes one (its scenario), else the rig file's
+    ``ship.base_above_sway_axis_m``."""
+    world = provider.base_z_m
+    return rig.ship.base_above_sway_axis_m if world is None else world
 
 
 class StartRefusedError(RuntimeError):
@@ -222,7 +231,7 @@ class Daemon:
     def _run_locked(self) -> int:
         rig = self.rig
         d = rig.daemon
-        self.base_z_m = self.provider.base_z_m
+        self.base_z_m = sway_lever_m(rig, self.provider)
         backend_class(rig.hal.backend)  # import it before memory is locked
         self._check_start()
         rt = d.realtime

@@ -51,14 +51,20 @@ def run_closed_loop(
     law: str,
     progress: ProgressHook | None = None,
     start_delay_s: float = 0.0,
+    plant_rig: Rig | None = None,
+    base_z_m: float | None = None,
 ) -> ClosedLoopRun:
     """Run *scenario* with the controller's *law* (``acat`` or ``hold``) on the direct backend.
 
     The controller starts (IDLE -> PRETENSION) at ``start_delay_s`` and runs to the end.
+    *plant_rig* (default *rig*) is the rig the plant simulates while the controller reads *rig*
+    (a wrong mass, friction or sensor delay in the config: robustness runs). *base_z_m* is the
+    crane base's height above the sway axis in the controller's rig file (default: the
+    scenario's, i.e. the rig file set up for the ship it is on).
     """
     from sim_plant.backend import DirectPlantBackend
 
-    backend = create_backend("sim-direct", rig, scenario=scenario)
+    backend = create_backend("sim-direct", plant_rig or rig, scenario=scenario)
     assert isinstance(backend, DirectPlantBackend)  # what the registry names "sim-direct"
     backend.configure()
     backend.activate()
@@ -67,7 +73,17 @@ def run_closed_loop(
         backend.advance_to(scenario.duration_s)
         return backend.record()
 
-    return run_loop(rig, scenario, law, backend, SimulatedClock(), finish, progress, start_delay_s)
+    return run_loop(
+        rig,
+        scenario,
+        law,
+        backend,
+        SimulatedClock(),
+        finish,
+        progress,
+        start_delay_s,
+        base_z_m=base_z_m,
+    )
 
 
 def run_loop(
@@ -80,13 +96,17 @@ def run_loop(
     progress: ProgressHook | None = None,
     start_delay_s: float = 0.0,
     on_tick: Callable[[int, float], None] | None = None,
+    base_z_m: float | None = None,
 ) -> ClosedLoopRun:
     """The loop shell: read, tick, write on *clock* until the scenario's end.
 
     *finish* returns the plant's truth record afterwards; *on_tick(i, now)* (tests) runs
-    before each read, e.g. to inject a fault.
+    before each read, e.g. to inject a fault. The controller reads *rig* with its
+    ``ship.base_above_sway_axis_m`` set to *base_z_m* (default: the scenario's
+    ``base_height_m``: the rig installed where the scenario puts the crane).
     """
-    controller = Controller(rig, law, base_z_m=scenario.base_height_m)
+    lever = scenario.base_height_m if base_z_m is None else base_z_m
+    controller = Controller(rig.on_ship(lever), law)
     period = 1.0 / rig.controller.rate_hz
     n_ticks = int(scenario.duration_s * rig.controller.rate_hz + 1e-9) + 1
     ticks = np.zeros((n_ticks, len(TICK_COLUMNS)))
