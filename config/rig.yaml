@@ -17,10 +17,18 @@ crane:
   arm3_offset_m: 0.16     # L_FE3
   arm3_length_m: 0.5      # L_III
   arm3_angle_deg: 60.0    # delta_3
+ship:
+  # crane base G above the ship's sway axis: the lever of the deck feed-forward (hold) and the
+  # cable model. 0 on the motion platform; 8.28 on the paper's full ship (the sea-state
+  # scenarios set it for the runs on that ship)
+  base_above_sway_axis_m: 0.0
 payload:
   mass_kg: 20.0
   hoist_length_m: 1.0     # H (implied by the paper's Fig. 9 numbers)
   air_damping_n_s_m: 0.0
+  # rigid: the paper's rod (a negative rod force is reported as slack); elastic: a rope
+  # that goes slack. The simulator's model only; the controller does not read it
+  lift_cable: {model: rigid, axial_stiffness_n: 1000000.0, damping_n_s_m: 200.0}
 cable:
   axial_stiffness_n: 20000.0   # EA of the anti-swing cable incl. its compliant end fitting
   damping_n_s_m: 300.0        # incl. the damper of the end fitting (a bare rope rings at ~19 Hz)
