@@ -4,7 +4,10 @@ The controller reads ``config/rig.yaml`` as it is; the simulated rig differs in 
 case: the payload mass (±40 %), the hoist length the crane encoder reports (±10 %: the payload's
 centre below the sheave is not known exactly), 20 ms more delay on every sensor, a 0.5° bias
 of the swing-angle sensor (both axes), twice the winch friction (viscous and Coulomb), or a
-load-cell gain error (±5 %, all four cells). Each case runs the scenario without PP-PCDM (cables
+load-cell gain error (±5 %, all four cells); ``lever0`` (not in the default set) gives the
+controller a crane base on the sway axis (rig key ``ship.base_above_sway_axis_m`` 0, what the
+daemon without a plant used before the key existed) while the scenario's ship has its lever.
+Each case runs the scenario without PP-PCDM (cables
 detached, the same simulated rig) and in the offline closed loop with every law, and prints
 per law η θx / η θy / η space, the anti-swing cables' min/max tension, the lifting cable's
 minimum (and as % of the static weight), slack events and the supervisor's state at the end.
@@ -13,7 +16,8 @@ Target (issue 14): >= 90 % angle reduction in every case for the best law, no sl
 over-limit cable; the last column says per case which law is best and whether it meets that.
 
 Run: nice -n 10 .venv/bin/python benchmarks/robustness.py [--scenario sea-state-2]
-     [--duration 30] [--laws acat,hold] [--cases nominal,mass-40] [--workers 2] [--out r.json]
+     [--duration 30] [--laws acat,hold] [--cases nominal,mass-40,lever0] [--workers 2]
+     [--out r.json]
 """
 
 from __future__ import annotations
@@ -86,7 +90,11 @@ CASES: list[Case] = [
     ("friction-x2", _friction(2.0), _none),
     ("loadcell-5", _none, _sensor_error(sensor="load_cell", scale=0.95)),
     ("loadcell+5", _none, _sensor_error(sensor="load_cell", scale=1.05)),
+    ("lever0", _none, _none),
 ]
+DEFAULT_CASES = [c[0] for c in CASES if c[0] != "lever0"]
+# The controller's sway-axis lever where a case sets it (default: the scenario's).
+CONTROLLER_LEVER_M = {"lever0": 0.0}
 CASE_NOTES = {
     "mass-40": "true mass 0.6 x config",
     "mass+40": "true mass 1.4 x config",
@@ -97,6 +105,7 @@ CASE_NOTES = {
     "friction-x2": "winch viscous + Coulomb friction x2",
     "loadcell-5": "load cells read 5 % low",
     "loadcell+5": "load cells read 5 % high",
+    "lever0": "the controller's sway-axis lever 0 instead of the scenario's",
 }
 
 
@@ -139,7 +148,8 @@ def run_job(job: tuple[str, str, str, float | None]) -> dict:
     else:
         from ppcdm_ctrl.tools.offline import run_closed_loop
 
-        run = run_closed_loop(config, sc, law, plant_rig=plant_rig)
+        lever = CONTROLLER_LEVER_M.get(case)
+        run = run_closed_loop(config, sc, law, plant_rig=plant_rig, base_z_m=lever)
         metrics = dict(compute_metrics(run.record, plant_rig.weight_n, True, sc.metrics_from_s))
         out["state_end"] = run.controller.supervisor.state.name
         out["left_active"] = [
@@ -216,7 +226,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=None, help="s (default: the scenario's)")
     default_laws = [law for law in ANTI_SWING_LAWS if law in LAW_NAMES]
     ap.add_argument("--laws", default=",".join(default_laws), help="comma-separated")
-    ap.add_argument("--cases", default=",".join(c[0] for c in CASES), help="comma-separated")
+    ap.add_argument("--cases", default=",".join(DEFAULT_CASES), help="comma-separated")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default=None, help="write the results as JSON here")
     args = ap.parse_args(argv)
