@@ -6,7 +6,9 @@ centre below the sheave is not known exactly), 20 ms more delay on every sensor,
 of the swing-angle sensor (both axes), twice the winch friction (viscous and Coulomb), or a
 load-cell gain error (±5 %, all four cells); ``lever0`` (not in the default set) gives the
 controller a crane base on the sway axis (rig key ``ship.base_above_sway_axis_m`` 0, what the
-daemon without a plant used before the key existed) while the scenario's ship has its lever.
+daemon without a plant used before the key existed) while the scenario's ship has its lever;
+``six-dof`` and ``elastic-lift`` (not in the default set either) run the more realistic plant:
+the ship surging, swaying and heaving, the lifting cable an elastic rope that can go slack.
 Each case runs the scenario without PP-PCDM (cables
 detached, the same simulated rig) and in the offline closed loop with every law, and prints
 per law η θx / η θy / η space, the anti-swing cables' min/max tension, the lifting cable's
@@ -79,6 +81,16 @@ def _friction(factor: float) -> Callable[[Doc], None]:
     return apply
 
 
+def _six_dof(scenario: Doc) -> None:
+    if "dof" not in scenario["ship"]:
+        raise SystemExit("six-dof: the scenario's ship is not wave-driven (no 'dof' option)")
+    scenario["ship"]["dof"] = "six_dof"
+
+
+def _elastic_lift(rig: Doc) -> None:
+    rig["payload"]["lift_cable"]["model"] = "elastic"
+
+
 CASES: list[Case] = [
     ("nominal", _none, _none),
     ("mass-40", _scale_mass(0.6), _none),
@@ -91,8 +103,12 @@ CASES: list[Case] = [
     ("loadcell-5", _none, _sensor_error(sensor="load_cell", scale=0.95)),
     ("loadcell+5", _none, _sensor_error(sensor="load_cell", scale=1.05)),
     ("lever0", _none, _none),
+    ("six-dof", _none, _six_dof),
+    ("elastic-lift", _elastic_lift, _none),
 ]
-DEFAULT_CASES = [c[0] for c in CASES if c[0] != "lever0"]
+# The realism options (the plant, not an error in the config) are not in the default set.
+OPTION_CASES = ("lever0", "six-dof", "elastic-lift")
+DEFAULT_CASES = [c[0] for c in CASES if c[0] not in OPTION_CASES]
 # The controller's sway-axis lever where a case sets it (default: the scenario's).
 CONTROLLER_LEVER_M = {"lever0": 0.0}
 CASE_NOTES = {
@@ -106,6 +122,8 @@ CASE_NOTES = {
     "loadcell-5": "load cells read 5 % low",
     "loadcell+5": "load cells read 5 % high",
     "lever0": "the controller's sway-axis lever 0 instead of the scenario's",
+    "six-dof": "the ship also surges, sways and heaves (ship.dof: six_dof)",
+    "elastic-lift": "the lifting cable an elastic rope (payload.lift_cable.model: elastic)",
 }
 
 

@@ -57,7 +57,11 @@ def _demand_y(ctl: Controller, roll_acc: float) -> float:
 def test_the_key_defaults_to_zero_and_is_validated_naming_the_key(tmp_path: Path) -> None:
     assert Rig().ship.base_above_sway_axis_m == 0.0
     bad = tmp_path / "rig.yaml"
-    bad.write_text(RIG_FILE.read_text() + "ship: {base_above_sway_axis_m: -1.0}\n")
+    text = RIG_FILE.read_text()
+    assert "  base_above_sway_axis_m: 0.0\n" in text
+    bad.write_text(
+        text.replace("  base_above_sway_axis_m: 0.0\n", "  base_above_sway_axis_m: -1.0\n")
+    )
     with pytest.raises(ConfigError) as exc:
         load_rig(bad)
     assert "ship.base_above_sway_axis_m" in str(exc.value) and "-1.0" in str(exc.value)
