@@ -4,9 +4,10 @@ Reloadable is the controller's *tuning*: estimator noise, the laws' gains (``aca
 the tension loop's gains and feed-forward switches, the tension assist's goal and gain, and the
 pretension and engage ramps. Everything else needs a restart:
 
-* every key outside ``controller``: crane geometry, payload, cables, the winches and drives
-  (torque and speed limits, the drive's own speed loop), the sensors, the HAL (bus, timeouts),
-  the daemon's set-up and the plant; the running objects were built from them at start;
+* every key outside ``controller``: crane geometry, the crane's place on the ship, payload,
+  cables, the winches and drives (torque and speed limits, the drive's own speed loop), the
+  sensors, the HAL (bus, timeouts), the daemon's set-up and the plant; the running objects
+  were built from them at start;
 * the supervisor's safety limits, ``controller.limits.*`` (tension bounds, overload and slack
   margins, staleness, swing and cable-speed limits) and the slew limit of every target tension
   (``controller.max_tension_rate_n_s``): a reload must never be a way to loosen a limit under
@@ -36,6 +37,7 @@ RESTART_ONLY: dict[str, str] = {
 #: Why each top-level section outside ``controller`` needs a restart.
 SECTION_REASONS: dict[str, str] = {
     "crane": "the crane geometry",
+    "ship": "the crane's place on the ship (the controller's lever)",
     "payload": "the payload",
     "cable": "the cables",
     "winch": "a winch or drive setting",

@@ -93,3 +93,11 @@ def test_the_daemon_takes_the_rig_files_lever_unless_an_emulated_world_fixes_one
         base_z_m = 2.5
 
     assert sway_lever_m(rig, World()) == 2.5
+
+
+def test_a_reload_refuses_a_changed_lever() -> None:
+    """The cable model was built with the lever at start: a change needs a restart."""
+    from ppcdm_ctrl.model.reload_rules import reload_problem
+
+    why = reload_problem(RIG, RIG.on_ship(LEVER_M))
+    assert why.startswith("ship.base_above_sway_axis_m: the crane's place on the ship")
