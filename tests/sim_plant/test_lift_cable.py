@@ -3,7 +3,6 @@ slack events both models report (sim_plant/payload.py, sim_plant/metrics.py, ``p
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Literal
 
@@ -78,13 +77,13 @@ def test_the_rigid_rod_reports_the_same_event_as_pushing() -> None:
 
 
 def test_the_rope_rebounds_taut_and_counts_each_event() -> None:
-    """After the drop the rope snaps taut again; every taut-to-slack step is one event."""
+    """After the drop the rope snaps taut again (a snatch load above the weight) and the
+    payload bounces; every taut-to-slack step is one event."""
     res = run_scenario(_rig(), _lowering_too_fast())
     slack = res.column("T_lift_N") <= 0.0
     onsets = int(np.count_nonzero(slack[1:] & ~slack[:-1]))
-    assert res.metrics["lift_slack_events"] == onsets
-    assert not slack[-1] or onsets >= 1
-    assert math.isfinite(float(np.max(res.column("T_lift_N"))))
+    assert res.metrics["lift_slack_events"] == onsets >= 1
+    assert float(np.max(res.column("T_lift_N"))) > 9.81 * 20.0  # the snatch when it catches
 
 
 def test_ppcdm_sim_prints_the_slack_events(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
