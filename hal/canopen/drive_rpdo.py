@@ -9,7 +9,6 @@ the drive (controlword, targets, and the mode if it rides along) every tick.
 
 from __future__ import annotations
 
-import math
 import struct
 from collections.abc import Callable
 from operator import itemgetter
@@ -28,26 +27,6 @@ _SOURCE = {
     "mode": MODE,
 }
 Getter = Callable[[list], tuple]
-
-
-def saturator(code: str) -> Callable[[float], int | float]:
-    """Rounding to the struct type *code*, saturating instead of wrapping (non-finite: 0)."""
-    if code == "h":
-        return p.saturate_i16
-    if code == "i":
-        return p.saturate_i32
-    if code in "fd":
-        return lambda x: x if math.isfinite(x) else 0.0
-    bits = 8 * {"b": 1, "B": 1, "H": 2, "I": 4, "q": 8, "Q": 8}[code]
-    lo, hi = (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1) if code.islower() else (0, 2**bits - 1)
-
-    def saturate(x: float) -> int:
-        if not math.isfinite(x):
-            return 0
-        v = round(x)
-        return lo if v < lo else (hi if v > hi else v)
-
-    return saturate
 
 
 _DIRECT = ("controlword", "target_torque", "target_velocity")
@@ -98,9 +77,9 @@ class DriveOutput:
         self.direct: tuple[can.Message, struct.Struct] | None = (
             (self.cyclic[0][0], self.cyclic[0][1]) if one else None
         )
-        self.sat_torque = saturator(node.signals["target_torque"].entry.code)
+        self.sat_torque = p.saturator(node.signals["target_torque"].entry.code)
         vel = node.signals.get("target_velocity")
-        self.sat_velocity = saturator(vel.entry.code) if vel is not None else saturator("i")
+        self.sat_velocity = p.saturator(vel.entry.code) if vel is not None else p.saturator("i")
         self.set_scales(node, drum_radius_m)
 
     def set_scales(self, node: NodeLayout, drum_radius_m: float) -> None:

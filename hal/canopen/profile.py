@@ -17,7 +17,9 @@ one TPDO1 per drive (statusword, torque, velocity), drive position (TPDO2) every
 
 from __future__ import annotations
 
+import math
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 
 # --- node ids -------------------------------------------------------------------------------
@@ -242,6 +244,27 @@ def saturate_i32(x: float) -> int:
         return 0
     v = round(x)
     return -(2**31) if v < -(2**31) else (2**31 - 1 if v > 2**31 - 1 else v)
+
+
+def saturator(code: str) -> Callable[[float], int | float]:
+    """Rounding to the ``struct`` type *code* of a mapped object, saturating instead of
+    wrapping (a non-finite value: 0); REAL32/64 (``f``, ``d``) pass through."""
+    if code == "h":
+        return saturate_i16
+    if code == "i":
+        return saturate_i32
+    if code in "fd":
+        return lambda x: x if math.isfinite(x) else 0.0
+    bits = 8 * struct.calcsize("<" + code)
+    lo, hi = (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1) if code.islower() else (0, 2**bits - 1)
+
+    def saturate(x: float) -> int:
+        if not math.isfinite(x):
+            return 0
+        v = round(x)
+        return lo if v < lo else (hi if v > hi else v)
+
+    return saturate
 
 
 def cia402_state(statusword: int) -> str:

@@ -49,7 +49,6 @@ from sim_plant.devices.node import (
     STALE_PERIODS,
     DeviceNode,
     Key,
-    saturator,
 )
 from sim_plant.payload import DRIVE_TORQUE, PP_DRIVE_MODE
 from sim_plant.plant import Plant
@@ -152,7 +151,7 @@ class _Scaled:
         self.key: Key = (entry.index, entry.sub)
         self.scaling = entry.scaling
         self.offset = entry.scaling.offset if entry.scaling is not None else 0.0
-        self.saturate = saturator(entry.code)
+        self.saturate = p.saturator(entry.code)
         self.factor = self.inverse = 1.0
         self.rescale(None)
 

@@ -78,27 +78,6 @@ NAN = float("nan")
 MAX_PDOS = 512  # CiA 301: 0x1400..0x15FF / 0x1800..0x19FF
 
 
-def saturator(code: str) -> Callable[[float], int | float]:
-    """Rounding to the ``struct`` type *code* of a mapped object, saturating instead of
-    wrapping (a non-finite value: 0); REAL32/64 (``f``, ``d``) pass through."""
-    if code == "h":
-        return p.saturate_i16
-    if code == "i":
-        return p.saturate_i32
-    if code in "fd":
-        return lambda x: x if math.isfinite(x) else 0.0
-    bits = 8 * struct.calcsize("<" + code)
-    lo, hi = (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1) if code.islower() else (0, 2**bits - 1)
-
-    def saturate(x: float) -> int:
-        if not math.isfinite(x):
-            return 0
-        v = round(x)
-        return lo if v < lo else (hi if v > hi else v)
-
-    return saturate
-
-
 def error_register_for(code: int) -> int:
     """CiA 301 error register (0x1001) bits for an emergency error code."""
     reg = 0x01  # generic error

@@ -16,7 +16,8 @@ import threading
 from canopen.objectdictionary import ObjectDictionary
 
 from hal.canopen.bus_layout import NodeLayout
-from sim_plant.devices.node import STALE_PERIODS, DeviceNode, Key, saturator
+from hal.canopen.profile import saturator
+from sim_plant.devices.node import STALE_PERIODS, DeviceNode, Key
 from sim_plant.plant import Plant
 from sim_plant.sensors import Reading
 
