@@ -216,7 +216,7 @@ def test_the_daemon_feeds_the_watchdog_in_every_state_while_the_loop_runs(tmp_pa
 
 
 # --- the daemon against a real NOTIFY_SOCKET listener ------------------------------------------
-DURATION_S = 7.0
+DURATION_S = 12.0  # room for a reload that takes seconds on a loaded machine (below)
 
 
 @pytest.fixture(scope="module")
@@ -341,7 +341,9 @@ def test_sighup_sends_reloading_then_ready(notify_run):
     i_ready = find_datagram(r.msgs, "READY=1", i_rel)
     assert i_ready is not None
     assert r.msgs[i_ready].fields == ["READY=1", "STATUS=tuning reloaded"]
-    assert r.msgs[i_ready].wall_s - r.t_hup < 2.0
+    # a bound against a reload that hangs, not a speed figure: the reload validates the file in
+    # a child process (imports, the bus file's EDS files), 2.2-4.2 s on a loaded 2-core machine
+    assert r.msgs[i_ready].wall_s - r.t_hup < 15.0
     assert "reload validated" in r.log
 
 
