@@ -44,6 +44,9 @@ class SensorSnapshot:
     drum_angle_rad: list[float] = field(default_factory=lambda: [NAN, NAN, NAN])
     drives_ok: bool = False  # every drive reports operation enabled, no fault
     drive_fault: str = ""  # why not, when known
+    # the cable index (0..2) of the drive at fault when it is the only one and the bus itself
+    # is fine (its brake holds its drum: a degraded mode can go on with the other two); -1 else
+    lost_drive: int = -1
     # a sensor node's own report (EMCY, NMT state) beyond what the data's age and values show:
     # "" when none; hard: tension control is unsafe (FAULT), else the law must wait (HOLD)
     sensor_fault: str = ""

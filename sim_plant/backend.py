@@ -37,11 +37,21 @@ class DirectPlantBackend(RigInterface):
         self._mode = DriveMode.VELOCITY
         self.drives_ok = True
         self.drive_fault = ""
+        self.lost_drive = -1  # a drive made to fault (lose_drive): its brake holds the drum
 
     @classmethod
     def from_rig(cls, rig: Rig, scenario: Scenario, record: bool = True) -> DirectPlantBackend:
         """The registry's factory."""
         return cls(rig, scenario, record=record)
+
+    def lose_drive(self, i: int, why: str) -> None:
+        """Drive *i* (0..2) faults for the rest of the run, as a CiA 402 drive in FAULT does:
+        its brake holds the drum whatever is commanded, and the snapshot reports it."""
+        if not 0 <= i < 3:
+            raise ValueError(f"lose_drive: drive index {i!r} is not allowed: use 0, 1 or 2")
+        self.lost_drive = i
+        self.drives_ok = False
+        self.drive_fault = why
 
     # --- physics ----------------------------------------------------------------------------
     def _append(self) -> None:
@@ -95,6 +105,7 @@ class DirectPlantBackend(RigInterface):
             d[0], d[1], d[2] = r.values
         snap.drives_ok = self.drives_ok
         snap.drive_fault = self.drive_fault
+        snap.lost_drive = self.lost_drive
         return Status.OK
 
     def _write_internal(self, now_s: float, command: DriveCommand) -> Status:
@@ -109,4 +120,6 @@ class DirectPlantBackend(RigInterface):
         else:
             plant.payload_params[PP_DRIVE_MODE : PP_DRIVE_MODE + 3] = DRIVE_VELOCITY
             plant.command[:] = command.cable_speed_m_s
+        if self.lost_drive >= 0:  # the faulted drive ignores its command: brake
+            plant.set_drive(self.lost_drive, "brake", 0.0)
         return Status.OK

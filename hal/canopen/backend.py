@@ -228,7 +228,6 @@ class CanBackend(RigInterface):
         self._crane_id = roles["crane_encoder"]
         self._outputs = tuple(DriveOutput(d, drum_radius_m) for d in layout.drives)
         self._drive_slots = tuple(self.cache.drives[nid] for nid in self._drive_ids)
-        self._drive_pairs = tuple(zip(self._drive_ids, self._drive_slots, strict=True))
         self._sync_msg = can.Message(
             arbitration_id=layout.sync_cob_id, data=b"", is_extended_id=False
         )
@@ -599,9 +598,10 @@ class CanBackend(RigInterface):
             angles[k] = slot.position_rad
             newest = max(newest, slot.position_sync)
         snap.winch_t_s = self._sync_time(newest)
-        fault = self._drive_fault()
+        fault, lost = self._drive_fault()
         snap.drives_ok = not fault
         snap.drive_fault = fault
+        snap.lost_drive = lost
         self._sensor_fault(snap)
         return Status.ERROR if fault.startswith("bus") else Status.OK
 
@@ -628,31 +628,44 @@ class CanBackend(RigInterface):
         snap.sensor_fault = soft
         snap.sensor_fault_hard = False
 
-    def _drive_fault(self) -> str:
-        """Why the drives cannot be trusted now, or '' (judged on cached values only)."""
+    def _drive_fault(self) -> tuple[str, int]:
+        """Why the drives cannot be trusted now, or '' (judged on cached values only), and the
+        cable index of the drive at fault when it is the only drive at fault and the bus itself
+        is sound (-1 otherwise): what a degraded mode may go on without."""
         if not self.healthy():
-            return "bus receive thread stopped"
+            return "bus receive thread stopped", -1
         if self.last_error:
-            return f"bus error: {self.last_error}"
+            return f"bus error: {self.last_error}", -1
         c = self.cache
         if c.foreign_master:
-            return c.foreign_master
+            return c.foreign_master, -1
         wall = time.monotonic()
-        for nid in self._drive_ids:  # a sensor node's lost heartbeat makes its data stale
-            age = wall - c.heartbeat_wall_s[nid]
-            if not age <= self.heartbeat_timeout_s:
-                what = "never received" if math.isnan(age) else f"{1000 * age:.0f} ms old"
-                return f"{self._short[nid]} heartbeat lost ({what})"
+        first, lost, n = "", -1, 0
+        for k, nid in enumerate(self._drive_ids):
+            why = self._one_drive_fault(k, nid, wall)
+            if why:
+                n += 1
+                if not first:
+                    first, lost = why, k
+        return first, (lost if n == 1 else -1)
+
+    def _one_drive_fault(self, k: int, nid: int, wall: float) -> str:
+        """What is wrong with drive *nid* (cable index *k*), or ''."""
+        c = self.cache
+        age = wall - c.heartbeat_wall_s[nid]
+        if not age <= self.heartbeat_timeout_s:
+            what = "never received" if math.isnan(age) else f"{1000 * age:.0f} ms old"
+            return f"{self._short[nid]} heartbeat lost ({what})"
         if not self.active:
             return ""
-        for nid, slot in self._drive_pairs:
-            if c.nmt_fault[nid]:
-                return f"{self._short[nid]} {c.nmt_fault[nid]}"
-            if slot.emcy_code:
-                return f"drive {nid} emergency 0x{slot.emcy_code:04X}"
-            state = p.cia402_state(slot.statusword)
-            if state != "OPERATION ENABLED" and slot.status_sync >= 0:
-                return f"drive {nid} left Operation enabled ({state})"
+        slot = self._drive_slots[k]
+        if c.nmt_fault[nid]:
+            return f"{self._short[nid]} {c.nmt_fault[nid]}"
+        if slot.emcy_code:
+            return f"drive {nid} emergency 0x{slot.emcy_code:04X}"
+        state = p.cia402_state(slot.statusword)
+        if state != "OPERATION ENABLED" and slot.status_sync >= 0:
+            return f"drive {nid} left Operation enabled ({state})"
         return ""
 
     def _write_internal(self, now_s: float, command: DriveCommand) -> Status:

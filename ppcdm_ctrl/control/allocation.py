@@ -516,3 +516,64 @@ def allocate_min_norm(A: Any, ez: Any, F_d: Any, limits: AllocationLimits) -> Al
         lam = l_lo if l_lo > 0.0 else l_hi if l_hi < 0.0 else 0.0
     t = _clip3(b1 + g * d1 + lam * h1, b2 + g * d2 + lam * h2, b3 + g * d3 + lam * h3, lo, hi)
     return _result(t, g, r, fb, demand and g <= 0.0, fallback)
+
+
+# ---------------------------------------------------------------------------------------------
+# two cables (one drive lost)
+
+
+def allocate_two_cable(
+    A: Any, ez: Any, F_d: Any, limits: AllocationLimits, lost: int
+) -> AllocationResult:
+    """Allocation with cable *lost* (0..2) braked at its length: the other two realise F_d.
+
+    The braked cable is not commanded; it is counted at its pretension share F_b,lost (what it
+    carried before the loss, near enough: its brake holds the length that carried it). The two
+    healthy columns of A span the plane whenever the three do, so A_jk s = F_d has one solution
+    s; then T = F_b + γ s on the healthy cables with γ ∈ [0, 1] the largest value that keeps
+    them within [t_min, t_max] and the three cables' vertical pull within lift_max (scaling
+    keeps the direction). A healthy cable can only pull, so demands that need one of them
+    below t_min are cut by γ: that is the price of a lost cable. The braked cable's entry
+    in ``tensions_n`` is its F_b share (a report, not a command).
+    """
+    r = _rows(A, ez)
+    f = _force(F_d)
+    if r is None or f is None or lost not in (0, 1, 2):
+        return _invalid(A, ez, limits)
+    fb, fallback, _ = _pretension(r, _null(r), limits)
+    fx, fy = f
+    lo, hi, lmax = limits.t_min_n, limits.t_max_n, limits.lift_max_n
+    j, k = (1, 2) if lost == 0 else (0, 2) if lost == 1 else (0, 1)
+    axj, axk, ayj, ayk = r[j], r[k], r[3 + j], r[3 + k]
+    ezj, ezk = r[6 + j], r[6 + k]
+    demand = fx != 0.0 or fy != 0.0
+    det = axj * ayk - axk * ayj
+    scale = axj * axj + axk * axk + ayj * ayj + ayk * ayk
+    vb = r[6] * fb[0] + r[7] * fb[1] + r[8] * fb[2]
+    if abs(det) <= math.sqrt(_RANK_EPS) * scale or not (
+        lo <= min(fb) and max(fb) <= hi and vb <= lmax
+    ):
+        # the two healthy cables are parallel in the deck plane, or the pretension alone
+        # breaks a bound: no demand, the nearest safe set
+        t = _nearest_safe(fb, (r[6], r[7], r[8]), limits)
+        return _result(t, 0.0 if demand else 1.0, r, fb, demand, fallback)
+    sj = (fx * ayk - fy * axk) / det
+    sk = (axj * fy - ayj * fx) / det
+    bj, bk = fb[j], fb[k]
+    g = 1.0
+    for b, s in ((bj, sj), (bk, sk)):
+        if s > 0.0 and b + g * s > hi:
+            g = (hi - b) / s
+        elif s < 0.0 and b + g * s < lo:
+            g = (lo - b) / s
+    vs = ezj * sj + ezk * sk
+    if vs > 0.0 and vb + g * vs > lmax:
+        g = (lmax - vb) / vs
+    if g < 0.0:
+        g = 0.0
+    tj = min(max(bj + g * sj, lo), hi)
+    tk = min(max(bk + g * sk, lo), hi)
+    t1 = fb[0] if lost == 0 else tj
+    t2 = fb[1] if lost == 1 else (tj if lost == 0 else tk)
+    t3 = fb[2] if lost == 2 else tk
+    return _result((t1, t2, t3), g, r, fb, demand and g == 0.0, fallback)

@@ -10,10 +10,11 @@ supervisor decided and the supervisor is asked once:
    state of this tick;
 3. the controller builds the command for that state: nothing (IDLE), constant pretension torque
    (FAULT, SAFE), the cables as they are (PRETENSION while sensors are missing), or derivatives,
-   cable geometry, the law's demand (ACTIVE only), allocation, target shaping and the tension
-   loop. What it produced for the supervisor goes into its :class:`Outcome`, judged next tick:
-   a finished ramp (PRETENSION -> ACTIVE, STOPPING -> IDLE), or a product that is not finite
-   (force, geometry, command). Such a command is never sent: the tick sends the safe command
+   cable geometry, the law's demand (ACTIVE and DEGRADED only), allocation (on the two healthy
+   cables in DEGRADED), slack guard, target shaping and the tension loop. What it produced
+   for the supervisor goes into its :class:`Outcome`, judged next tick: a finished ramp
+   (PRETENSION -> ACTIVE, STOPPING -> IDLE), or a product that is not finite (force,
+   geometry, command). Such a command is never sent: the tick sends the safe command
    (constant pretension torque) instead and the supervisor goes FAULT at the next tick, then
    SAFE - the only tick whose command is not its state's, and it is the safe one.
 
@@ -28,13 +29,14 @@ import math
 from dataclasses import dataclass, field
 
 from hal.types import DriveCommand, DriveMode, SensorSnapshot, Status
-from ppcdm_ctrl.control.allocation import AllocationLimits
+from ppcdm_ctrl.control.allocation import AllocationLimits, allocate_two_cable
 from ppcdm_ctrl.control.assist import TensionAssist
 from ppcdm_ctrl.control.cable_geometry import CableGeometry, CableModel
 from ppcdm_ctrl.control.derivative import Derivative
 from ppcdm_ctrl.control.estimator import EstimatorConfig, SwingEstimator
 from ppcdm_ctrl.control.laws.base import LawInputs, Vec2, finite2
 from ppcdm_ctrl.control.laws.table import law_by_name
+from ppcdm_ctrl.control.slack_guard import SlackGuard
 from ppcdm_ctrl.control.supervisor import Outcome, SensorRanges, State, Supervisor
 from ppcdm_ctrl.control.target_shaping import TargetShaper
 from ppcdm_ctrl.control.tension_loop import ZERO3, TensionLoop
@@ -43,6 +45,7 @@ from ppcdm_ctrl.model.params import Controller as ControllerParams
 from ppcdm_ctrl.model.params import Rig
 
 MAX_DT_S = 0.05
+DEGRADED_LAW = "hold"
 PASSIVE = (State.IDLE, State.FAULT, State.SAFE)
 
 
@@ -89,6 +92,10 @@ class Controller:
         self.rig = rig
         self.law = law or c.law
         self._law = law_by_name(self.law)
+        # DEGRADED runs position hold whatever the law: holding the payload where the braked
+        # cable's length puts it keeps that cable taut (a damper lets the payload drift toward
+        # the braked tip: the cable goes slack, then snatches; docs/control.md)
+        self._degraded_law = law_by_name(DEGRADED_LAW)
         self.cfg = c
         self.alloc_limits = _alloc_limits(c, rig.weight_n)
         sigma, q, gate = _estimator_noise(c)
@@ -98,10 +105,13 @@ class Controller:
             )
         )
         self.cables = CableModel(ArmGeometry.from_params(rig.crane), base_z_m)
-        self.supervisor = Supervisor(c.limits, SensorRanges.from_rig(rig))
+        self.supervisor = Supervisor(
+            c.limits, SensorRanges.from_rig(rig), c.supervisor.on_drive_loss
+        )
         self.shaper = TargetShaper(c)
         self.loop = TensionLoop(c, rig.winch)
         self.assist = TensionAssist(c, rig.weight_n)
+        self.guard = SlackGuard(c, rig.weight_n)
         self.outcome = Outcome()
         self._law_in = LawInputs(rig.payload.mass_kg, rig.gravity_m_s2, c)
         self._hoist_rate = Derivative()
@@ -132,7 +142,9 @@ class Controller:
         self.estimator.set_noise(*_estimator_noise(cfg))
         self.alloc_limits = _alloc_limits(cfg, self.rig.weight_n)
         self.supervisor.limits = cfg.limits
-        self.cfg = self.shaper.cfg = self.loop.cfg = self.assist.cfg = self._law_in.cfg = cfg
+        self.supervisor.on_drive_loss = cfg.supervisor.on_drive_loss
+        self.cfg = self.shaper.cfg = self.loop.cfg = self.assist.cfg = cfg
+        self.guard.cfg = self._law_in.cfg = cfg
 
     def start(self, now_s: float) -> None:
         self.supervisor.start(now_s)
@@ -178,7 +190,11 @@ class Controller:
         if not finite2(force):
             return self._refuse("non-finite force from the anti-swing law", "nonfinite")
         limits = self._limits(state, snap, dt, geo)
-        res = self._law.allocate(geo.a_matrix, geo.ez_inertial, force, limits)
+        if state == State.DEGRADED:
+            lost = sup.lost_drive
+            res = allocate_two_cable(geo.a_matrix, geo.ez_inertial, force, limits, lost)
+        else:
+            res = self._law.allocate(geo.a_matrix, geo.ez_inertial, force, limits)
         if res.invalid_input:
             return self._refuse("non-finite cable geometry (allocation input)", "invalid_geometry")
         if state == State.HOLD:
@@ -254,11 +270,13 @@ class Controller:
         return x.geometry
 
     def _demand(self, now_s: float, state: State, geo: CableGeometry) -> Vec2:
-        """The law's demand in ACTIVE, faded in over ``engage_ramp_s``; none in other states."""
-        if state != State.ACTIVE:
+        """The law's demand in ACTIVE and DEGRADED, faded in over ``engage_ramp_s`` (again on
+        entering DEGRADED, after its FAULT tick); none in other states."""
+        if state not in (State.ACTIVE, State.DEGRADED):
             self._active_since = math.nan
             return (0.0, 0.0)
-        force = self._law.force(self._law_in)
+        law = self._degraded_law if state == State.DEGRADED else self._law
+        force = law.force(self._law_in)
         if math.isnan(self._active_since):
             self._active_since = now_s
         if self.cfg.engage_ramp_s > 0.0:
@@ -267,11 +285,22 @@ class Controller:
         return force
 
     def _limits(self, state: State, snap: SensorSnapshot, dt: float, geo) -> AllocationLimits:
-        """The allocation limits, with the tension assist's pretension in ACTIVE and HOLD."""
-        if state not in (State.ACTIVE, State.HOLD):
+        """The allocation limits: with the tension assist's pretension in ACTIVE and HOLD, and
+        tightened by the slack guard in ACTIVE, HOLD and DEGRADED."""
+        if state not in (State.ACTIVE, State.HOLD, State.DEGRADED):
             self.assist.reset()
+            self.guard.reset()
             return self.alloc_limits
-        return self.assist.limits(self.alloc_limits, snap.lift_tension_n, dt, geo)
+        base, lost = self.alloc_limits, -1
+        if state == State.DEGRADED:
+            self.assist.reset()  # two cables: no weight taken off the lifting cable
+            lost = self.supervisor.lost_drive
+        else:
+            base = self.assist.limits(base, snap.lift_tension_n, dt, geo)
+        g = self.guard
+        return g.limits(
+            base, geo.ez_inertial, snap.tension_n, self.shaper.last, snap.lift_tension_n, dt, lost
+        )
 
     def _refuse(self, cause: str, count: str) -> DriveCommand:
         """A product that is not finite: send the safe command, report it for the next tick."""
@@ -294,6 +323,7 @@ class Controller:
         tau = self.rig.winch.drum_radius_m * self.cfg.limits.t_pre_n
         cmd.torque_n_m[0] = cmd.torque_n_m[1] = cmd.torque_n_m[2] = tau
         self.assist.reset()
+        self.guard.reset()
 
 
 def _finite_command(cmd: DriveCommand) -> bool:

@@ -16,6 +16,12 @@ States and what the drives do in each:
 * SAFE        the defined safe state: the drives switch to constant torque r T_pre (cyclic
               synchronous torque), so every cable is kept taut at the pretension by the motor
               alone, with no load cell and no law in the loop. Latched until ``reset()``.
+* DEGRADED    one drive was lost (its fault is the only thing wrong; its brake holds its
+              cable's length) and ``controller.supervisor.on_drive_loss`` is ``degraded``: the
+              law goes on with the two healthy cables (FAULT lasts one tick, then DEGRADED
+              instead of SAFE). Latched like SAFE until ``reset()``; anything else going wrong
+              (another drive, a slack or overloaded cable, untrusted swing data, a stop) is a
+              FAULT, then SAFE.
 
 One judgement per tick, :meth:`Supervisor.judge`, from what the tick read (the snapshot and the
 HAL read status) and what the ticks before produced (the last write's status and the
@@ -36,7 +42,7 @@ from collections import deque
 from dataclasses import dataclass
 
 from hal.types import SensorSnapshot, Status
-from ppcdm_ctrl.model.params import CraneGeometry, Limits, Payload, Rig, field_range
+from ppcdm_ctrl.model.params import CraneGeometry, DriveLoss, Limits, Payload, Rig, field_range
 
 
 class State(enum.IntEnum):
@@ -47,6 +53,7 @@ class State(enum.IntEnum):
     STOPPING = 4
     FAULT = 5
     SAFE = 6
+    DEGRADED = 7
 
 
 @dataclass(frozen=True, slots=True)
@@ -108,9 +115,14 @@ NO_OUTCOME = Outcome()
 class Supervisor:
     """Judges each tick's snapshot, HAL statuses and the controller's outcome; decides the state."""
 
-    def __init__(self, limits: Limits, ranges: SensorRanges) -> None:
+    def __init__(
+        self, limits: Limits, ranges: SensorRanges, on_drive_loss: DriveLoss = "safe"
+    ) -> None:
         self.limits = limits
         self.ranges = ranges
+        self.on_drive_loss: DriveLoss = on_drive_loss
+        # the cable index (0..2) of the drive lost: set with the FAULT that leads to DEGRADED
+        self.lost_drive = -1
         self.state = State.IDLE
         self.transitions: deque[Transition] = deque(maxlen=256)
         self.n_transitions = 0  # all ever made (the deque keeps the last 256)
@@ -135,6 +147,8 @@ class Supervisor:
             self.counts["hold"] += 1
         elif target == State.FAULT:
             self.counts["fault"] += 1
+        elif target == State.IDLE:
+            self.lost_drive = -1
 
     # --- operator requests (between ticks) --------------------------------------------------
     def start(self, now_s: float) -> None:
@@ -144,13 +158,18 @@ class Supervisor:
             self._go(now_s, State.PRETENSION, "start requested")
 
     def request_stop(self, now_s: float, cause: str = "stop requested") -> None:
-        """Operator stop: ramp down (STOPPING); from IDLE/SAFE nothing to do."""
+        """Operator stop: ramp down (STOPPING); from DEGRADED straight to SAFE (no ramp with a
+        cable lost; the fault stays latched); from IDLE/SAFE nothing to do."""
         if self.state in (State.PRETENSION, State.ACTIVE, State.HOLD):
             self._go(now_s, State.STOPPING, cause)
+        elif self.state == State.DEGRADED:
+            lost = self.lost_drive + 1
+            self._go(now_s, State.SAFE, f"safe state on {cause} in DEGRADED (cable {lost} lost)")
 
     def reset(self, now_s: float) -> None:
-        """Operator reset after SAFE: back to IDLE (the drives then need a new start)."""
-        if self.state == State.SAFE:
+        """Operator reset after SAFE or DEGRADED: back to IDLE (the drives then need a new
+        start; a drive still at fault fails that start-up)."""
+        if self.state in (State.SAFE, State.DEGRADED):
             self._go(now_s, State.IDLE, "reset by operator")
 
     # --- the per-tick judgement -------------------------------------------------------------
@@ -170,10 +189,15 @@ class Supervisor:
         """
         st = self.state
         if st == State.FAULT:
-            self._go(now_s, State.SAFE, f"safe state after: {self.cause}")
+            if self.lost_drive >= 0:
+                self._go(now_s, State.DEGRADED, f"degraded after: {self.cause}")
+            else:
+                self._go(now_s, State.SAFE, f"safe state after: {self.cause}")
             return self.state
         if st in (State.SAFE, State.IDLE):
             return st
+        if st == State.DEGRADED:
+            return self._judge_degraded(now_s, snap, read_status, write_status, outcome)
         if outcome.refused:
             self._go(now_s, State.FAULT, outcome.refused)
             return self.state
@@ -197,6 +221,8 @@ class Supervisor:
                 self._go(now_s, State.FAULT, f"start-up timed out: {self.waiting}")
             return self.state
         if hard:
+            if self._degrade(snap, st):
+                self.lost_drive = snap.lost_drive
             self._go(now_s, State.FAULT, hard)
             return self.state
         soft = self._soft_fault(now_s, snap, lim)
@@ -213,6 +239,35 @@ class Supervisor:
                 self._go(now_s, State.ACTIVE, "swing data trustworthy again")
         return self.state
 
+    def _degrade(self, snap: SensorSnapshot, st: State) -> bool:
+        """This hard fault is one drive lost, and the rig file asks for DEGRADED then."""
+        return (
+            self.on_drive_loss == "degraded"
+            and st in (State.ACTIVE, State.HOLD)
+            and not snap.drives_ok
+            and 0 <= snap.lost_drive < 3
+        )
+
+    def _judge_degraded(
+        self,
+        now_s: float,
+        snap: SensorSnapshot,
+        read_status: Status,
+        write_status: Status,
+        outcome: Outcome,
+    ) -> State:
+        """DEGRADED: the lost drive's fault is expected; anything else is a FAULT (then SAFE)."""
+        lost = self.lost_drive
+        if outcome.refused:
+            cause = outcome.refused
+        else:
+            cause = self._hard_fault(now_s, snap, read_status, write_status, self.limits)
+            cause = cause or self._soft_fault(now_s, snap, self.limits)
+        if cause:
+            self.lost_drive = -1  # a second fault: SAFE, not DEGRADED again
+            self._go(now_s, State.FAULT, f"{cause} (in DEGRADED, cable {lost + 1} lost)")
+        return self.state
+
     def _hard_fault(
         self,
         now_s: float,
@@ -220,10 +275,14 @@ class Supervisor:
         read_status: Status,
         write_status: Status,
         lim: Limits,
+        exempt_lost: bool = True,
     ) -> str:
-        """Conditions that end tension control: FAULT -> SAFE."""
+        """Conditions that end tension control: FAULT -> SAFE. In DEGRADED the lost drive's
+        fault (and its cable's slack) is expected, unless *exempt_lost* is off."""
         self._stale_cause = False
-        if not snap.drives_ok:
+        degraded = self.state == State.DEGRADED and exempt_lost
+        lost = self.lost_drive if degraded else -1
+        if not snap.drives_ok and not (degraded and snap.lost_drive == lost):
             return f"drive fault: {snap.drive_fault or 'not operation enabled'}"
         if read_status != Status.OK:
             return f"HAL read failed ({_status_name(read_status)})"
@@ -246,7 +305,8 @@ class Supervisor:
                 return f"load cell {i + 1} implausible ({t:.1f} N beyond +-{t_range:g} N)"
             if t > t_max:
                 return f"cable {i + 1} overloaded ({t:.1f} N > {t_max:.1f} N)"
-            if self.state in (State.ACTIVE, State.HOLD) and t < lim.slack_margin_n:
+            taut = self.state in (State.ACTIVE, State.HOLD) or (degraded and i != lost)
+            if taut and t < lim.slack_margin_n:
                 return f"cable {i + 1} slack ({t:.1f} N < {lim.slack_margin_n:.1f} N)"
         lift, lift_range = snap.lift_tension_n, self.ranges.lift_cell_n
         if not math.isfinite(lift):

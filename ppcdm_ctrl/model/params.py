@@ -237,6 +237,24 @@ class Limits(Section):
     headroom_n: float = Field(
         40.0, ge=0, le=1e5, description="targets stay this far below t_max (tracking overshoot)"
     )
+    floor_headroom_n: float = Field(
+        5.0, ge=0, le=1e5, description="targets stay this far above t_min (tracking undershoot)"
+    )
+    lift_floor_fraction: float = Field(
+        0.10,
+        ge=0,
+        le=1,
+        description="lifting-cable tension never below this x payload weight (DNV-RP-H103)",
+    )
+    lift_margin_fraction: float = Field(
+        0.10,
+        ge=0,
+        le=1,
+        description="the slack guard gives back vertical pull below floor + this, x weight",
+    )
+    guard_hold_s: float = Field(
+        1.0, gt=0, le=60, description="the slack guard's margins decay over this (peak hold)"
+    )
 
     @model_validator(mode="after")
     def _ordered(self) -> Limits:
@@ -245,6 +263,18 @@ class Limits(Section):
             raise ValueError(
                 f"limits: need t_min_n <= t_pre_n < t_max_n - headroom_n, got t_min_n "
                 f"{self.t_min_n}, t_pre_n {self.t_pre_n}, t_max_n - headroom_n {top}"
+            )
+        if not self.t_min_n + self.floor_headroom_n <= self.t_pre_n:
+            raise ValueError(
+                f"limits: need t_min_n + floor_headroom_n <= t_pre_n, got t_min_n "
+                f"{self.t_min_n} + floor_headroom_n {self.floor_headroom_n} > t_pre_n "
+                f"{self.t_pre_n}"
+            )
+        if not self.lift_floor_fraction + self.lift_margin_fraction < 1.0:
+            raise ValueError(
+                f"limits: need lift_floor_fraction + lift_margin_fraction < 1 (the slack "
+                f"guard's lifting-cable goal below the payload's weight), got "
+                f"{self.lift_floor_fraction} + {self.lift_margin_fraction}"
             )
         return self
 
@@ -281,6 +311,21 @@ class Assist(Section):
     gain_per_s: float = Field(5.0, ge=0, le=1000, description="integral gain of the assist")
 
 
+DriveLoss = Literal["safe", "degraded"]
+
+
+class SupervisorSettings(Section):
+    """What the supervisor does on events that are a choice, not a limit."""
+
+    on_drive_loss: DriveLoss = Field(
+        "safe",
+        description=(
+            "one drive faults (its brake holds its cable): safe = SAFE on all drives; "
+            "degraded = the other two cables keep damping (DEGRADED, latched)"
+        ),
+    )
+
+
 class Controller(Section):
     """The ACAT controller: loop rate, estimator, laws, limits and loops."""
 
@@ -291,7 +336,7 @@ class Controller(Section):
         0.1, ge=0, le=60, description="the law's demand fades in over this on entering ACTIVE"
     )
     max_tension_rate_n_s: float = Field(
-        2000.0, gt=0, le=1e6, description="slew limit of every target tension"
+        1000.0, gt=0, le=1e6, description="slew limit of every target tension"
     )
     stop_ramp_s: float = Field(1.0, gt=0, le=60, description="ramp down to pretension on stop")
     estimator: Estimator = Field(default_factory=Estimator)
@@ -300,6 +345,7 @@ class Controller(Section):
     limits: Limits = Field(default_factory=Limits)
     tension_loop: TensionLoop = Field(default_factory=TensionLoop)
     assist: Assist = Field(default_factory=Assist)
+    supervisor: SupervisorSettings = Field(default_factory=SupervisorSettings)
 
 
 def host_local_group(text: str) -> str:

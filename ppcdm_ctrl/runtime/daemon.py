@@ -400,7 +400,7 @@ class Daemon:
             self.stop_signals = 1
             self.stop_cause = f"duration {limit:g} s reached"
         cause = self.stop_cause if self.stop_signals else self._stop_request
-        if cause and sup.state in (State.PRETENSION, State.ACTIVE, State.HOLD):
+        if cause and sup.state in (State.PRETENSION, State.ACTIVE, State.HOLD, State.DEGRADED):
             ctl.request_stop(now, cause)
             self.notifier.stopping(f"safe stop: {cause}")
             self._stop_request = ""
@@ -409,7 +409,7 @@ class Daemon:
 
     def _at_rest(self, state: State) -> bool:
         """Where READY=1 is due: ACTIVE, the SAFE state, or disarmed and waiting."""
-        if state in (State.ACTIVE, State.SAFE):
+        if state in (State.ACTIVE, State.SAFE, State.DEGRADED):
             return True
         return not (self.armed or self._hal_busy or self._start_request)
 
@@ -487,8 +487,8 @@ class Daemon:
         state = sup.state
         if state == State.STOPPING:
             return True, "already stopping"
-        if state == State.SAFE:
-            return False, "in SAFE: nothing to ramp; `ppcdm reset` brings it to rest"
+        if state in (State.SAFE, State.DEGRADED):
+            return False, f"in {state.name}: nothing to ramp; `ppcdm reset` brings it to rest"
         if state not in (State.PRETENSION, State.ACTIVE, State.HOLD):
             return False, f"nothing to stop: {state.name}, drives disabled"
         self._stop_request = f"operator stop by {peer.user}"
@@ -500,11 +500,12 @@ class Daemon:
         assert self.controller is not None and self.backend is not None  # handle_command checks
         sup = self.controller.supervisor
         state = sup.state
-        if self.latch is None and state != State.SAFE:
+        latched = state in (State.SAFE, State.DEGRADED)
+        if self.latch is None and not latched:
             return False, "nothing to reset: no fault is latched"
-        if state == State.FAULT or (self.latch is not None and self.armed and state != State.SAFE):
+        if state == State.FAULT or (self.latch is not None and self.armed and not latched):
             return False, f"wait: {state.name} is still settling"
-        if state == State.SAFE:
+        if latched:
             blocker = persisting_fault(sup, self.snap, self.loop_now())
             if blocker:
                 return False, f"reset refused: the cause persists: {blocker}"
@@ -615,7 +616,7 @@ class Daemon:
         if self.latch is not None:
             return self.latch.cause
         sup = self.controller.supervisor if self.controller is not None else None
-        if sup is not None and sup.state in (State.FAULT, State.SAFE):
+        if sup is not None and sup.state in (State.FAULT, State.SAFE, State.DEGRADED):
             return sup.cause
         return None
 
@@ -672,7 +673,7 @@ class Daemon:
             "lift_tension_n": s.lift_tension_n,
             "swing_deg": [math.degrees(s.theta_x_rad), math.degrees(s.theta_y_rad)],
             "active_faults": [sup.cause]
-            if sup.state in (State.HOLD, State.FAULT, State.SAFE)
+            if sup.state in (State.HOLD, State.FAULT, State.SAFE, State.DEGRADED)
             else [],
             "transitions": [_describe(t, self._t0) for t in list(sup.transitions)[-10:]],
             "recorded": self.recorder.accepted if self.recorder else 0,
@@ -684,10 +685,11 @@ class Daemon:
 
 def persisting_fault(sup: Supervisor, snap: SensorSnapshot, now_s: float) -> str:
     """What of the supervisor's hard-fault conditions still holds on *snap* ('' if none): a
-    reset of SAFE is refused while its cause persists. A drive's own fault state (its FAULT,
-    its emergency) does not count: only the fault reset on the arm after the reset can clear
-    it, and that arm fails if the drive's cause persists."""
-    cause = sup._hard_fault(now_s, snap, Status.OK, Status.OK, sup.limits)
+    reset of SAFE or DEGRADED is refused while its cause persists (in DEGRADED the lost drive
+    is judged like any other: its lost heartbeat blocks the reset). A drive's own fault state
+    (its FAULT, its emergency) does not count: only the fault reset on the arm after the reset
+    can clear it, and that arm fails if the drive's cause persists."""
+    cause = sup._hard_fault(now_s, snap, Status.OK, Status.OK, sup.limits, exempt_lost=False)
     return "" if cause.startswith(DRIVE_STATE_FAULT) else cause
 
 

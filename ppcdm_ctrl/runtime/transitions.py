@@ -1,8 +1,8 @@
 """The supervisor's transitions, reported from a thread (the tick never logs nor writes files).
 
 Every 0.2 s the reporter logs the transitions made since it last looked and, when one of them
-entered FAULT or SAFE, writes the latch to the state directory (atomic and fsynced) so that the
-fault survives a restart (:mod:`ppcdm_ctrl.runtime.latch`).
+entered FAULT, SAFE or DEGRADED, writes the latch to the state directory (atomic and fsynced)
+so that the fault survives a restart (:mod:`ppcdm_ctrl.runtime.latch`).
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from collections.abc import Callable
 from ppcdm_ctrl.control.supervisor import State, Supervisor, Transition
 
 log = logging.getLogger("ppcdm")
-LATCHING = (State.FAULT, State.SAFE)
-WARN = (State.HOLD, State.FAULT, State.SAFE)
+LATCHING = (State.FAULT, State.SAFE, State.DEGRADED)
+WARN = (State.HOLD, State.FAULT, State.SAFE, State.DEGRADED)
 PERIOD_S = 0.2
 
 

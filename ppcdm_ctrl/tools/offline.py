@@ -12,6 +12,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -51,10 +52,13 @@ def run_closed_loop(
     law: str,
     progress: ProgressHook | None = None,
     start_delay_s: float = 0.0,
+    before_read: Callable[[Any, float], None] | None = None,
 ) -> ClosedLoopRun:
     """Run *scenario* with the controller's *law* (``acat`` or ``hold``) on the direct backend.
 
     The controller starts (IDLE -> PRETENSION) at ``start_delay_s`` and runs to the end.
+    *before_read(backend, now)* runs before each read (benchmarks, tests: e.g. to make the
+    backend lose a drive with ``DirectPlantBackend.lose_drive``).
     """
     from sim_plant.backend import DirectPlantBackend
 
@@ -67,7 +71,16 @@ def run_closed_loop(
         backend.advance_to(scenario.duration_s)
         return backend.record()
 
-    return run_loop(rig, scenario, law, backend, SimulatedClock(), finish, progress, start_delay_s)
+    on_tick = None
+    if before_read is not None:
+        hook = before_read
+
+        def on_tick(i: int, now: float) -> None:
+            hook(backend, now)
+
+    return run_loop(
+        rig, scenario, law, backend, SimulatedClock(), finish, progress, start_delay_s, on_tick
+    )
 
 
 def run_loop(

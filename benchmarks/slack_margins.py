@@ -1,0 +1,165 @@
+"""How close the cables come to slack: true tensions per law and scenario (offline closed loop).
+
+For every law and scenario, over the ticks from the first ACTIVE tick to the end (the plant's
+truth at every physics step in that window): the lowest true lifting-cable tension as a share
+of the payload's static weight m g (DNV-RP-H103's slack-sling criterion asks >= 10 %), the
+lowest and highest true anti-swing tension, and the highest true vertical pull of the three
+anti-swing cables (m g minus the lifting cable's static share is what the allocation's lift
+limit bounds: printed as the lowest lifting-cable tension anyway, which is what matters).
+
+With ``--drive-loss K@T`` (cable K = 1..3 lost at T s) the run injects a drive fault on the
+direct backend (the drive's brake holds its drum) and reports, from T + 1 s on, the swing RMS
+and the tensions: the measurement behind docs/control.md "Losing a winch".
+
+Run: nice -n 10 .venv/bin/python benchmarks/slack_margins.py [--laws acat,hold]
+[--scenarios a,b] [--drive-loss 2@10] [--mode safe|degraded] [--transport direct|bus]
+[--duration S] [--set controller.key=json ...] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing as mp
+import os
+import sys
+
+import numpy as np
+
+from ppcdm_ctrl.model.params import Rig, load_rig
+
+RIG_FILE = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "config", "rig.yaml"))
+SCENARIOS = ("table4-5deg", "table4-10deg", "sea-state-1", "sea-state-2", "sea-state-3", "push")
+LAWS = ("acat", "hold")
+
+
+def _rig(mode: str, settings: tuple[str, ...] = ()) -> Rig:
+    """config/rig.yaml with ``controller.supervisor.on_drive_loss`` = *mode* (when given) and
+    each ``dotted.key=json`` of *settings* applied, validated again."""
+    rig = load_rig(RIG_FILE)
+    data = rig.model_dump()
+    if mode:
+        data["controller"]["supervisor"]["on_drive_loss"] = mode
+    for item in settings:
+        key, _, value = item.partition("=")
+        *path, last = key.split(".")
+        node = data
+        for k in path:
+            node = node[k]
+        if last not in node:
+            raise SystemExit(f"--set {item}: no key {key!r} in the rig")
+        node[last] = json.loads(value)
+    return Rig.model_validate(data)
+
+
+def measure(job: tuple[str, str, str, int, float, str, float, tuple[str, ...]]) -> dict:
+    """One run: the figures of the module docstring."""
+    from ppcdm_ctrl.control.supervisor import State
+    from ppcdm_ctrl.tools.offline import TICK_COLUMNS, run_closed_loop
+    from sim_plant.observe import TRUTH_INDEX
+    from sim_plant.scenario import DeviceFault, load_scenario
+
+    ix = TRUTH_INDEX
+    scenario_name, law, mode, lost, t_loss, transport, duration, settings = job
+    rig = _rig(mode, settings)
+    scenario = load_scenario(scenario_name)
+    if duration > 0:
+        scenario = scenario.model_copy(update={"duration_s": duration})
+    if transport == "bus":
+        from ppcdm_ctrl.tools.hil import run_hil
+
+        if lost:  # the emulated drive raises an emergency, goes to FAULT and brakes
+            node = rig_drive_node(rig, lost)
+            fault = DeviceFault(kind="emergency", node=node, start_s=t_loss)
+            scenario = scenario.model_copy(update={"device_faults": [fault]})
+        run = run_hil(rig, scenario, law)
+    else:
+        hook = None
+        if lost:
+
+            def hook(backend, now_s: float) -> None:
+                if now_s >= t_loss and backend.lost_drive < 0:
+                    backend.lose_drive(lost - 1, f"drive {lost} emergency (injected)")
+
+        run = run_closed_loop(rig, scenario, law, before_read=hook)
+    states = run.ticks[:, TICK_COLUMNS.index("state")].astype(int)
+    t_ticks = run.ticks[:, 0]
+    active = np.nonzero(states == int(State.ACTIVE))[0]
+    t_from = float(t_ticks[active[0]]) + 0.2 if active.size else math.inf
+    if lost:
+        t_from = t_loss + 1.0
+    rec = run.record[run.record[:, ix["t_s"]] >= t_from]
+    weight = rig.weight_n
+    tens = rec[:, [ix["T1_N"], ix["T2_N"], ix["T3_N"]]]
+    healthy = [i for i in range(3) if i != lost - 1]
+    tx, ty = rec[:, ix["theta_x_rad"]], rec[:, ix["theta_y_rad"]]
+    return {
+        "scenario": scenario_name,
+        "law": law,
+        "mode": mode or "-",
+        "lift_min_frac": float(np.min(rec[:, ix["T_lift_N"]]) / weight),
+        "cable_min_n": float(np.min(tens[:, healthy])),
+        "cable_max_n": float(np.max(tens[:, healthy])),
+        "lost_min_n": float(np.min(tens[:, lost - 1])) if lost else math.nan,
+        "lost_max_n": float(np.max(tens[:, lost - 1])) if lost else math.nan,
+        "swing_rms_deg": math.degrees(float(np.sqrt(np.mean(tx**2 + ty**2)))),
+        "final_state": State(int(states[-1])).name,
+        "cause": run.controller.supervisor.cause,
+    }
+
+
+def rig_drive_node(rig: Rig, cable: int) -> int:
+    """The node id of the drive of *cable* (1..3) in the rig's bus file."""
+    from pathlib import Path
+
+    from hal.canopen.backend import load_layout
+    from ppcdm_ctrl.model.bus_schema import default_bus_file
+
+    f = rig.hal.bus_file
+    layout = load_layout(default_bus_file() if f is None else Path(f))
+    return layout.drives[cable - 1].node_id
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--laws", default=",".join(LAWS))
+    ap.add_argument("--scenarios", default=",".join(SCENARIOS))
+    ap.add_argument("--drive-loss", default="", help="K@T: cable K (1..3) lost at T s")
+    ap.add_argument("--mode", default="", help="supervisor.on_drive_loss for the run")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--transport", choices=("direct", "bus"), default="direct")
+    ap.add_argument("--duration", type=float, default=0.0, help="cut the scenarios to this (s)")
+    ap.add_argument("--set", action="append", default=[], help="rig key=json, e.g. a.b=1")
+    a = ap.parse_args(argv)
+    lost, t_loss = 0, math.inf
+    if a.drive_loss:
+        k, t = a.drive_loss.split("@")
+        lost, t_loss = int(k), float(t)
+    common = (a.mode, lost, t_loss, a.transport, a.duration, tuple(a.set))
+    jobs = [(s, law, *common) for s in a.scenarios.split(",") for law in a.laws.split(",")]
+    with mp.get_context("spawn").Pool(a.workers) as pool:
+        rows = pool.map(measure, jobs)
+    head = (
+        "| scenario | law | mode | lift min / mg | anti-swing min N | max N | lost cable min..max N"
+        " | swing RMS deg | end state |"
+    )
+    print(head)
+    print("|" + "---|" * 9)
+    for r in rows:
+        lost_txt = (
+            f"{r['lost_min_n']:.1f}..{r['lost_max_n']:.1f}" if lost else "-"
+        )  # fmt: skip
+        print(
+            f"| {r['scenario']} | {r['law']} | {r['mode']} | {100 * r['lift_min_frac']:.1f} % | "
+            f"{r['cable_min_n']:.1f} | {r['cable_max_n']:.1f} | {lost_txt} | "
+            f"{r['swing_rms_deg']:.2f} | {r['final_state']} |"
+        )
+    for r in rows:
+        if r["final_state"] not in ("ACTIVE", "DEGRADED"):
+            print(f"{r['scenario']} {r['law']}: {r['final_state']}, {r['cause']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
