@@ -222,7 +222,7 @@ class Supervisor:
             return self.state
         if hard:
             if self._degrade(snap, st):
-                self.lost_drive = snap.lost_drive
+                self.lost_drive = int(snap.lost_drive)  # a replayed record holds a float
             self._go(now_s, State.FAULT, hard)
             return self.state
         soft = self._soft_fault(now_s, snap, lim)

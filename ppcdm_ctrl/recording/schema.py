@@ -59,7 +59,7 @@ class Source(enum.Enum):
 TICK_FIELDS = ("now", "dt", "events", "tick")
 LOOP_FIELDS = ("latency_s", "compute_s")
 # how a value becomes a float64 in the row: as it is, float(x), 1.0/0.0, or the event bit set
-ENCODINGS = ("", "float", "bool", "flags")
+ENCODINGS = ("", "float", "int", "bool", "flags")  # int: a snapshot int, decoded back as int
 
 
 @dataclass(frozen=True)
@@ -213,10 +213,10 @@ def _check(columns: tuple[Column, ...], snapshot_type: type) -> None:
             )
         if c.encode == "flags" and c.field != "events":
             raise SchemaError(f"{where}: encode 'flags' is for the tick's events only")
-        if c.source is Source.SNAPSHOT and c.encode not in ("", "bool"):
+        if c.source is Source.SNAPSHOT and c.encode not in ("", "bool", "int"):
             raise SchemaError(
-                f"{where}: a snapshot field is recorded as it is or as a bool (the replay "
-                f"decodes it back); encode {c.encode!r} is not allowed"
+                f"{where}: a snapshot field is recorded as it is, as a bool or as an int (the "
+                f"replay decodes it back); encode {c.encode!r} is not allowed"
             )
         if c.index is not None and (not isinstance(c.index, int) or c.index < 0):
             raise SchemaError(f"{where}: index {c.index!r}; allowed: None or an int >= 0")
@@ -273,7 +273,7 @@ def _compile_builder(columns: Sequence[Column]) -> Callable[..., tuple]:
             local = f"{c.source.value}_{c.field}"
             prelude.setdefault(local, f"{c.source.value}.{c.field}")
             expr = f"{local}[{c.index}]"
-        if c.encode == "float":
+        if c.encode in ("float", "int"):
             expr = f"float({expr})"
         elif c.encode == "bool":
             expr = f"(1.0 if {expr} else 0.0)"
@@ -293,6 +293,8 @@ def _compile_filler(columns: Sequence[Column]) -> Callable:
         value = f"values[{k}][i]"
         if c.encode == "bool":
             value = f"{value} == 1.0"
+        elif c.encode == "int":
+            value = f"int({value})"
         elif c.dtype == STRING:
             value = f"{value} or ''"
         if c.index is None:
@@ -370,6 +372,8 @@ COLUMNS: tuple[Column, ...] = (
     # added with the sensor nodes' own fault reports (EMCY, NMT); older recordings had none
     Column("sensor_fault", S, "sensor_fault", "text", dtype=STRING, default=""),
     Column("sensor_fault_hard", S, "sensor_fault_hard", "bool", encode="bool", default=0.0),
+    # added with the degraded mode: the cable index of the one drive lost, -1 none (older: -1)
+    Column("lost_drive", S, "lost_drive", "index", encode="int", default=-1.0),
 )
 # fmt: on
 del T, S, C, R, L

@@ -54,7 +54,7 @@ def test_the_schema_keeps_the_columns_of_earlier_recordings_in_their_order():
     assert list(TICK_SCHEMA.names[: len(FORMAT_2_COLUMNS)]) == FORMAT_2_COLUMNS
     assert list(TICK_SCHEMA.names) == RECORD_COLUMNS
     added = list(TICK_SCHEMA.names[len(FORMAT_2_COLUMNS) :])
-    assert added == ["sensor_fault", "sensor_fault_hard"]
+    assert added == ["sensor_fault", "sensor_fault_hard", "lost_drive"]
     assert set(TICK_SCHEMA.defaults) == set(added)
     assert RECORD_STRING_COLUMNS == ("drive_fault", "sensor_fault")
     # the replay's column sets, as they were
@@ -62,7 +62,8 @@ def test_the_schema_keeps_the_columns_of_earlier_recordings_in_their_order():
         "t_s tick dt_s event_flags swing_t_s theta_x_meas_rad theta_y_meas_rad load_t_s "
         "T1_meas_n T2_meas_n T3_meas_n T_lift_meas_n ship_t_s roll_rad pitch_rad "
         "roll_rate_rad_s pitch_rate_rad_s crane_t_s hoist_m slew_rad luff_rad winch_t_s "
-        "drum1_rad drum2_rad drum3_rad drives_ok drive_fault sensor_fault sensor_fault_hard".split()
+        "drum1_rad drum2_rad drum3_rad drives_ok drive_fault sensor_fault sensor_fault_hard "
+        "lost_drive".split()
     )
     assert set(rf.COMPARED_COLUMNS) == set(
         "enable mode torque1_n_m torque2_n_m torque3_n_m v1_cmd_m_s v2_cmd_m_s v3_cmd_m_s "
@@ -148,6 +149,7 @@ def test_the_row_builder_reads_each_column_from_its_source():
     assert value["drives_ok"] == value["enable"] == 1.0 and value["mode"] == 10.0
     assert value["drive_fault"] == "node 3: under-voltage" and value["assist_n"] == 6.0
     assert value["sensor_fault"] == "" and value["sensor_fault_hard"] == 0.0
+    assert value["lost_drive"] == -1.0
     assert all(type(v) is float for k, v in value.items() if "fault" not in k or "hard" in k), value
     # a subset, in the order asked
     part = TICK_SCHEMA.row_builder(["mode", "t_s"])(2.0, 0.0, snap, cmd, rec, 0, 0.0, 0.0, 0)
