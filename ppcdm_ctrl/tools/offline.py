@@ -12,6 +12,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -53,6 +54,7 @@ def run_closed_loop(
     start_delay_s: float = 0.0,
     plant_rig: Rig | None = None,
     base_z_m: float | None = None,
+    before_read: Callable[[Any, float], None] | None = None,
 ) -> ClosedLoopRun:
     """Run *scenario* with the controller's *law* (``acat`` or ``hold``) on the direct backend.
 
@@ -61,6 +63,8 @@ def run_closed_loop(
     (a wrong mass, friction or sensor delay in the config: robustness runs). *base_z_m* is the
     crane base's height above the sway axis in the controller's rig file (default: the
     scenario's, i.e. the rig file set up for the ship it is on).
+    *before_read(backend, now)* runs before each read (benchmarks, tests: e.g. to make the
+    backend lose a drive with ``DirectPlantBackend.lose_drive``).
     """
     from sim_plant.backend import DirectPlantBackend
 
@@ -73,6 +77,13 @@ def run_closed_loop(
         backend.advance_to(scenario.duration_s)
         return backend.record()
 
+    on_tick = None
+    if before_read is not None:
+        hook = before_read
+
+        def on_tick(i: int, now: float) -> None:
+            hook(backend, now)
+
     return run_loop(
         rig,
         scenario,
@@ -82,6 +93,7 @@ def run_closed_loop(
         finish,
         progress,
         start_delay_s,
+        on_tick,
         base_z_m=base_z_m,
     )
 
