@@ -33,7 +33,7 @@ from ppcdm_ctrl.model.params import load_rig
 
 RIG_FILE = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "config", "rig.yaml"))
 SCENARIOS = ("table4-5deg", "table4-10deg", "sea-state-1", "sea-state-2", "sea-state-3", "push")
-CONTROLLERS = ("none", "acat", "hold")
+CONTROLLERS = ("none", "acat", "hold", "mpc")
 # How the controller reaches the rig. "direct" = the sim-direct HAL backend in-process; "bus" =
 # the same law through the CAN backend against the emulated CANopen devices on python-can's
 # virtual bus (ppcdm_ctrl.tools.hil, lockstep clock).
@@ -154,6 +154,7 @@ def run_job(job: tuple[str, str, str]) -> dict:
         ]
         out["state_end"] = run.controller.supervisor.state.name
         out["controller_counts"] = dict(run.controller.counts)
+        out["law_counts"] = run.controller.law_counts
         mask = _active_mask(record[:, TRUTH_INDEX["t_s"]], run.transitions)
         tens = record[:, [TRUTH_INDEX[f"T{i}_N"] for i in (1, 2, 3)]]
         if mask.any():
@@ -285,6 +286,12 @@ def main() -> None:
     ap.add_argument("--out", metavar="results.json", help="write every run's figures as JSON")
     ap.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     ap.add_argument("--no-bus", action="store_true", help="skip the runs through the CAN bus")
+    ap.add_argument(
+        "--controllers",
+        default=",".join(CONTROLLERS),
+        help=f"comma-separated laws (default {','.join(CONTROLLERS)}; none is always run)",
+    )
+    ap.add_argument("--bus-only", action="store_true", help="skip the direct runs of the laws")
     args = ap.parse_args()
     wall0 = time.perf_counter()
     names = [n for n in args.scenarios.split(",") if n]
@@ -305,8 +312,14 @@ def main() -> None:
         print("WARNING: sensor noise is off in this rig file")
     transports = TRANSPORTS if not args.no_bus else ("direct",)
     # the open-loop crane has no bus: its one run is the baseline of both transports
-    jobs = [(n, c, tr) for n in names for c in CONTROLLERS for tr in transports]
-    jobs = [j for j in jobs if not (j[1] == "none" and j[2] == "bus")]
+    laws = [c for c in args.controllers.split(",") if c and c != "none"]
+    unknown = sorted(set(laws) - set(CONTROLLERS))
+    if unknown:
+        ap.error(f"--controllers: {', '.join(unknown)} not allowed: use {', '.join(CONTROLLERS)}")
+    if args.bus_only:
+        transports = ("bus",)
+    jobs = [(n, "none", "direct") for n in names]
+    jobs += [(n, c, tr) for n in names for c in laws for tr in transports]
     order = sorted(jobs, key=_cost, reverse=True)
     results: dict[tuple[str, str, str], dict] = {}
     ctx = mp.get_context("spawn")

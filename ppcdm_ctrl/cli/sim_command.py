@@ -65,6 +65,8 @@ def _run(rig, scenario, controller: str, show_progress: bool):
     figures = compute_metrics(run.record, rig.weight_n, True, t_from_s=scenario.metrics_from_s)
     metrics: dict[str, object] = dict(figures)  # and the closed loop's own
     metrics["controller_counts"] = dict(run.controller.counts)
+    if run.controller.law_counts:
+        metrics["law_counts"] = run.controller.law_counts  # e.g. mpc solves and fallbacks
     metrics["supervisor_state_end"] = run.controller.supervisor.state.name
     metrics["transitions"] = [
         f"{t.t_s:.3f} s {t.source.name}->{t.target.name}: {t.cause}" for t in run.transitions

@@ -104,6 +104,8 @@ class Controller:
         self.assist = TensionAssist(c, rig.weight_n)
         self.outcome = Outcome()
         self._law_in = LawInputs(rig.payload.mass_kg, rig.gravity_m_s2, c)
+        if self._law.new_state is not None:
+            self._law_in.state = self._law.new_state(self._law_in)
         self._hoist_rate = Derivative()
         self._roll_acc = Derivative()
         self._pitch_acc = Derivative()
@@ -133,6 +135,12 @@ class Controller:
         self.alloc_limits = _alloc_limits(cfg, self.rig.weight_n)
         self.supervisor.limits = cfg.limits
         self.cfg = self.shaper.cfg = self.loop.cfg = self.assist.cfg = self._law_in.cfg = cfg
+
+    @property
+    def law_counts(self) -> dict[str, int]:
+        """The law's own counters (e.g. the predictive law's solves and fallbacks), or {}."""
+        counts = getattr(self._law_in.state, "counts", None)
+        return dict(counts) if counts is not None else {}
 
     def start(self, now_s: float) -> None:
         self.supervisor.start(now_s)
@@ -238,6 +246,7 @@ class Controller:
         x.roll_rad = snap.roll_rad if math.isfinite(snap.roll_rad) else 0.0
         x.pitch_rad = snap.pitch_rad if math.isfinite(snap.pitch_rad) else 0.0
         x.roll_rate_rad_s, x.pitch_rate_rad_s = snap.roll_rate_rad_s, snap.pitch_rate_rad_s
+        x.hoist_m = snap.hoist_m
         x.geometry = self.cables.update(
             est.theta_x_rad,
             est.theta_y_rad,

@@ -29,7 +29,7 @@ NO_NUL = r"^[^\x00]+$"  # a path or name handed to the OS: a NUL in it would rai
 # The anti-swing laws, by name: the one place the names are written. Each is the module
 # ppcdm_ctrl.control.laws.<name> (the control layer, above this one, builds its table of laws
 # from this list), with its gains in the section of the same name under ``controller``.
-LawName = Literal["acat", "hold"]
+LawName = Literal["acat", "hold", "mpc"]
 LAW_NAMES: tuple[LawName, ...] = get_args(LawName)
 
 UDP_MULTICAST_PORT = 43113  # python-can's default for its udp_multicast interface
@@ -203,6 +203,65 @@ class Hold(Section):
     feedforward: bool = Field(True, description="cancel deck tilt and acceleration")
 
 
+class Mpc(Section):
+    """The predictive law: a QP over a short horizon of the linearised swing, every tick.
+
+    The weights are Bryson scales: a deviation of one scale costs as much as any other, so
+    a smaller scale is a heavier weight. Costs: deck-plane displacement and velocity of the
+    payload from the hold point, tension away from the pretension, tension change per step.
+    """
+
+    step_s: float = Field(
+        0.05, ge=0.005, le=0.5, description="prediction step (s); the input is held over it"
+    )
+    horizon_steps: int = Field(12, ge=2, le=40, description="prediction steps in the horizon")
+    position_scale_m: float = Field(
+        0.005, gt=0, le=10, description="Bryson scale of the displacement from the hold point (m)"
+    )
+    velocity_scale_m_s: float = Field(
+        0.05, gt=0, le=100, description="Bryson scale of the payload's deck-relative speed (m/s)"
+    )
+    tension_scale_n: float = Field(
+        60.0, gt=0, le=1e5, description="Bryson scale of a cable's tension above pretension (N)"
+    )
+    tension_step_scale_n: float = Field(
+        40.0, gt=0, le=1e5, description="Bryson scale of a cable's tension change per step (N)"
+    )
+    terminal_factor: float = Field(
+        5.0, ge=1, le=1e3, description="weight of the last predicted state, x the stage weight"
+    )
+    tension_margin_n: float = Field(
+        5.0, ge=0, le=1e4, description="targets stay this far above t_min (tracking dips) (N)"
+    )
+    lift_margin: float = Field(
+        0.05, ge=0, lt=1, description="vertical pull stays below (1 - this) x the lift limit"
+    )
+    predict_deck: bool = Field(
+        True, description="predict roll/pitch over the horizon (harmonic, measured frequency)"
+    )
+    ship_period_min_s: float = Field(
+        2.0, gt=0.1, le=100, description="shortest ship-motion period the prediction assumes (s)"
+    )
+    ship_period_max_s: float = Field(
+        30.0, gt=0.1, le=1000, description="longest ship-motion period the prediction assumes (s)"
+    )
+    solver_time_limit_s: float = Field(
+        2e-3, gt=0, le=0.05, description="QP solve budget in the tick; beyond it: fallback (s)"
+    )
+    iteration_limit: int = Field(
+        200, ge=1, le=100000, description="QP iterations allowed; beyond them: fallback"
+    )
+
+    @model_validator(mode="after")
+    def _periods(self) -> Mpc:
+        if not self.ship_period_min_s < self.ship_period_max_s:
+            raise ValueError(
+                f"mpc: need ship_period_min_s < ship_period_max_s, got "
+                f"{self.ship_period_min_s} and {self.ship_period_max_s}"
+            )
+        return self
+
+
 class Limits(Section):
     """The limits the supervisor owns."""
 
@@ -285,7 +344,7 @@ class Controller(Section):
     """The ACAT controller: loop rate, estimator, laws, limits and loops."""
 
     rate_hz: float = Field(200.0, ge=10, le=2000, description="control loop rate")
-    law: LawName = Field("hold", description="anti-swing law in ACTIVE")
+    law: LawName = Field("hold", description="anti-swing law in ACTIVE (acat, hold or mpc)")
     pretension_ramp_s: float = Field(0.1, gt=0, le=60, description="IDLE -> ACTIVE ramp time")
     engage_ramp_s: float = Field(
         0.1, ge=0, le=60, description="the law's demand fades in over this on entering ACTIVE"
@@ -297,6 +356,7 @@ class Controller(Section):
     estimator: Estimator = Field(default_factory=Estimator)
     acat: Acat = Field(default_factory=Acat)
     hold: Hold = Field(default_factory=Hold)
+    mpc: Mpc = Field(default_factory=Mpc)
     limits: Limits = Field(default_factory=Limits)
     tension_loop: TensionLoop = Field(default_factory=TensionLoop)
     assist: Assist = Field(default_factory=Assist)

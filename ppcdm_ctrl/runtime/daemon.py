@@ -642,6 +642,7 @@ class Daemon:
             "cause": sup.cause,
             **base,
             "law": ctl.law,
+            "law_counts": ctl.law_counts,  # the law's own, e.g. mpc: solved, fallback
             "run_id": self.run_id,
             "uptime_s": time.monotonic() - self.started_wall,
             "rate_hz": 1.0 / loop.period_s,

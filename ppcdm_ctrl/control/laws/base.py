@@ -37,13 +37,20 @@ class LawInputs:
     pitch_rad: float = 0.0
     pitch_rate_rad_s: float = math.nan
     pitch_acc_rad_s2: float = 0.0
+    hoist_m: float = math.nan  # the hoist length measured this tick (NaN: not yet)
+    state: Any = None  # the law's own state between ticks (``Law.new_state``), else None
 
 
 class Law(NamedTuple):
-    """One anti-swing law: its demand and the allocation that suits it."""
+    """One anti-swing law: its demand and the allocation that suits it.
+
+    ``new_state`` (optional) builds the law's own state for one controller (e.g. a solver
+    workspace kept for warm starts); the controller puts it in ``LawInputs.state``.
+    """
 
     force: Callable[[LawInputs], Vec2]
     allocate: Callable[[Any, Any, Vec2, AllocationLimits], AllocationResult]
+    new_state: Callable[[LawInputs], Any] | None = None
 
 
 def finite2(v: Vec2) -> bool:

@@ -18,7 +18,7 @@ REPO = Path(__file__).resolve().parents[3]
 
 
 def test_the_table_has_every_name_and_each_law_is_its_own_module() -> None:
-    assert tuple(LAWS) == LAW_NAMES == ("acat", "hold")
+    assert tuple(LAWS) == LAW_NAMES == ("acat", "hold", "mpc")
     for name, law in LAWS.items():
         assert isinstance(law, Law), name
         assert law_by_name(name) is law
@@ -28,7 +28,7 @@ def test_the_table_has_every_name_and_each_law_is_its_own_module() -> None:
 def test_an_unknown_name_names_the_key_the_value_and_the_choices() -> None:
     with pytest.raises(ValueError, match=re.escape("controller.law: value 'pd' is not allowed")):
         law_by_name("pd")
-    with pytest.raises(ValueError, match="use one of acat, hold"):
+    with pytest.raises(ValueError, match="use one of acat, hold, mpc"):
         law_by_name("pd")
 
 
@@ -67,8 +67,8 @@ def test_check_config_refuses_an_unknown_law(capsys, tmp_path: Path) -> None:
     assert rc == EXIT_BAD_INPUT
     assert out == ""
     assert (
-        f"{path}: controller.law: value 'pd' is not allowed: Input should be 'acat' or 'hold'"
-        in err
+        f"{path}: controller.law: value 'pd' is not allowed: Input should be 'acat', 'hold' "
+        "or 'mpc'" in err
     )
 
 

@@ -1,0 +1,167 @@
+"""The predictive law (ppcdm_ctrl/control/laws/mpc.py): its QP's constraints on constructed
+states, warm start against cold, the fallback on a solver failure, its config section, and a
+short closed loop against the crane without the cables."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from ppcdm_ctrl.control.cable_geometry import CableModel
+from ppcdm_ctrl.control.laws import hold, mpc
+from ppcdm_ctrl.control.laws.base import LawInputs
+from ppcdm_ctrl.model.geometry import ArmGeometry
+from ppcdm_ctrl.model.params import Controller, Mpc, load_rig
+from sim_plant.observe import TRUTH_INDEX
+
+RIG = load_rig(Path(__file__).resolve().parents[3] / "config" / "rig.yaml")
+C = RIG.controller
+LIM = C.limits
+M, G, H0 = RIG.payload.mass_kg, RIG.gravity_m_s2, RIG.payload.hoist_length_m
+# the constraint tests give the solver the largest budget: a cold first solve is not timed here
+C = C.model_copy(update={"mpc": C.mpc.model_copy(update={"solver_time_limit_s": 0.05})})
+HI = LIM.t_max_n - LIM.headroom_n
+LO = LIM.t_min_n + C.mpc.tension_margin_n
+
+
+def _inputs(
+    theta=(0.0, 0.0), rate=(0.0, 0.0), roll=0.0, pitch=0.0, cfg: Controller = C
+) -> LawInputs:
+    """Law inputs for a payload swung to *theta* (rad) at *rate*, the crane as in the rig."""
+    cables = CableModel(ArmGeometry.from_params(RIG.crane))
+    geo = cables.update(*theta, *rate, H0, 0.0, RIG.crane.slew_rad, RIG.crane.luff_rad, roll,
+                        pitch, 0.005)  # fmt: skip
+    x = LawInputs(M, G, cfg, geometry=geo, roll_rad=roll, pitch_rad=pitch, hoist_m=H0)
+    x.roll_rate_rad_s = x.pitch_rate_rad_s = 0.0
+    x.state = mpc.MpcState(x)
+    return x
+
+
+def _lift(x: LawInputs, plan: np.ndarray) -> np.ndarray:
+    assert x.geometry is not None
+    return plan @ np.array(x.geometry.ez_inertial)
+
+
+def test_a_small_swing_is_opposed_within_the_bounds() -> None:
+    x = _inputs(theta=(0.0, 0.02))
+    plan = mpc.solve(x, x.state)
+    assert plan is not None
+    _fx, fy = mpc.force(_inputs(theta=(0.0, 0.02)))
+    # the payload is displaced toward +y: the demand pulls it back (toward -y)
+    assert fy < -1.0
+    assert np.all(plan >= LO - 1e-6) and np.all(plan <= HI + 1e-6)
+
+
+@pytest.mark.parametrize("theta", [(0.3, 0.3), (0.0, -0.35), (0.3, -0.3), (-0.3, -0.3)])
+def test_a_demand_beyond_t_max_is_clipped_at_the_limit(theta) -> None:
+    """A swing of ~17-20° fast away from the hold point asks for far more than T_max: the plan
+    saturates at T_max - headroom, never beyond, and stays above T_min + margin."""
+    x = _inputs(theta=theta, rate=(3 * theta[0], 3 * theta[1]))
+    plan = mpc.solve(x, x.state)
+    assert plan is not None
+    assert plan.max() <= HI + 1e-6
+    assert plan.max() >= HI - 1e-3  # at the limit, not short of it
+    assert plan.min() >= LO - 1e-6
+
+
+def test_the_lift_limit_holds_on_every_step() -> None:
+    """With a low lift limit the vertical pull of the plan is at the limit, never above."""
+    cfg = C.model_copy(update={"limits": LIM.model_copy(update={"lift_fraction": 0.12})})
+    x = _inputs(theta=(0.0, -0.3), rate=(0.0, -1.0), cfg=cfg)
+    plan = mpc.solve(x, x.state)
+    assert plan is not None
+    lift_max = (1.0 - cfg.mpc.lift_margin) * cfg.limits.lift_fraction * M * G
+    lift = _lift(x, plan)
+    assert np.all(lift <= lift_max + 1e-6)
+    assert lift.max() >= lift_max - 1e-3  # the constraint binds here
+    # and without the low limit the plan would have pulled harder upward
+    free = _inputs(theta=(0.0, -0.3), rate=(0.0, -1.0))
+    free_plan = mpc.solve(free, free.state)
+    assert free_plan is not None
+    assert _lift(free, free_plan).max() > lift_max + 1.0
+
+
+def test_warm_start_gives_the_cold_solution() -> None:
+    states = [((0.0, 0.3), (0.0, 1.0)), ((0.05, 0.28), (0.2, 0.8)), ((0.1, 0.2), (0.3, 0.1))]
+    warm = _inputs(*states[0])
+    cold = _inputs(*states[0])
+    cold.state.warm_start = False
+    for theta, rate in states:
+        plans = []
+        for x in (warm, cold):
+            y = _inputs(theta, rate)
+            y.state = x.state
+            plan = mpc.solve(y, y.state)
+            assert plan is not None
+            plans.append(plan)
+        np.testing.assert_allclose(plans[0], plans[1], atol=1e-5)
+    assert warm.state.lam is not None  # the warm one was given the multipliers
+
+
+def test_a_forced_solver_failure_falls_back_to_hold_and_is_counted() -> None:
+    x = _inputs(theta=(0.0, 0.05), rate=(0.0, 0.1))
+    x.state.force_failure = True
+    f = mpc.force(x)
+    assert f == hold.force(x)
+    assert x.state.fallback
+    assert x.state.counts["fallback"] == 1 and x.state.counts["solver_failed"] == 1
+    assert "forced" in x.state.last_status
+    x.state.force_failure = False
+    mpc.force(x)
+    assert not x.state.fallback
+    assert x.state.counts["solved"] == 1 and x.state.counts["fallback"] == 1
+
+
+def test_an_iteration_limit_the_solver_cannot_meet_falls_back() -> None:
+    cfg = C.model_copy(update={"mpc": C.mpc.model_copy(update={"iteration_limit": 1})})
+    x = _inputs(theta=(0.0, 0.35), rate=(0.0, 1.0), cfg=cfg)
+    assert mpc.force(x) == hold.force(x)
+    assert x.state.counts["solver_failed"] == 1
+    assert x.state.last_status.startswith("DAQP exit flag")
+
+
+def test_a_solve_over_the_time_budget_falls_back(monkeypatch) -> None:
+    cfg = C.model_copy(update={"mpc": C.mpc.model_copy(update={"solver_time_limit_s": 1e-9})})
+    x = _inputs(theta=(0.0, 0.05), cfg=cfg)
+    assert mpc.force(x) == hold.force(x)
+    assert x.state.counts["timeout"] + x.state.counts["solver_failed"] == 1
+
+
+def test_the_controller_reports_the_law_counts() -> None:
+    from ppcdm_ctrl.control.controller import Controller as Ctl
+
+    ctl = Ctl(RIG, "mpc")
+    assert ctl.law_counts == {"solved": 0, "fallback": 0, "solver_failed": 0, "timeout": 0}
+    assert Ctl(RIG, "hold").law_counts == {}
+
+
+def test_the_config_section_is_validated() -> None:
+    with pytest.raises(ValidationError, match="horizon_steps"):
+        Mpc(horizon_steps=1)
+    with pytest.raises(ValidationError, match="ship_period_min_s < ship_period_max_s"):
+        Mpc(ship_period_min_s=10.0, ship_period_max_s=5.0)
+    assert Mpc.model_fields["step_s"].description
+
+
+def test_mpc_reduces_the_swing_against_none_in_a_short_run() -> None:
+    from ppcdm_ctrl.tools.offline import run_closed_loop
+    from sim_plant.run import run_scenario
+    from sim_plant.scenario import load_scenario
+
+    sc = load_scenario("table4-5deg").model_copy(update={"duration_s": 4.0})
+    free = run_scenario(RIG, sc).record
+    run = run_closed_loop(RIG, sc, "mpc")
+    ix = TRUTH_INDEX
+
+    def pp(rec: np.ndarray) -> float:
+        late = rec[rec[:, ix["t_s"]] >= 1.0]
+        return float(np.ptp(late[:, ix["theta_x_rad"]]) + np.ptp(late[:, ix["theta_y_rad"]]))
+
+    assert pp(run.record) < 0.2 * pp(free)
+    tens = run.record[:, [ix["T1_N"], ix["T2_N"], ix["T3_N"]]]
+    assert tens.min() > 0.0 and tens.max() < LIM.t_max_n
+    counts = run.controller.law_counts
+    assert counts["solved"] > 0.9 * (4.0 * C.rate_hz - 40)
