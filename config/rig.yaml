@@ -44,7 +44,7 @@ sensors:
   winch_encoder_rate_hz: 200.0
 controller:
   rate_hz: 200.0
-  law: hold                    # acat (the paper's) or hold (position hold, beyond the paper)
+  law: hold                    # acat (the paper's), hold (position hold), mpc (predictive) or pretension
   pretension_ramp_s: 0.1
   engage_ramp_s: 0.1           # the law fades in over this on entering ACTIVE
   max_tension_rate_n_s: 2000.0
@@ -113,4 +113,5 @@ daemon:
   state_dir: null                    # latch, run marker, lock; null: the record_dir
   realtime: {enabled: true, priority: 80, cpu: null}
   duration_s: null
+  stream_hz: 25.0                    # live-stream rows a second to `ppcdm view` (events: all)
 plant: null                            # the rig has no plant; see config/demo.yaml

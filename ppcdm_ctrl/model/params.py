@@ -29,7 +29,7 @@ NO_NUL = r"^[^\x00]+$"  # a path or name handed to the OS: a NUL in it would rai
 # The anti-swing laws, by name: the one place the names are written. Each is the module
 # ppcdm_ctrl.control.laws.<name> (the control layer, above this one, builds its table of laws
 # from this list), with its gains in the section of the same name under ``controller``.
-LawName = Literal["acat", "hold", "mpc"]
+LawName = Literal["acat", "hold", "mpc", "pretension"]
 LAW_NAMES: tuple[LawName, ...] = get_args(LawName)
 
 UDP_MULTICAST_PORT = 43113  # python-can's default for its udp_multicast interface
@@ -212,26 +212,29 @@ class Mpc(Section):
     """
 
     step_s: float = Field(
-        0.05, ge=0.005, le=0.5, description="prediction step (s); the input is held over it"
+        0.05, ge=0.005, le=0.5, description="prediction step; the input is held over it"
     )
     horizon_steps: int = Field(12, ge=2, le=40, description="prediction steps in the horizon")
     position_scale_m: float = Field(
-        0.005, gt=0, le=10, description="Bryson scale of the displacement from the hold point (m)"
+        0.005, gt=0, le=10, description="Bryson scale of the displacement from the hold point"
     )
     velocity_scale_m_s: float = Field(
-        0.05, gt=0, le=100, description="Bryson scale of the payload's deck-relative speed (m/s)"
+        0.05, gt=0, le=100, description="Bryson scale of the payload's deck-relative speed"
     )
     tension_scale_n: float = Field(
-        60.0, gt=0, le=1e5, description="Bryson scale of a cable's tension above pretension (N)"
+        60.0, gt=0, le=1e5, description="Bryson scale of a cable's tension above the pretension"
     )
     tension_step_scale_n: float = Field(
-        40.0, gt=0, le=1e5, description="Bryson scale of a cable's tension change per step (N)"
+        40.0, gt=0, le=1e5, description="Bryson scale of a cable's tension change per step"
     )
     terminal_factor: float = Field(
         5.0, ge=1, le=1e3, description="weight of the last predicted state, x the stage weight"
     )
     tension_margin_n: float = Field(
-        5.0, ge=0, le=1e4, description="targets stay this far above t_min (tracking dips) (N)"
+        5.0,
+        ge=0,
+        le=1e4,
+        description="the plan stays this far above t_min (tracking dips below it)",
     )
     lift_margin: float = Field(
         0.05, ge=0, lt=1, description="vertical pull stays below (1 - this) x the lift limit"
@@ -240,16 +243,22 @@ class Mpc(Section):
         True, description="predict roll/pitch over the horizon (harmonic, measured frequency)"
     )
     ship_period_min_s: float = Field(
-        2.0, gt=0.1, le=100, description="shortest ship-motion period the prediction assumes (s)"
+        2.0, gt=0.1, le=100, description="shortest ship-motion period the prediction assumes"
     )
     ship_period_max_s: float = Field(
-        30.0, gt=0.1, le=1000, description="longest ship-motion period the prediction assumes (s)"
+        30.0, gt=0.1, le=1000, description="longest ship-motion period the prediction assumes"
     )
     solver_time_limit_s: float = Field(
-        2e-3, gt=0, le=0.05, description="QP solve budget in the tick; beyond it: fallback (s)"
+        2e-3,
+        gt=0,
+        le=0.05,
+        description="QP solve budget in the tick; beyond it: hold's demand (counted)",
     )
     iteration_limit: int = Field(
-        200, ge=1, le=100000, description="QP iterations allowed; beyond them: fallback"
+        200,
+        ge=1,
+        le=100000,
+        description="QP iterations allowed; beyond them: hold's demand (counted)",
     )
 
     @model_validator(mode="after")
@@ -344,7 +353,9 @@ class Controller(Section):
     """The ACAT controller: loop rate, estimator, laws, limits and loops."""
 
     rate_hz: float = Field(200.0, ge=10, le=2000, description="control loop rate")
-    law: LawName = Field("hold", description="anti-swing law in ACTIVE (acat, hold or mpc)")
+    law: LawName = Field(
+        "hold", description="anti-swing law in ACTIVE (acat, hold, mpc or pretension)"
+    )
     pretension_ramp_s: float = Field(0.1, gt=0, le=60, description="IDLE -> ACTIVE ramp time")
     engage_ramp_s: float = Field(
         0.1, ge=0, le=60, description="the law's demand fades in over this on entering ACTIVE"
@@ -567,6 +578,13 @@ class DaemonSettings(Section):
     realtime: RealtimeSettings = Field(default_factory=RealtimeSettings)
     duration_s: float | None = Field(
         None, gt=0, le=1e7, description="stop safely after this long (demo runs); none: forever"
+    )
+    stream_hz: float = Field(
+        25.0,
+        gt=0,
+        le=100,
+        description="rows a second sent to live-stream subscribers (`ppcdm view`); every "
+        "event is sent as it happens",
     )
 
 
