@@ -239,14 +239,10 @@ class Mpc(Section):
     lift_margin: float = Field(
         0.05, ge=0, lt=1, description="vertical pull stays below (1 - this) x the lift limit"
     )
-    predict_deck: bool = Field(
-        True, description="predict roll/pitch over the horizon (harmonic, measured frequency)"
-    )
-    ship_period_min_s: float = Field(
-        2.0, gt=0.1, le=100, description="shortest ship-motion period the prediction assumes"
-    )
-    ship_period_max_s: float = Field(
-        30.0, gt=0.1, le=1000, description="longest ship-motion period the prediction assumes"
+    deck_prediction: Literal["taylor", "none"] = Field(
+        "taylor",
+        description="roll/pitch over the horizon: taylor (from the measured angle, rate and "
+        "acceleration, the acceleration held), none (the deck force held at this tick's)",
     )
     solver_time_limit_s: float = Field(
         2e-3,
@@ -260,15 +256,6 @@ class Mpc(Section):
         le=100000,
         description="QP iterations allowed; beyond them: hold's demand (counted)",
     )
-
-    @model_validator(mode="after")
-    def _periods(self) -> Mpc:
-        if not self.ship_period_min_s < self.ship_period_max_s:
-            raise ValueError(
-                f"mpc: need ship_period_min_s < ship_period_max_s, got "
-                f"{self.ship_period_min_s} and {self.ship_period_max_s}"
-            )
-        return self
 
 
 class Limits(Section):

@@ -3,13 +3,16 @@
 Model (per deck axis, linearised about the hold point straight below the boom tip): the
 payload's deck-plane displacement d from the hold point obeys
 
-    m d'' = A T - (m g / H) d - c_air d' - W(t)
+    m d'' = A T - (m g / H) d - W(t)
 
 where A T is the horizontal force of the three cable tensions T (``allocation``'s A) and W the
 force the deck's motion asks of a payload that moves with it (``hold.deck_feedforward``), which
-is predicted over the horizon from the ship-motion sensor: roll and pitch as harmonic motions
-at a frequency measured online from the angle and its acceleration. The input (the tensions)
-is held over each prediction step.
+is predicted over the horizon from the ship-motion sensor: roll and pitch extrapolated from
+their measured values, rates and accelerations, the acceleration held (the horizon, ~0.6 s, is
+short against the ship's periods of 5 s and more; a harmonic extrapolation at a frequency
+fitted online was tried and dropped: a poor early fit faulted sea-state-2 with a slack cable).
+Air drag is left out of the model (the feedback takes it). The input (the tensions) is held
+over each prediction step.
 
 The decision variables are the three tensions at every step, so the constraints are explicit
 and exact for the linearised model: T_min + margin <= T_i <= T_max - headroom (simple bounds),
@@ -49,7 +52,6 @@ from ppcdm_ctrl.model.params import Controller
 _SOFT = 8  # DAQP sense: a soft constraint
 _OPTIMAL = (1, 2)  # DAQP exit flags: optimal; optimal with soft constraints violated
 _INF = 1e30
-_EW_S = 10.0  # time constant of the ship-frequency estimate (s)
 _KNOTS = 4  # deck-motion force evaluated at this many steps, interpolated between
 
 
@@ -152,7 +154,6 @@ class MpcState:
         self.last_solve_s = 0.0
         self.fallback = False
         self.force_failure = False  # tests: make the next solves fail
-        self._ship = [0.0, 0.0, 0.0, 0.0]  # EW sums: -acc*angle, angle^2 for roll, pitch
 
     def prediction(self, x: LawInputs) -> Prediction:
         """The prediction for this tick's hoist length and tuning (rebuilt on a change)."""
@@ -167,26 +168,6 @@ class MpcState:
             self.lam = None
         return p
 
-    def ship_omegas(self, x: LawInputs) -> tuple[float, float]:
-        """Roll and pitch angular frequencies (rad/s) from a running least-squares fit of
-        acc = -omega^2 angle, clamped to the configured periods."""
-        p = x.cfg.mpc
-        a = min(1.0, 1.0 / (x.cfg.rate_hz * _EW_S))
-        s = self._ship
-        for i, (ang, acc) in enumerate(
-            ((x.roll_rad, x.roll_acc_rad_s2), (x.pitch_rad, x.pitch_acc_rad_s2))
-        ):
-            if math.isfinite(ang) and math.isfinite(acc):
-                s[2 * i] += a * (-acc * ang - s[2 * i])
-                s[2 * i + 1] += a * (ang * ang - s[2 * i + 1])
-        lo, hi = 2.0 * math.pi / p.ship_period_max_s, 2.0 * math.pi / p.ship_period_min_s
-        out = []
-        for i in range(2):
-            num, den = s[2 * i], s[2 * i + 1]
-            w = math.sqrt(num / den) if den > 1e-12 and num > 0.0 else hi
-            out.append(min(max(w, lo), hi))
-        return out[0], out[1]
-
 
 def _fin(v: float) -> float:
     return v if math.isfinite(v) else 0.0
@@ -198,21 +179,20 @@ def disturbance(x: LawInputs, st: MpcState, pred: Prediction) -> np.ndarray:
     assert geo is not None
     r, rd = x.roll_rad, _fin(x.roll_rate_rad_s)
     p, pd = x.pitch_rad, _fin(x.pitch_rate_rad_s)
-    wr, wp = st.ship_omegas(x)
     w, m, g, p0 = pred.w, x.mass_kg, x.g_m_s2, geo.hold_point_m
+    mode = x.cfg.mpc.deck_prediction
     if not x.cfg.hold.feedforward:
         w[:] = 0.0
         return w
-    if not x.cfg.mpc.predict_deck:
+    if mode == "none":
         w[:] = hold.deck_feedforward(m, g, p0, r, rd, x.roll_acc_rad_s2, p, pd, x.pitch_acc_rad_s2)
         return w
     wk = pred.wk
-    for k, tau in enumerate(pred.knot_tau):
-        c, s = math.cos(wr * tau), math.sin(wr * tau)
-        rk, rdk = r * c + rd / wr * s, rd * c - r * wr * s
-        c, s = math.cos(wp * tau), math.sin(wp * tau)
-        pk, pdk = p * c + pd / wp * s, pd * c - p * wp * s
-        wk[k] = hold.deck_feedforward(m, g, p0, rk, rdk, -wr * wr * rk, pk, pdk, -wp * wp * pk)
+    ra, pa = x.roll_acc_rad_s2, x.pitch_acc_rad_s2
+    for k, tau in enumerate(pred.knot_tau):  # the acceleration held over the horizon
+        rk, rdk = r + tau * (rd + 0.5 * tau * ra), rd + tau * ra
+        pk, pdk = p + tau * (pd + 0.5 * tau * pa), pd + tau * pa
+        wk[k] = hold.deck_feedforward(m, g, p0, rk, rdk, ra, pk, pdk, pa)
     np.matmul(pred.lagrange, wk, out=w)
     return w
 

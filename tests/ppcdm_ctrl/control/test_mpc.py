@@ -101,6 +101,27 @@ def test_warm_start_gives_the_cold_solution() -> None:
     assert warm.state.lam is not None  # the warm one was given the multipliers
 
 
+def test_the_deck_prediction_extrapolates_the_measured_motion() -> None:
+    """A deck rolling at a constant rate: the predicted deck force over the horizon follows
+    hold's feed-forward at the extrapolated roll (within the interpolation's error)."""
+    x = _inputs(roll=0.05)
+    x.roll_rate_rad_s = 0.1
+    pred = x.state.prediction(x)
+    w = mpc.disturbance(x, x.state, pred).copy()
+    assert x.geometry is not None
+    for k in (0, pred.n // 2, pred.n - 1):
+        tau = pred.tau[k]
+        ff = hold.deck_feedforward(M, G, x.geometry.hold_point_m, 0.05 + 0.1 * tau, 0.1, 0.0,
+                                   0.0, 0.0, 0.0)  # fmt: skip
+        assert w[k] == pytest.approx(ff, rel=1e-3, abs=1e-3)
+    assert abs(w[-1][1] - w[0][1]) > 0.1  # it does change over the horizon
+    none = C.model_copy(update={"mpc": C.mpc.model_copy(update={"deck_prediction": "none"})})
+    y = _inputs(roll=0.05, cfg=none)
+    y.roll_rate_rad_s = 0.1
+    wn = mpc.disturbance(y, y.state, y.state.prediction(y))
+    assert np.all(wn == wn[0])
+
+
 def test_a_forced_solver_failure_falls_back_to_hold_and_is_counted() -> None:
     x = _inputs(theta=(0.0, 0.05), rate=(0.0, 0.1))
     x.state.force_failure = True
@@ -141,8 +162,10 @@ def test_the_controller_reports_the_law_counts() -> None:
 def test_the_config_section_is_validated() -> None:
     with pytest.raises(ValidationError, match="horizon_steps"):
         Mpc(horizon_steps=1)
-    with pytest.raises(ValidationError, match="ship_period_min_s < ship_period_max_s"):
-        Mpc(ship_period_min_s=10.0, ship_period_max_s=5.0)
+    with pytest.raises(ValidationError, match="deck_prediction"):
+        Mpc(deck_prediction="harmonic")  # type: ignore[arg-type]
+    with pytest.raises(ValidationError, match="lift_margin"):
+        Mpc(lift_margin=1.0)
     assert Mpc.model_fields["step_s"].description
 
 
