@@ -222,10 +222,10 @@ class Mpc(Section):
         0.05, gt=0, le=100, description="Bryson scale of the payload's deck-relative speed"
     )
     tension_scale_n: float = Field(
-        60.0, gt=0, le=1e5, description="Bryson scale of a cable's tension above the pretension"
+        150.0, gt=0, le=1e5, description="Bryson scale of a cable's tension above the pretension"
     )
     tension_step_scale_n: float = Field(
-        40.0, gt=0, le=1e5, description="Bryson scale of a cable's tension change per step"
+        100.0, gt=0, le=1e5, description="Bryson scale of a cable's tension change per step"
     )
     terminal_factor: float = Field(
         5.0, ge=1, le=1e3, description="weight of the last predicted state, x the stage weight"
