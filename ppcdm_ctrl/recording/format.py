@@ -65,6 +65,7 @@ CONTROLLER_MODULES = (
     "ppcdm_ctrl.control.laws.acat",
     "ppcdm_ctrl.control.laws.base",
     "ppcdm_ctrl.control.laws.hold",
+    "ppcdm_ctrl.control.laws.mpc",
     "ppcdm_ctrl.control.laws.pretension",
     "ppcdm_ctrl.control.laws.table",
     "ppcdm_ctrl.model.geometry",
