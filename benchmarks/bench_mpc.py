@@ -26,7 +26,7 @@ import daqp
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-from bench_tick import copy_snapshot, fmt_us, record_closed_loop
+from bench_tick import HEADER, copy_snapshot, fmt_us, record_closed_loop
 
 from hal.types import SensorSnapshot
 from ppcdm_ctrl.control.controller import Controller
@@ -138,7 +138,8 @@ def main() -> None:
             ns, c = replay(rig, sc, rec, law, warm)
             res[label].append(ns)
             counts[label] = c
-    print(f"\ntick() over {len(rec.times)} ticks x {args.rounds} rounds:")
+    print(f"\ntick() over {len(rec.times)} ticks x {args.rounds} rounds (load {os.getloadavg()}):")
+    print(HEADER)
     med = {}
     for label, runs in res.items():
         ns = np.concatenate(runs)

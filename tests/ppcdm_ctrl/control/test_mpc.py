@@ -188,3 +188,28 @@ def test_mpc_reduces_the_swing_against_none_in_a_short_run() -> None:
     assert tens.min() > 0.0 and tens.max() < LIM.t_max_n
     counts = run.controller.law_counts
     assert counts["solved"] > 0.9 * (4.0 * C.rate_hz - 40)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("name", "angle"), [("table4-10deg", 0.95), ("sea-state-2", 0.95),
+                                             ("push", 0.93)])  # fmt: skip
+def test_mpc_meets_the_targets_in_a_whole_scenario(name: str, angle: float) -> None:
+    """The whole scenario on the direct backend: the angle reduction (>= 95 %; the push, its y
+    swing: measured 95.2-95.3 %, hold 86.7 %, so 93 % here, as a tick that times out uses hold)
+    and >= 99 % space against the crane without the cables; no slack, none over t_max."""
+    from ppcdm_ctrl.tools.offline import run_closed_loop
+    from sim_plant.metrics import add_reductions, compute_metrics
+    from sim_plant.run import run_scenario
+    from sim_plant.scenario import load_scenario
+
+    sc = load_scenario(name)
+    base = run_scenario(RIG, sc).metrics
+    run = run_closed_loop(RIG, sc, "mpc")
+    m = dict(compute_metrics(run.record, RIG.weight_n, True, t_from_s=sc.metrics_from_s))
+    add_reductions(base, m)
+    assert m["eta_theta_y"] >= angle
+    if name != "push":  # no x swing and no swing space without the cables there
+        assert m["eta_theta_x"] >= angle and m["eta_space"] >= 0.99
+    assert m["slack_events"] == 0
+    assert m["cable_tension_max_n"] < LIM.t_max_n
+    assert not [t for t in run.transitions if t.source.name == "ACTIVE"]
