@@ -60,6 +60,19 @@ controller:
     stiffness_n_m: 600.0
     damping_n_s_m: 150.0
     feedforward: true
+  mpc:                         # the predictive law (docs/control.md, the predictive law)
+    step_s: 0.05               # prediction step; horizon = 12 x 0.05 = 0.6 s
+    horizon_steps: 12
+    position_scale_m: 0.005    # Bryson scales of the cost (smaller = heavier)
+    velocity_scale_m_s: 0.05
+    tension_scale_n: 150.0
+    tension_step_scale_n: 100.0
+    terminal_factor: 5.0
+    tension_margin_n: 5.0      # the plan stays >= t_min + 5 N
+    lift_margin: 0.05          # and its vertical pull <= 95 % of the lift limit
+    deck_prediction: taylor
+    solver_time_limit_s: 0.002 # a slower solve: hold's demand for that tick (counted)
+    iteration_limit: 200
   limits:
     t_min_n: 10.0
     t_max_n: 300.0

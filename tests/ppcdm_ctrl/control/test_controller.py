@@ -142,7 +142,7 @@ def test_unknown_law_is_refused() -> None:
     with pytest.raises(
         ValueError,
         match=re.escape(
-            "controller.law: value 'pid' is not allowed: use one of acat, hold, pretension"
+            "controller.law: value 'pid' is not allowed: use one of acat, hold, mpc, pretension"
         ),
     ):
         Controller(RIG, "pid")
