@@ -52,7 +52,7 @@ sensors:
   winch_encoder_rate_hz: 200.0
 controller:
   rate_hz: 200.0
-  law: hold                    # acat (the paper's) or hold (position hold, beyond the paper)
+  law: hold                    # acat (the paper's), hold (position hold), mpc (predictive) or pretension
   pretension_ramp_s: 0.1
   engage_ramp_s: 0.1           # the law fades in over this on entering ACTIVE
   max_tension_rate_n_s: 1000.0   # target slew limit: the tension loop follows it (docs/control.md)
@@ -68,6 +68,19 @@ controller:
     stiffness_n_m: 600.0
     damping_n_s_m: 150.0
     feedforward: true
+  mpc:                         # the predictive law (docs/control.md, the predictive law)
+    step_s: 0.05               # prediction step; horizon = 12 x 0.05 = 0.6 s
+    horizon_steps: 12
+    position_scale_m: 0.005    # Bryson scales of the cost (smaller = heavier)
+    velocity_scale_m_s: 0.05
+    tension_scale_n: 150.0
+    tension_step_scale_n: 100.0
+    terminal_factor: 5.0
+    tension_margin_n: 5.0      # the plan stays >= t_min + 5 N
+    lift_margin: 0.05          # and its vertical pull <= 95 % of the lift limit
+    deck_prediction: taylor
+    solver_time_limit_s: 0.002 # a slower solve: hold's demand for that tick (counted)
+    iteration_limit: 200
   limits:
     t_min_n: 10.0
     t_max_n: 300.0

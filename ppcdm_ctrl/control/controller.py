@@ -118,6 +118,8 @@ class Controller:
         self.guard = SlackGuard(c, rig.weight_n)
         self.outcome = Outcome()
         self._law_in = LawInputs(rig.payload.mass_kg, rig.gravity_m_s2, c)
+        if self._law.new_state is not None:
+            self._law_in.state = self._law.new_state(self._law_in)
         self._hoist_rate = Derivative()
         self._roll_acc = Derivative()
         self._pitch_acc = Derivative()
@@ -149,6 +151,12 @@ class Controller:
         self.supervisor.on_drive_loss = cfg.supervisor.on_drive_loss
         self.cfg = self.shaper.cfg = self.loop.cfg = self.assist.cfg = cfg
         self.guard.cfg = self._law_in.cfg = cfg
+
+    @property
+    def law_counts(self) -> dict[str, int]:
+        """The law's own counters (e.g. the predictive law's solves and fallbacks), or {}."""
+        counts = getattr(self._law_in.state, "counts", None)
+        return dict(counts) if counts is not None else {}
 
     def start(self, now_s: float) -> None:
         self.supervisor.start(now_s)
@@ -258,6 +266,7 @@ class Controller:
         x.roll_rad = snap.roll_rad if math.isfinite(snap.roll_rad) else 0.0
         x.pitch_rad = snap.pitch_rad if math.isfinite(snap.pitch_rad) else 0.0
         x.roll_rate_rad_s, x.pitch_rate_rad_s = snap.roll_rate_rad_s, snap.pitch_rate_rad_s
+        x.hoist_m = snap.hoist_m
         x.geometry = self.cables.update(
             est.theta_x_rad,
             est.theta_y_rad,
