@@ -151,6 +151,7 @@ class Daemon:
         self.ready_sent = False
         self.exit_code = 0
         self.recorder: Recorder | None = None
+        self._configured = False  # the backend's configure() succeeded (the bus is ours)
         self.can_logger: can.Listener | None = None
         self.backend: RigInterface | None = None
         self.controller: Controller | None = None
@@ -279,6 +280,7 @@ class Daemon:
             log.info("configuring the HAL (%s)", rig.hal.backend)
             self.backend = self.provider.create_backend(rig)
             self.backend.configure()
+            self._configured = True
             self._start_recording()
             self.state_dir.mark_running(self.run_id)
             if d.autostart and self.latch is None:
@@ -634,10 +636,12 @@ class Daemon:
         self._wait(lambda: not self._hal_busy, 5.0)  # a disarm in progress finishes first
         clean = False
         try:
-            if self.backend is not None:
+            if self.backend is not None and self._configured:
                 self.backend.deactivate()
                 self.armed = False
                 log.info("drives disabled")
+            elif self.backend is not None:  # configure() failed: the drives were never touched
+                log.info("the HAL was never configured: nothing was sent to the drives")
             clean = True
         finally:
             close = getattr(self.backend, "close", None)

@@ -43,3 +43,6 @@ def test_run_on_a_missing_driver_exits_1_with_one_error(
         f"is the {interface!r} driver and its vendor library installed" in errors[0]
     ), log
     assert "drives enabled" not in log and "-> PRETENSION" not in log, log
+    # and it does not claim to have disabled drives it never reached
+    assert "drives disabled" not in log, log
+    assert "the HAL was never configured: nothing was sent to the drives" in log, log
