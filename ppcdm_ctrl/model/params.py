@@ -410,7 +410,7 @@ class Controller(Section):
         0.1, ge=0, le=60, description="the law's demand fades in over this on entering ACTIVE"
     )
     max_tension_rate_n_s: float = Field(
-        1000.0, gt=0, le=1e6, description="slew limit of every target tension"
+        2000.0, gt=0, le=1e6, description="slew limit of every target tension"
     )
     stop_ramp_s: float = Field(1.0, gt=0, le=60, description="ramp down to pretension on stop")
     estimator: Estimator = Field(default_factory=Estimator)
