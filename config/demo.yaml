@@ -52,7 +52,7 @@ controller:
   law: hold                    # acat (the paper's) or hold (position hold, beyond the paper)
   pretension_ramp_s: 0.1
   engage_ramp_s: 0.1           # the law fades in over this on entering ACTIVE
-  max_tension_rate_n_s: 2000.0   # target slew limit of every target tension (docs/control.md)
+  max_tension_rate_n_s: 1000.0   # target slew limit: the tension loop follows it (docs/control.md)
   stop_ramp_s: 1.0
   estimator:
     sigma_meas_deg: 0.06       # angle sensor noise 0.05 deg (1 sigma) + quantisation 0.01/sqrt(12)

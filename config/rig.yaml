@@ -55,7 +55,7 @@ controller:
   law: hold                    # acat (the paper's), hold (position hold), mpc (predictive) or pretension
   pretension_ramp_s: 0.1
   engage_ramp_s: 0.1           # the law fades in over this on entering ACTIVE
-  max_tension_rate_n_s: 2000.0   # target slew limit of every target tension (docs/control.md)
+  max_tension_rate_n_s: 1000.0   # target slew limit: the tension loop follows it (docs/control.md)
   stop_ramp_s: 1.0
   estimator:
     sigma_meas_deg: 0.06       # angle sensor noise 0.05 deg (1 sigma) + quantisation 0.01/sqrt(12)
@@ -69,6 +69,7 @@ controller:
     damping_n_s_m: 150.0
     feedforward: true
   mpc:                         # the predictive law (docs/control.md, the predictive law)
+    max_tension_rate_n_s: 2000.0 # its own target slew limit: its plan assumes the steps are followed
     step_s: 0.05               # prediction step; horizon = 12 x 0.05 = 0.6 s
     horizon_steps: 12
     position_scale_m: 0.005    # Bryson scales of the cost (smaller = heavier)

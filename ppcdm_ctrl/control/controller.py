@@ -112,7 +112,7 @@ class Controller:
         self.supervisor = Supervisor(
             c.limits, SensorRanges.from_rig(rig), c.supervisor.on_drive_loss
         )
-        self.shaper = TargetShaper(c)
+        self.shaper = TargetShaper(c, self.law)
         self.loop = TensionLoop(c, rig.winch)
         self.assist = TensionAssist(c, rig.weight_n)
         self.guard = SlackGuard(c, rig.weight_n)

@@ -22,8 +22,9 @@ Vec3 = tuple[float, float, float]
 class TargetShaper:
     """Shapes the allocator's tensions into this tick's targets; remembers the last one."""
 
-    def __init__(self, cfg: Controller) -> None:
+    def __init__(self, cfg: Controller, law: str = "") -> None:
         self.cfg = cfg
+        self.law = law  # the law that runs: mpc has its own slew limit (it plans the steps)
         self._ramp_start_s = math.nan
         self._ramp_from: Vec3 = (0.0, 0.0, 0.0)
         self.last: Vec3 = (cfg.limits.t_pre_n,) * 3
@@ -66,7 +67,8 @@ class TargetShaper:
             target = res.pretension_n
         else:
             self._ramp_start_s = math.nan
-            step = cfg.max_tension_rate_n_s * (1.0 / cfg.rate_hz)
+            rate = cfg.mpc.max_tension_rate_n_s if self.law == "mpc" else cfg.max_tension_rate_n_s
+            step = rate * (1.0 / cfg.rate_hz)
             t, p = target, self.last
             target = (
                 min(max(t[0], p[0] - step), p[0] + step),

@@ -228,6 +228,13 @@ class Mpc(Section):
     payload from the hold point, tension away from the pretension, tension change per step.
     """
 
+    max_tension_rate_n_s: float = Field(
+        2000.0,
+        gt=0,
+        le=1e6,
+        description="slew limit of every target tension while mpc runs (its plan assumes the "
+        "tensions follow its steps); the other laws: controller.max_tension_rate_n_s",
+    )
     step_s: float = Field(
         0.05, ge=0.005, le=0.5, description="prediction step; the input is held over it"
     )
@@ -410,7 +417,7 @@ class Controller(Section):
         0.1, ge=0, le=60, description="the law's demand fades in over this on entering ACTIVE"
     )
     max_tension_rate_n_s: float = Field(
-        2000.0, gt=0, le=1e6, description="slew limit of every target tension"
+        1000.0, gt=0, le=1e6, description="slew limit of every target tension (mpc: its own)"
     )
     stop_ramp_s: float = Field(1.0, gt=0, le=60, description="ramp down to pretension on stop")
     estimator: Estimator = Field(default_factory=Estimator)

@@ -30,6 +30,7 @@ RESTART_ONLY: dict[str, str] = {
     "controller.law": "the anti-swing law",
     "controller.limits": "a safety limit of the supervisor",
     "controller.max_tension_rate_n_s": "a safety limit (the slew of every target tension)",
+    "controller.mpc.max_tension_rate_n_s": "a safety limit (the slew of every target tension)",
     "controller.stop_ramp_s": "the safe stop's ramp",
     "controller.tension_loop.mode": "the drives' mode (cyclic synchronous torque or velocity)",
     "controller.assist.enabled": "a mode (tension assist on or off)",

@@ -55,6 +55,7 @@ RESTART = [
     ("controller.limits.stale_after_s", 0.1, "a safety limit of the supervisor"),
     ("controller.limits.pretension", "constant", "a safety limit of the supervisor"),
     ("controller.max_tension_rate_n_s", 3000.0, "a safety limit (the slew"),
+    ("controller.mpc.max_tension_rate_n_s", 3000.0, "a safety limit (the slew"),
     ("controller.tension_loop.mode", "velocity", "the drives' mode"),
     ("controller.law", "acat", "the anti-swing law"),
     ("controller.rate_hz", 100.0, "the loop's rate"),
@@ -115,7 +116,7 @@ def test_every_restart_only_key_exists_in_the_schema() -> None:
     dump = Rig().model_dump()
     paths = set(changed_keys(dump, {key: None for key in dump}))  # top-level keys only
     paths |= set(changed_keys(dump["controller"], {}, "controller."))
-    for section in ("limits", "tension_loop", "assist"):
+    for section in ("limits", "tension_loop", "assist", "mpc"):
         paths |= set(changed_keys(dump["controller"][section], {}, f"controller.{section}."))
     for key in RESTART_ONLY:
         assert key in paths or any(p.startswith(f"{key}.") for p in paths), key
