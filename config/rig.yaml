@@ -55,7 +55,7 @@ controller:
   law: hold                    # acat (the paper's), hold (position hold), mpc (predictive) or pretension
   pretension_ramp_s: 0.1
   engage_ramp_s: 0.1           # the law fades in over this on entering ACTIVE
-  max_tension_rate_n_s: 1000.0   # target slew limit: the tension loop follows it (docs/control.md)
+  max_tension_rate_n_s: 2000.0   # target slew limit of every target tension (docs/control.md)
   stop_ramp_s: 1.0
   estimator:
     sigma_meas_deg: 0.06       # angle sensor noise 0.05 deg (1 sigma) + quantisation 0.01/sqrt(12)
@@ -98,6 +98,7 @@ controller:
     slack_margin_n: 2.0
     overload_margin_n: 30.0
     headroom_n: 40.0           # allocation targets stay below t_max - 40 N (tracking overshoot)
+    slack_guard: false         # off until the laws are re-measured with it (docs/control.md)
     floor_headroom_n: 5.0      # and above t_min + 5 N (tracking undershoot; docs/control.md)
     lift_floor_fraction: 0.10  # lifting cable >= 10 % of m g (DNV-RP-H103's slack-sling criterion)
     lift_margin_fraction: 0.10 # the slack guard gives back vertical pull below (0.10 + 0.10) m g

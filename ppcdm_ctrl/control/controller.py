@@ -310,6 +310,8 @@ class Controller:
             lost = self.supervisor.lost_drive
         else:
             base = self.assist.limits(base, snap.lift_tension_n, dt, geo)
+        if not self.cfg.limits.slack_guard:
+            return base
         g = self.guard
         return g.limits(
             base, geo.ez_inertial, snap.tension_n, self.shaper.last, snap.lift_tension_n, dt, lost

@@ -316,6 +316,11 @@ class Limits(Section):
     headroom_n: float = Field(
         40.0, ge=0, le=1e5, description="targets stay this far below t_max (tracking overshoot)"
     )
+    slack_guard: bool = Field(
+        False,
+        description="the slack guard (limits tightened from the load cells; docs/control.md): "
+        "off by default until the laws are re-tuned and re-measured with it",
+    )
     floor_headroom_n: float = Field(
         5.0, ge=0, le=1e5, description="targets stay this far above t_min (tracking undershoot)"
     )
@@ -417,7 +422,7 @@ class Controller(Section):
         0.1, ge=0, le=60, description="the law's demand fades in over this on entering ACTIVE"
     )
     max_tension_rate_n_s: float = Field(
-        1000.0, gt=0, le=1e6, description="slew limit of every target tension (mpc: its own)"
+        2000.0, gt=0, le=1e6, description="slew limit of every target tension (mpc: its own)"
     )
     stop_ramp_s: float = Field(1.0, gt=0, le=60, description="ramp down to pretension on stop")
     estimator: Estimator = Field(default_factory=Estimator)

@@ -32,6 +32,7 @@ ANTI_SWING_MARGIN_N = 5.0
 def _rig(**changes: dict) -> Rig:
     """The shipped rig with *changes* (section -> {key: value}) in ``controller``."""
     data = shipped_rig().model_dump()
+    data["controller"]["limits"]["slack_guard"] = True  # what these tests measure
     for section, values in changes.items():
         target = data["controller"] if section == "controller" else data["controller"][section]
         target.update(values)
