@@ -17,6 +17,14 @@ acts on: adds the sensor delay and the sample age).
 Sources: open loop (cables detached) for ``--open`` scenarios, and the closed loop with
 ``--closed-law`` for ``--closed`` scenarios (snapshots recorded by ``bench_tick``).
 
+The process models (``controller.estimator.model``), in the same run: the closed loop's recorded
+snapshots are replayed through a whole ``Controller`` once per model (the deck-driven model
+needs the controller's cable geometry, load cells and ship sensor), on the same plant trajectory.
+Per model: the **lag** (the shift τ of the true rate, in physics steps up to ±150 ms, that
+minimises the RMS of estimate(t) - true(t - τ) at the ticks) and the RMS error at the tick
+time, in deg/s and as % of the true rate's RMS; the last column is its ratio to the
+constant-velocity model's.
+
 Run: .venv/bin/python benchmarks/bench_rate_estimate.py [--open table4-5deg,sea-state-2]
 """
 
@@ -28,11 +36,14 @@ import os
 from dataclasses import dataclass
 
 import numpy as np
-from bench_tick import record_closed_loop
+from bench_tick import copy_snapshot, record_closed_loop
 
-from ppcdm_ctrl.control.controller import MAX_DT_S
+from hal.types import SensorSnapshot
+from ppcdm_ctrl.control.controller import MAX_DT_S, Controller
 from ppcdm_ctrl.control.estimator import EstimatorConfig, FiniteDifferenceRate, SwingEstimator
+from ppcdm_ctrl.model.config_loader import load_model
 from ppcdm_ctrl.model.params import Rig, load_rig
+from sim_plant.backend import DirectPlantBackend
 from sim_plant.observe import TRUTH_INDEX
 from sim_plant.plant import Plant
 from sim_plant.scenario import Scenario, load_scenario
@@ -187,6 +198,157 @@ def report(rig: Rig, s: Samples, q_scales: list[float], cutoffs: list[float], se
         )
 
 
+MODELS = ("constant_velocity", "deck_pendulum")
+MAX_LAG_S = 0.15
+
+
+def with_model(rig: Rig, model: str, mass: bool) -> Rig:
+    """*rig* with ``controller.estimator.model`` and ``.mass.enabled`` set."""
+    doc = rig.model_dump()
+    doc["controller"]["estimator"]["model"] = model
+    doc["controller"]["estimator"]["mass"]["enabled"] = mass
+    return load_model(Rig, f"{RIG_FILE} (estimator.model {model})", doc)
+
+
+def replay_rates(rig: Rig, sc: Scenario, law: str, rec) -> tuple[np.ndarray, float]:
+    """The controller's own rate estimate (rad/s, per tick) on the recorded snapshots, and the
+    mass estimate at the end (kg)."""
+    ctl = Controller(rig, law, base_z_m=sc.base_height_m)
+    snap = SensorSnapshot()
+    out = np.empty((len(rec.times), 2))
+    for i, (now, dt, src) in enumerate(zip(rec.times, rec.dts, rec.snaps, strict=True)):
+        copy_snapshot(src, snap)
+        if i == 0:
+            ctl.start(now)
+        ctl.tick(now, dt, snap)
+        e = ctl.estimator.estimate
+        out[i, 0], out[i, 1] = e.rate_x_rad_s, e.rate_y_rad_s
+    return out, ctl.mass.mass_kg
+
+
+def lag_and_error(t: np.ndarray, rate: np.ndarray, truth: np.ndarray, dt: float):
+    """(lag s, RMS error at lag 0 per axis in rad/s): the lag minimises the RMS over both axes
+    of rate(t) - truth(t - lag)."""
+    k0 = np.round(t / dt).astype(int)
+    n = truth.shape[0]
+    best = (math.inf, 0)
+    for shift in range(-round(MAX_LAG_S / dt), round(MAX_LAG_S / dt) + 1):
+        k = np.clip(k0 - shift, 0, n - 1)
+        e = float(np.mean((rate - truth[k]) ** 2))
+        if e < best[0]:
+            best = (e, shift)
+    k = np.clip(k0, 0, n - 1)
+    return best[1] * dt, rms(rate - truth[k])
+
+
+class _OpenLoopBackend(DirectPlantBackend):
+    """The direct backend on a plant with the cables detached; keeps the true swing rates of
+    every physics step."""
+
+    def __init__(self, rig: Rig, sc: Scenario) -> None:
+        super().__init__(rig, sc, record=False)
+        self.plant = Plant(rig, sc, cables_attached=False, drive_mode="velocity")
+        self.rates: list[tuple[float, float]] = []
+        self._append()
+
+    def _append(self) -> None:
+        if hasattr(self, "rates"):
+            tr = self.plant.truth()
+            ix, iy = TRUTH_INDEX["theta_x_rate_rad_s"], TRUTH_INDEX["theta_y_rate_rad_s"]
+            self.rates.append((tr[ix], tr[iy]))
+
+
+def open_loop_rates(rig: Rig, sc: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Cables detached: (tick times, rates per model (model, tick, axis), true rates per physics
+    step, mass estimate at the end). The controller's own estimate and cable-model steps
+    (``Controller._estimate``, ``_geometry``) run every tick as in ACTIVE, one controller per
+    model on the same snapshots."""
+    backend = _OpenLoopBackend(rig, sc)
+    ctls = [Controller(with_model(rig, m, True), "hold", base_z_m=sc.base_height_m) for m in MODELS]
+    period = 1.0 / rig.controller.rate_hz
+    n = int(sc.duration_s * rig.controller.rate_hz + 1e-9) + 1
+    snap = SensorSnapshot()
+    out = np.empty((len(MODELS), n, 2))
+    times = np.arange(n) * period
+    for i, now in enumerate(times):
+        backend.read(float(now), snap)
+        for j, ctl in enumerate(ctls):
+            est = ctl._estimate(snap, period)
+            ctl._geometry(est, snap, period)
+            out[j, i, 0], out[j, i, 1] = est.rate_x_rad_s, est.rate_y_rad_s
+    return times, out, np.array(backend.rates), ctls[0].mass.mass_kg
+
+
+def open_loop_models(rig: Rig, sc: Scenario, settle: float) -> None:
+    """Both process models on the open-loop swing (what the 30 ms / 17 % were measured on)."""
+    t, rates, truth, m_end = open_loop_rates(rig, sc)
+    _print_models(
+        f"{sc.name}, open loop, mass estimate {m_end:.2f} kg", t, rates, truth, sc, settle
+    )
+
+
+def _print_models(label: str, t, rates, truth, sc: Scenario, settle: float) -> None:
+    keep = t >= settle
+    k = np.clip(np.round(t[keep] / sc.physics_dt_s).astype(int), 0, truth.shape[0] - 1)
+    scale = rms(truth[k])
+    print(f"\n{label}; true rate RMS x {scale[0] * DEG:.2f}, y {scale[1] * DEG:.2f} deg/s")
+    print(
+        f"  {'model':20s} {'lag ms':>7s} {'RMS err @tick x':>16s} {'y':>7s} {'% x':>6s} "
+        f"{'% y':>6s} {'vs cv':>6s}"
+    )
+    base = math.nan
+    for model, rate in zip(MODELS, rates, strict=True):
+        lag, err = lag_and_error(t[keep], rate[keep], truth, sc.physics_dt_s)
+        rel = err / scale
+        total = float(np.hypot(*err))
+        if model == MODELS[0]:
+            base = total
+        print(
+            f"  {model:20s} {1e3 * lag:7.0f} {err[0] * DEG:16.3f} {err[1] * DEG:7.3f} "
+            f"{100 * rel[0]:6.1f} {100 * rel[1]:6.1f} {total / base:6.2f}"
+        )
+
+
+def compare_models(rig: Rig, sc: Scenario, law: str, settle: float, mass: bool) -> None:
+    """Both process models on one recorded closed loop (the config's model drives the loop)."""
+    rec = record_closed_loop(rig, sc, law)
+    ix, iy = TRUTH_INDEX["theta_x_rate_rad_s"], TRUTH_INDEX["theta_y_rate_rad_s"]
+    truth = rec.truth[:, [ix, iy]]
+    t = np.array(rec.times)
+    keep = t >= settle
+    k = np.clip(np.round(t[keep] / sc.physics_dt_s).astype(int), 0, truth.shape[0] - 1)
+    scale = rms(truth[k])
+    print(
+        f"\n{sc.name}, closed loop ({law}, run with estimator.model "
+        f"{rig.controller.estimator.model}), {t.size} ticks; true rate RMS x {scale[0] * DEG:.2f},"
+        f" y {scale[1] * DEG:.2f} deg/s; mass estimate {'on' if mass else 'off'} in the replay"
+    )
+    print(
+        f"  {'model':20s} {'lag ms':>7s} {'RMS err @tick x':>16s} {'y':>7s} {'% x':>6s} "
+        f"{'% y':>6s} {'vs cv':>6s} {'mass kg':>8s}"
+    )
+    base = math.nan
+    for model in MODELS:
+        rate, m_end = replay_rates(with_model(rig, model, mass), sc, law, rec)
+        lag, err = lag_and_error(t[keep], rate[keep], truth, sc.physics_dt_s)
+        rel = err / scale
+        total = float(np.hypot(*err))
+        if model == MODELS[0]:
+            base = total
+        print(
+            f"  {model:20s} {1e3 * lag:7.0f} {err[0] * DEG:16.3f} {err[1] * DEG:7.3f} "
+            f"{100 * rel[0]:6.1f} {100 * rel[1]:6.1f} {total / base:6.2f} {m_end:8.2f}"
+        )
+
+
+def _shortened(name: str, duration_s: float) -> Scenario:
+    """The standard scenario *name*, cut to at most *duration_s*."""
+    doc = load_scenario(name).model_dump()
+    doc["duration_s"] = min(doc["duration_s"], duration_s)
+    doc["metrics_from_s"] = min(doc["metrics_from_s"], 0.5 * doc["duration_s"])
+    return load_model(Scenario, f"{name} (--models-duration)", doc)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--open", default="table4-5deg,sea-state-2", help="open-loop scenarios")
@@ -195,6 +357,18 @@ def main() -> None:
     ap.add_argument("--q-scales", default="0.1,1,10,100", help="multiples of the config q")
     ap.add_argument("--cutoffs", default="1,2,5,10", help="finite-difference cutoffs, Hz")
     ap.add_argument("--settle", type=float, default=1.0, help="seconds left out at the start")
+    ap.add_argument(
+        "--models", default="table4-5deg,sea-state-2", help="closed-loop model comparison ('' none)"
+    )
+    ap.add_argument(
+        "--open-models",
+        default="table4-5deg,sea-state-2",
+        help="open-loop model comparison ('' none)",
+    )
+    ap.add_argument("--models-duration", type=float, default=60.0, help="s per comparison run")
+    ap.add_argument(
+        "--mass", choices=("on", "off", "config"), default="config", help="mass estimate in it"
+    )
     args = ap.parse_args()
     rig = load_rig(os.path.abspath(RIG_FILE))
     a, c = rig.sensors.swing_angle, rig.controller.estimator
@@ -212,6 +386,12 @@ def main() -> None:
     ]
     for s in sources:
         report(rig, s, q_scales, cutoffs, args.settle)
+    mass = rig.controller.estimator.mass.enabled if args.mass == "config" else args.mass == "on"
+    for name in (n for n in args.open_models.split(",") if n):
+        open_loop_models(rig, _shortened(name, args.models_duration), args.settle)
+    for name in (n for n in args.models.split(",") if n):
+        sc = _shortened(name, args.models_duration)
+        compare_models(rig, sc, args.closed_law, args.settle, mass)
 
 
 if __name__ == "__main__":

@@ -17,9 +17,13 @@ minimum (and as % of the static weight), slack events and the supervisor's state
 Target (issue 14): >= 90 % angle reduction in every case for the best law, no slack or
 over-limit cable; the last column says per case which law is best and whether it meets that.
 
+``--set KEY=VALUE`` (repeatable) changes the controller's config only (the simulated rig keeps
+the file's value), e.g. ``--set controller.estimator.mass.enabled=false``; VALUE is read as
+YAML (true, 0.5, deck_pendulum).
+
 Run: nice -n 10 .venv/bin/python benchmarks/robustness.py [--scenario sea-state-2]
      [--duration 30] [--laws acat,hold] [--cases nominal,mass-40,lever0] [--workers 2]
-     [--out r.json]
+     [--set controller.estimator.model=constant_velocity] [--out r.json]
 """
 
 from __future__ import annotations
@@ -134,13 +138,46 @@ def _case(name: str) -> Case:
     raise SystemExit(f"--cases: no case {name!r}; cases: {', '.join(c[0] for c in CASES)}")
 
 
-def _world(case: str, scenario: str, duration: float | None) -> tuple[Rig, Rig, Any]:
+def _overrides(pairs: list[str]) -> list[tuple[list[str], Any]]:
+    """``KEY=VALUE`` strings as (key path, YAML value); SystemExit naming a malformed one."""
+    import yaml
+
+    out = []
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"--set: expected KEY=VALUE (e.g. controller.law=hold), got {pair!r}")
+        out.append((key.split("."), yaml.safe_load(value)))
+    return out
+
+
+def _controller_config(overrides: list[tuple[list[str], Any]]) -> Rig:
+    """The rig file with the --set overrides (validated as the loader validates a file)."""
+    config = load_rig(RIG_FILE)
+    if not overrides:
+        return config
+    doc = config.model_dump()
+    for path, value in overrides:
+        node = doc
+        for k in path[:-1]:
+            if not isinstance(node, dict) or k not in node:
+                raise SystemExit(f"--set: {'.'.join(path)}: no key {k!r} in {RIG_FILE}")
+            node = node[k]
+        if path[-1] not in node:
+            raise SystemExit(f"--set: {'.'.join(path)}: no key {path[-1]!r} in {RIG_FILE}")
+        node[path[-1]] = value
+    return load_model(Rig, f"{RIG_FILE} (--set)", doc)
+
+
+def _world(
+    case: str, scenario: str, duration: float | None, overrides: list | None = None
+) -> tuple[Rig, Rig, Any]:
     """(the controller's rig, the simulated rig, the scenario) of one case."""
     from sim_plant.scenario import Scenario, load_scenario
 
     _, rig_change, scenario_change = _case(case)
-    config = load_rig(RIG_FILE)
-    rig_doc = config.model_dump()
+    config = _controller_config(overrides or [])
+    rig_doc = load_rig(RIG_FILE).model_dump()
     rig_change(rig_doc)
     plant_rig = load_model(Rig, f"{RIG_FILE} ({case})", rig_doc)
     sc_doc = load_scenario(scenario).model_dump()
@@ -152,13 +189,13 @@ def _world(case: str, scenario: str, duration: float | None) -> tuple[Rig, Rig, 
     return config, plant_rig, sc
 
 
-def run_job(job: tuple[str, str, str, float | None]) -> dict:
+def run_job(job: tuple[str, str, str, float | None, list]) -> dict:
     """One case x law (or 'none': cables detached) on one scenario; plain, picklable data."""
     from sim_plant.metrics import compute_metrics
     from sim_plant.run import run_scenario
 
-    case, law, scenario, duration = job
-    config, plant_rig, sc = _world(case, scenario, duration)
+    case, law, scenario, duration, overrides = job
+    config, plant_rig, sc = _world(case, scenario, duration, overrides)
     t0 = time.perf_counter()
     out: dict = {"case": case, "law": law}
     if law == "none":
@@ -170,6 +207,13 @@ def run_job(job: tuple[str, str, str, float | None]) -> dict:
         run = run_closed_loop(config, sc, law, plant_rig=plant_rig, base_z_m=lever)
         metrics = dict(compute_metrics(run.record, plant_rig.weight_n, True, sc.metrics_from_s))
         out["state_end"] = run.controller.supervisor.state.name
+        mass = run.controller.mass
+        out["mass_kg"] = {
+            "config": config.payload.mass_kg,
+            "true": plant_rig.payload.mass_kg,
+            "estimate_end": mass.mass_kg if config.controller.estimator.mass.enabled else None,
+            "frozen_ticks": mass.frozen,
+        }
         out["left_active"] = [
             f"{t.t_s:.2f} s {t.target.name}: {t.cause}"
             for t in run.transitions
@@ -238,6 +282,24 @@ def table(results: list[dict], laws: list[str]) -> tuple[str, list[str]]:
     return "\n".join(lines), verdicts
 
 
+def mass_lines(results: list[dict]) -> str:
+    """The mass estimate at the end of each closed-loop run against the true mass."""
+    lines = [
+        "| case | law | true kg | estimate kg | error % | frozen ticks |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        m = r.get("mass_kg")
+        if not m or m["estimate_end"] is None:
+            continue
+        err = 100 * (m["estimate_end"] - m["true"]) / m["true"]
+        lines.append(
+            f"| {r['case']} | {r['law']} | {m['true']:.2f} | {m['estimate_end']:.2f} "
+            f"| {err:+.1f} | {m['frozen_ticks']} |"
+        )
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenario", default="sea-state-2", help="standard name or file")
@@ -247,13 +309,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cases", default=",".join(DEFAULT_CASES), help="comma-separated")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default=None, help="write the results as JSON here")
+    ap.add_argument(
+        "--set", action="append", default=[], help="KEY=VALUE in the controller's config"
+    )
     args = ap.parse_args(argv)
+    overrides = _overrides(args.set)
+    _controller_config(overrides)  # a bad key or value stops here, not in a worker
     laws = [x for x in args.laws.split(",") if x]
     for law in laws:
         if law not in LAW_NAMES:
             raise SystemExit(f"--laws: no law {law!r}; laws: {', '.join(LAW_NAMES)}")
     cases = [_case(x)[0] for x in args.cases.split(",") if x]
-    jobs = [(c, law, args.scenario, args.duration) for c in cases for law in ["none", *laws]]
+    jobs = [
+        (c, law, args.scenario, args.duration, overrides) for c in cases for law in ["none", *laws]
+    ]
     t0 = time.perf_counter()
     if args.workers > 1:
         with mp.get_context("spawn").Pool(args.workers) as pool:
@@ -261,16 +330,22 @@ def main(argv: list[str] | None = None) -> int:
     else:
         results = [run_job(j) for j in jobs]
     wall = time.perf_counter() - t0
-    _, _, sc = _world(cases[0], args.scenario, args.duration)
+    config, _, sc = _world(cases[0], args.scenario, args.duration, overrides)
+    e = config.controller.estimator
     print(
         f"robustness on {sc.name}: {sc.duration_s:g} s (metrics from {sc.metrics_from_s:g} s), "
-        f"seed {sc.seed}; controller config {os.path.relpath(RIG_FILE)}; wall {wall:.0f} s"
+        f"seed {sc.seed}; controller config {os.path.relpath(RIG_FILE)}"
+        f"{' with ' + ', '.join(args.set) if args.set else ''}; estimator.model {e.model}, "
+        f"mass estimate {'on' if e.mass.enabled else 'off'}; wall {wall:.0f} s"
     )
     text, verdicts = table(results, laws)
     print(text)
     print()
     for v in verdicts:
         print(v)
+    if e.mass.enabled:
+        print()
+        print(mass_lines(results))
     if args.out:
         with open(args.out, "w", encoding="utf-8") as fh:
             json.dump(results, fh, indent=1, default=float)

@@ -61,6 +61,15 @@ controller:
     sigma_meas_deg: 0.06       # angle sensor noise 0.05 deg (1 sigma) + quantisation 0.01/sqrt(12)
     q_accel_deg2_s3: 50.0
     gate_sigma: 5.0
+    model: constant_velocity   # or deck_pendulum: the pendulum driven by the deck and cables (docs/control.md)
+    pendulum_q_accel_deg2_s3: 2.0   # process noise of deck_pendulum
+    mass:                      # online payload mass from the load cells' vertical balance
+      enabled: true            # used by the laws, the lift limit, the assist and the slack guard
+      time_constant_s: 2.0
+      min_fraction: 0.5        # bounds, x payload.mass_kg
+      max_fraction: 2.0
+      max_accel_m_s2: 0.5      # not trusted above this vertical (deck) or hoist acceleration
+      max_rate_deg_s: 20.0     # nor above this swing rate
   acat:
     k_x_s: 2.0
     k_y_s: 2.0

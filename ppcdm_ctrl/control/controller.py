@@ -36,8 +36,10 @@ from ppcdm_ctrl.control.derivative import Derivative
 from ppcdm_ctrl.control.estimator import EstimatorConfig, SwingEstimator
 from ppcdm_ctrl.control.laws.base import LawInputs, Vec2, finite2
 from ppcdm_ctrl.control.laws.table import law_by_name
+from ppcdm_ctrl.control.mass_estimator import MassEstimate
 from ppcdm_ctrl.control.slack_guard import SlackGuard
 from ppcdm_ctrl.control.supervisor import Outcome, SensorRanges, State, Supervisor
+from ppcdm_ctrl.control.swing_drive import SwingDrive
 from ppcdm_ctrl.control.target_shaping import TargetShaper
 from ppcdm_ctrl.control.tension_loop import ZERO3, TensionLoop
 from ppcdm_ctrl.model.geometry import ArmGeometry
@@ -45,6 +47,7 @@ from ppcdm_ctrl.model.params import Controller as ControllerParams
 from ppcdm_ctrl.model.params import Rig
 
 MAX_DT_S = 0.05
+MASS_STEP = 0.005  # the limits follow the mass estimate in steps of 0.5 %
 DEGRADED_LAW = "hold"
 PASSIVE = (State.IDLE, State.FAULT, State.SAFE)
 
@@ -81,7 +84,8 @@ def _alloc_limits(cfg: ControllerParams, weight_n: float) -> AllocationLimits:
 
 def _estimator_noise(cfg: ControllerParams) -> tuple[float, float, float]:
     e = cfg.estimator
-    return math.radians(e.sigma_meas_deg), e.q_accel_deg2_s3 * (math.pi / 180) ** 2, e.gate_sigma
+    q = e.pendulum_q_accel_deg2_s3 if e.model == "deck_pendulum" else e.q_accel_deg2_s3
+    return math.radians(e.sigma_meas_deg), q * (math.pi / 180) ** 2, e.gate_sigma
 
 
 class Controller:
@@ -118,6 +122,12 @@ class Controller:
         self.guard = SlackGuard(c, rig.weight_n)
         self.outcome = Outcome()
         self._law_in = LawInputs(rig.payload.mass_kg, rig.gravity_m_s2, c)
+        # online estimation (controller.estimator): the deck-driven rate model's input, and the
+        # payload mass from the load cells' vertical balance (used when mass.enabled)
+        self.swing_drive = SwingDrive(rig.gravity_m_s2)
+        self.mass = MassEstimate(c.estimator.mass, rig.payload.mass_kg, rig.gravity_m_s2)
+        self._mass_used_kg = rig.payload.mass_kg
+        self._geo_current = False  # the cable model was updated last tick
         if self._law.new_state is not None:
             self._law_in.state = self._law.new_state(self._law_in)
         self._hoist_rate = Derivative()
@@ -146,7 +156,10 @@ class Controller:
         state (estimate, integrals, supervisor state) carries on.
         """
         self.estimator.set_noise(*_estimator_noise(cfg))
-        self.alloc_limits = _alloc_limits(cfg, self.rig.weight_n)
+        self.mass.cfg = cfg.estimator.mass
+        self.alloc_limits = _alloc_limits(cfg, self._mass_used_kg * self.rig.gravity_m_s2)
+        if not cfg.estimator.mass.enabled:
+            self._use_mass(self.rig.payload.mass_kg, cfg)
         self.supervisor.limits = cfg.limits
         self.supervisor.on_drive_loss = cfg.supervisor.on_drive_loss
         self.cfg = self.shaper.cfg = self.loop.cfg = self.assist.cfg = cfg
@@ -184,6 +197,7 @@ class Controller:
         if write_status != Status.OK:
             self.hal_errors["write"] += 1
         est = self._estimate(snap, dt)
+        self._geo_current = False
         sup, out = self.supervisor, self.outcome
         state = sup.judge(now_s, snap, read_status, write_status, out)
         out.clear()
@@ -239,6 +253,11 @@ class Controller:
         """Fold in a new swing sample; a repeated (bit-identical) value counts as missing, and
         after a gap longer than the staleness limit the filter restarts at the sample, so that
         neither a frozen sensor nor a long prediction leaves the estimate somewhere else."""
+        drive = None
+        if self.cfg.estimator.model == "deck_pendulum":
+            geo = self.cables.out if self._geo_current else None
+            drive = self.swing_drive.update(snap, geo, self._law_in.mass_kg, dt)
+        self.estimator.set_drive(drive)
         t = snap.swing_t_s
         z = (snap.theta_x_rad, snap.theta_y_rad)
         if t == self._last_swing_t or not math.isfinite(t):
@@ -280,7 +299,29 @@ class Controller:
             x.pitch_rad,
             dt,
         )
+        self._geo_current = True
+        if self.cfg.estimator.mass.enabled:
+            m = self.mass.update(
+                snap,
+                x.geometry,
+                (est.theta_x_rad, est.theta_y_rad),
+                (est.rate_x_rad_s, est.rate_y_rad_s),
+                x.roll_acc_rad_s2,
+                x.pitch_acc_rad_s2,
+                dt,
+            )
+            x.mass_kg = m
+            if abs(m - self._mass_used_kg) > MASS_STEP * self._mass_used_kg:
+                self._use_mass(m, self.cfg)
         return x.geometry
+
+    def _use_mass(self, mass_kg: float, cfg: ControllerParams) -> None:
+        """The weight the limits, the assist and the slack guard work with (rebuilt only when
+        the estimate has moved by MASS_STEP: the tick stays allocation-light)."""
+        w = mass_kg * self.rig.gravity_m_s2
+        self._mass_used_kg = self._law_in.mass_kg = mass_kg
+        self.alloc_limits = _alloc_limits(cfg, w)
+        self.assist.weight_n = self.guard.weight_n = w
 
     def _demand(self, now_s: float, state: State, geo: CableGeometry) -> Vec2:
         """The law's demand in ACTIVE and DEGRADED, faded in over ``engage_ramp_s`` (again on

@@ -18,6 +18,17 @@ Two interchangeable per-axis filters sit behind one shell:
 * ``"filterpy"``: filterpy's ``KalmanFilter``, kept as the reference; the tests check that the
   two agree to 1e-12.
 
+With the deck-driven model (``controller.estimator.model: deck_pendulum``) the caller gives
+each step a drive per axis, ``(w2, b)`` (``set_drive``): the linearised pendulum
+θ'' = -w2 θ + b, with w2 = T_lift / (m H) and b the known angular acceleration (the measured
+cable forces and the deck's motion, ``swing_drive.py``). It is discretised exactly for a
+constant drive over dt (c = cos ω dt, s = sin ω dt, ω = √w2):
+
+    F = [[c, s/ω], [-ω s, c]]      x' = F x + [(1 - c)/ω², s/ω] b
+
+with the same white-noise-acceleration Q. A zero drive is the constant-velocity model (to
+1e-12); no drive (None) runs the constant-velocity code itself.
+
 The shell validates and clamps ``dt``, treats ``None`` or non-finite samples as missing (predict
 only), gates each sample on its normalised innovation and counts what it did.
 """
@@ -35,6 +46,7 @@ __all__ = [
     "EstimatorConfig",
     "FiniteDifferenceRate",
     "SwingEstimator",
+    "pendulum_transition",
     "process_noise",
 ]
 
@@ -103,12 +115,26 @@ def process_noise(dt_s: float, q_accel_rad2_s3: float) -> tuple[float, float, fl
     )
 
 
+def pendulum_transition(dt_s: float, w2: float) -> tuple[float, float, float, float, float]:
+    """(F00 = F11, F01, F10, G0, G1) of θ'' = -w2 θ + b over dt_s, exact for a constant b.
+
+    w2 (1/s²) >= 0; below 1e-12 the limit (constant velocity with a constant acceleration).
+    """
+    if w2 < 1e-12:
+        return 1.0, dt_s, 0.0, 0.5 * dt_s * dt_s, dt_s
+    w = math.sqrt(w2)
+    c, s = math.cos(w * dt_s), math.sin(w * dt_s)
+    return c, s / w, -w * s, (1.0 - c) / w2, s / w
+
+
 class _AxisFilter(Protocol):
     """One axis' 2-state filter, split predict / innovation / update (no policy)."""
 
     def reset(self, angle_rad: float, rate_rad_s: float, p00: float, p11: float) -> None: ...
 
     def predict(self, dt_s: float, q: float) -> None: ...
+
+    def predict_driven(self, dt_s: float, q: float, w2: float, b: float) -> None: ...
 
     def innovation(self, z_rad: float, r: float) -> tuple[float, float]: ...
 
@@ -138,6 +164,18 @@ class _ScalarAxis:
         self.p01 = p01 + dt_s * p11 + q * dt2 / 2.0
         self.p11 = p11 + q * dt_s
 
+    def predict_driven(self, dt_s: float, q: float, w2: float, b: float) -> None:
+        f00, f01, f10, g0, g1 = pendulum_transition(dt_s, w2)
+        x0, x1 = self.x0, self.x1
+        self.x0 = f00 * x0 + f01 * x1 + g0 * b
+        self.x1 = f10 * x0 + f00 * x1 + g1 * b
+        p00, p01, p11 = self.p00, self.p01, self.p11
+        q00, q01, q11 = process_noise(dt_s, q)
+        # F P F' + Q with F = [[f00, f01], [f10, f00]]
+        self.p00 = f00 * f00 * p00 + 2.0 * f00 * f01 * p01 + f01 * f01 * p11 + q00
+        self.p01 = f00 * f10 * p00 + (f00 * f00 + f01 * f10) * p01 + f01 * f00 * p11 + q01
+        self.p11 = f10 * f10 * p00 + 2.0 * f10 * f00 * p01 + f00 * f00 * p11 + q11
+
     def innovation(self, z_rad: float, r: float) -> tuple[float, float]:
         return z_rad - self.x0, self.p00 + r
 
@@ -163,7 +201,7 @@ class _ScalarAxis:
 class _FilterpyAxis:
     """filterpy ``KalmanFilter`` (dim_x=2, dim_z=1); F, Q, R written in place each step."""
 
-    __slots__ = ("_F", "_Q", "_R", "_kf", "_z")
+    __slots__ = ("_F", "_Q", "_R", "_kf", "_u", "_z")
 
     def __init__(self) -> None:
         from filterpy.kalman import KalmanFilter  # reference only: not imported on the tick path
@@ -175,6 +213,8 @@ class _FilterpyAxis:
         self._Q = kf.Q
         self._R = kf.R
         self._z = np.zeros((1, 1))
+        self._u = np.zeros((1, 1))
+        kf.B = np.zeros((2, 1))
 
     def reset(self, angle_rad: float, rate_rad_s: float, p00: float, p11: float) -> None:
         kf = self._kf
@@ -184,9 +224,19 @@ class _FilterpyAxis:
     def predict(self, dt_s: float, q: float) -> None:
         q00, q01, q11 = process_noise(dt_s, q)
         F, Q = self._F, self._Q
-        F[0, 1] = dt_s
+        F[0, 0], F[0, 1], F[1, 0], F[1, 1] = 1.0, dt_s, 0.0, 1.0
         Q[0, 0], Q[0, 1], Q[1, 0], Q[1, 1] = q00, q01, q01, q11
         self._kf.predict()
+
+    def predict_driven(self, dt_s: float, q: float, w2: float, b: float) -> None:
+        f00, f01, f10, g0, g1 = pendulum_transition(dt_s, w2)
+        q00, q01, q11 = process_noise(dt_s, q)
+        kf, F, Q = self._kf, self._F, self._Q
+        F[0, 0], F[0, 1], F[1, 0], F[1, 1] = f00, f01, f10, f00
+        Q[0, 0], Q[0, 1], Q[1, 0], Q[1, 1] = q00, q01, q01, q11
+        kf.B[0, 0], kf.B[1, 0] = g0, g1
+        self._u[0, 0] = b
+        kf.predict(u=self._u)
 
     def innovation(self, z_rad: float, r: float) -> tuple[float, float]:
         kf = self._kf
@@ -233,6 +283,7 @@ class SwingEstimator:
         self.dt_clamped = 0  # steps whose dt was out of (0, max_dt_s] or non-finite
         self.relocks = 0  # axis re-initialisations after relock_after_rejects rejections
         self._view = EstimateView(0.0, 0.0, 0.0, 0.0, math.nan, math.nan)
+        self._drive: tuple[float, float, float, float] | None = None
 
     @property
     def config(self) -> EstimatorConfig:
@@ -275,8 +326,15 @@ class SwingEstimator:
         self._q = q
         self._gate2 = gate * gate
 
+    def set_drive(self, drive: tuple[float, float, float, float] | None) -> None:
+        """The drive ``(w2_x, b_x, w2_y, b_y)`` (1/s², rad/s²) of the next steps' predictions
+        (the driven pendulum, module docstring); None: the constant-velocity model. The caller
+        gives finite values."""
+        self._drive = drive
+
     def step(self, dt: float, z_x: float | None, z_y: float | None) -> EstimateView:
-        """Advance by dt (s) and fold in the angle samples z_x, z_y (rad; None if missing)."""
+        """Advance by dt (s) and fold in the angle samples z_x, z_y (rad; None if missing),
+        predicting with the drive last set (``set_drive``)."""
         if not math.isfinite(dt):
             # Unknown elapsed time: hold the state rather than guess a prediction.
             self.dt_clamped += 1
@@ -292,18 +350,27 @@ class SwingEstimator:
         self._step_axis(1, self._ay, dt, z_y)
         return self._refresh()
 
+    def _predict(self, i: int, f: _AxisFilter, dt: float) -> None:
+        d = self._drive
+        if d is None:
+            f.predict(dt, self._q)
+        elif i == 0:
+            f.predict_driven(dt, self._q, d[0], d[1])
+        else:
+            f.predict_driven(dt, self._q, d[2], d[3])
+
     def _step_axis(self, i: int, f: _AxisFilter, dt: float, z: float | None) -> None:
         if z is None or not math.isfinite(z):
             self.missing += 1
             if self._init[i]:
-                f.predict(dt, self._q)
+                self._predict(i, f, dt)
             return
         r = self._r
         if not self._init[i]:
             f.reset(z, 0.0, r, _RATE0_STD_RAD_S * _RATE0_STD_RAD_S)
             self._init[i] = True
             return
-        f.predict(dt, self._q)
+        self._predict(i, f, dt)
         y, s = f.innovation(z, r)
         if y * y <= self._gate2 * s:
             f.update(z, r)

@@ -193,6 +193,30 @@ class Sensors(Section):
     winch_encoder_rate_hz: float = Field(200.0, gt=0, le=100000, description="winch encoders")
 
 
+class MassEstimator(Section):
+    """Online payload mass from the vertical balance of the lifting-cable and anti-swing load
+    cells, low-passed and bounded; frozen while the payload or deck accelerates."""
+
+    enabled: bool = Field(True, description="use the estimate in the laws and limits")
+    time_constant_s: float = Field(2.0, gt=0, le=600, description="low-pass time constant")
+    min_fraction: float = Field(
+        0.5, gt=0, le=1, description="lower bound of the estimate, x payload.mass_kg"
+    )
+    max_fraction: float = Field(
+        2.0, ge=1, le=10, description="upper bound of the estimate, x payload.mass_kg"
+    )
+    max_accel_m_s2: float = Field(
+        0.5,
+        gt=0,
+        le=100,
+        description="not trusted while the hold point's vertical or the hoist's acceleration "
+        "exceeds this",
+    )
+    max_rate_deg_s: float = Field(
+        20.0, gt=0, le=1000, description="not trusted while a swing rate exceeds this"
+    )
+
+
 class Estimator(Section):
     """The swing-rate Kalman filter (per axis: angle and rate, white-noise acceleration)."""
 
@@ -203,6 +227,15 @@ class Estimator(Section):
         50.0, gt=0, le=1e8, description="process noise spectral density of the angle's accel."
     )
     gate_sigma: float = Field(5.0, ge=2, le=100, description="innovation gate (outlier rejection)")
+    model: Literal["constant_velocity", "deck_pendulum"] = Field(
+        "constant_velocity",
+        description="process model: constant velocity, or the linearised pendulum driven by the "
+        "measured deck motion and cable tensions",
+    )
+    pendulum_q_accel_deg2_s3: float = Field(
+        2.0, gt=0, le=1e8, description="process noise spectral density with model deck_pendulum"
+    )
+    mass: MassEstimator = Field(default_factory=MassEstimator)
 
 
 class Acat(Section):

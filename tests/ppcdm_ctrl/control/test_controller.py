@@ -80,10 +80,20 @@ class Feed:
         return s
 
 
+# The Feed's load cells do not balance the payload's weight (0.9 W on the lifting cable plus the
+# cables' pretension), so the Driver's controller works with the config's mass: the online mass
+# estimate (controller.estimator.mass) is off here; tests/.../test_mass_estimator.py covers it.
+RIG_CONFIG_MASS = _rig_with(
+    estimator=C.estimator.model_copy(
+        update={"mass": C.estimator.mass.model_copy(update={"enabled": False})}
+    )
+)
+
+
 class Driver:
     """A controller ticked on integer tick indices (t = k DT) with snapshots from a Feed."""
 
-    def __init__(self, law: str, feed: Feed | None = None, rig: Rig = RIG) -> None:
+    def __init__(self, law: str, feed: Feed | None = None, rig: Rig = RIG_CONFIG_MASS) -> None:
         self.ctl = Controller(rig, law)
         self.feed = feed or Feed()
         self.k = 0

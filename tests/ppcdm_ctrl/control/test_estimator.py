@@ -13,6 +13,7 @@ from ppcdm_ctrl.control.estimator import (
     EstimatorConfig,
     FiniteDifferenceRate,
     SwingEstimator,
+    pendulum_transition,
     process_noise,
 )
 
@@ -326,3 +327,65 @@ def test_finite_difference_constant_rate_and_gap() -> None:
     assert v.rate_x_rad_s == pytest.approx(0.1, rel=1e-9)
     assert fd.missing == 6
     assert fd.step(math.nan, 0.0, 0.0) == v
+
+
+# --- the deck-driven pendulum model (estimator.model: deck_pendulum) ----------------------------
+
+
+def test_pendulum_transition_is_exact_for_a_free_swing() -> None:
+    """θ'' = -w2 θ + b with constant b: the transition reproduces the closed-form solution."""
+    w2, b, dt = 4.9, 0.3, 0.05
+    f00, f01, f10, g0, g1 = pendulum_transition(dt, w2)
+    w = math.sqrt(w2)
+    th0, rate0 = 0.05, -0.1
+    # θ(t) = b/w2 + (θ0 - b/w2) cos wt + rate0/w sin wt
+    c, s = math.cos(w * dt), math.sin(w * dt)
+    th = b / w2 + (th0 - b / w2) * c + rate0 / w * s
+    rate = -(th0 - b / w2) * w * s + rate0 * c
+    assert f00 * th0 + f01 * rate0 + g0 * b == pytest.approx(th, abs=1e-14)
+    assert f10 * th0 + f00 * rate0 + g1 * b == pytest.approx(rate, abs=1e-14)
+    # w2 -> 0: constant velocity plus the constant acceleration b
+    assert pendulum_transition(dt, 0.0) == (1.0, dt, 0.0, 0.5 * dt * dt, dt)
+
+
+def test_zero_drive_is_the_constant_velocity_model() -> None:
+    theta, _ = pendulum(duration_s=5.0)
+    zx, zy = noisy(theta, SIGMA_RAD, 3), noisy(-theta, SIGMA_RAD, 4)
+    a, b = make(), make()
+    for x, y in zip(zx, zy, strict=True):
+        b.set_drive((0.0, 0.0, 0.0, 0.0))
+        va, vb = a.step(DT_S, x, y), b.step(DT_S, x, y)
+        assert va[:4] == pytest.approx(vb[:4], abs=1e-12)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_driven_pendulum_beats_constant_velocity_on_a_known_swing(backend: str) -> None:
+    """With the pendulum's own w2 as the drive, the rate error is far below the constant-velocity
+    model's at the same q (the model, not the noise tuning, carries the prediction)."""
+    length = 2.0
+    theta, rate = pendulum(length_m=length, zeta=0.0)
+    zx, zy = noisy(theta, SIGMA_RAD, 5), noisy(0.5 * theta, SIGMA_RAD, 6)
+    w2 = 9.81 / length
+    cv, dp = make(backend), make(backend)
+    dp.set_drive((w2, 0.0, w2, 0.0))
+    e_cv, e_dp = [], []
+    for k, (x, y) in enumerate(zip(zx, zy, strict=True)):
+        e_cv.append(cv.step(DT_S, x, y).rate_x_rad_s - rate[k])
+        e_dp.append(dp.step(DT_S, x, y).rate_x_rad_s - rate[k])
+    cv_rms, dp_rms = rms(np.array(e_cv[SETTLE:])), rms(np.array(e_dp[SETTLE:]))
+    assert dp_rms < 0.6 * cv_rms
+
+
+def test_driven_scalar_agrees_with_filterpy() -> None:
+    theta, _ = pendulum(duration_s=5.0)
+    zx, zy = noisy(theta, SIGMA_RAD, 7), noisy(-theta, SIGMA_RAD, 8)
+    a, b = make("scalar"), make("filterpy")
+    for k, (x, y) in enumerate(zip(zx, zy, strict=True)):
+        drive = (4.0 + 0.001 * k, 0.2 * math.sin(0.01 * k), 5.0, -0.1)
+        z = None if k % 7 == 3 else x  # some missing samples: predict only
+        a.set_drive(drive)
+        b.set_drive(drive)
+        va, vb = a.step(DT_S, z, y), b.step(DT_S, z, y)
+        assert va == pytest.approx(vb, abs=1e-12)
+    for pa, pb in zip(a.covariance(), b.covariance(), strict=True):
+        assert pa == pytest.approx(pb, abs=1e-12)
