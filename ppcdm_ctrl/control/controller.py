@@ -300,7 +300,8 @@ class Controller:
             dt,
         )
         self._geo_current = True
-        if self.cfg.estimator.mass.enabled:
+        # in HOLD the swing estimate is not trusted: neither is the balance built on it
+        if self.cfg.estimator.mass.enabled and self.supervisor.state != State.HOLD:
             m = self.mass.update(
                 snap,
                 x.geometry,

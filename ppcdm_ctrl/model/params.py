@@ -218,7 +218,8 @@ class MassEstimator(Section):
 
 
 class Estimator(Section):
-    """The swing-rate Kalman filter (per axis: angle and rate, white-noise acceleration)."""
+    """The swing-rate Kalman filter (per axis: angle and rate, white-noise acceleration) and the
+    online payload-mass estimate (docs/control.md, online estimation)."""
 
     sigma_meas_deg: float = Field(
         0.06, gt=0, le=10, description="measurement noise, 1 sigma (datasheet noise + quantisation)"
