@@ -4,8 +4,9 @@ For every law and scenario, over the ticks from the first ACTIVE tick to the end
 truth at every physics step in that window): the lowest true lifting-cable tension as a share
 of the payload's static weight m g (DNV-RP-H103's slack-sling criterion asks >= 10 %), the
 lowest and highest true anti-swing tension, and the highest true vertical pull of the three
-anti-swing cables (m g minus the lifting cable's static share is what the allocation's lift
-limit bounds: printed as the lowest lifting-cable tension anyway, which is what matters).
+anti-swing cables (sum of e_z,i * T_i with the cable directions from the true swing angles,
+hoist, crane joints and deck tilt) as a share of the allocation's configured vertical-pull
+limit ``lift_fraction`` * m g (<= 100 %: the limit holds for the true tensions).
 
 With ``--drive-loss K@T`` (cable K = 1..3 lost at T s) the run injects a drive fault on the
 direct backend (the drive's brake holds its drum) and reports, from T + 1 s on, the swing RMS
@@ -93,6 +94,7 @@ def measure(job: tuple[str, str, str, int, float, str, float, tuple[str, ...]]) 
     weight = rig.weight_n
     tens = rec[:, [ix["T1_N"], ix["T2_N"], ix["T3_N"]]]
     healthy = [i for i in range(3) if i != lost - 1]
+    pull = true_vertical_pull(run.controller.cables, rec)
     tx, ty = rec[:, ix["theta_x_rad"]], rec[:, ix["theta_y_rad"]]
     return {
         "scenario": scenario_name,
@@ -103,10 +105,39 @@ def measure(job: tuple[str, str, str, int, float, str, float, tuple[str, ...]]) 
         "cable_max_n": float(np.max(tens[:, healthy])),
         "lost_min_n": float(np.min(tens[:, lost - 1])) if lost else math.nan,
         "lost_max_n": float(np.max(tens[:, lost - 1])) if lost else math.nan,
+        "pull_max_frac": float(np.max(pull) / (rig.controller.limits.lift_fraction * weight)),
         "swing_rms_deg": math.degrees(float(np.sqrt(np.mean(tx**2 + ty**2)))),
         "final_state": State(int(states[-1])).name,
         "cause": run.controller.supervisor.cause,
     }
+
+
+def true_vertical_pull(model, rec: np.ndarray) -> np.ndarray:
+    """The three cables' true vertical pull (N) at every row of the plant's truth *rec*: their
+    true tensions along the directions the controller's cable model gives for the true state
+    (a fresh model with the controller's crane geometry and base height)."""
+    from ppcdm_ctrl.control.cable_geometry import CableModel
+
+    ix = _truth_index()
+    cm = CableModel(model.geometry, model.base_z_m)
+    cols = [ix[k] for k in ("theta_x_rad", "theta_y_rad", "H_m", "slew_rad", "luff_rad")]
+    tilt = [ix["roll_rad"], ix["pitch_rad"]]
+    tcols = [ix["T1_N"], ix["T2_N"], ix["T3_N"]]
+    out = np.empty(len(rec))
+    for k, row in enumerate(rec):
+        tx, ty, h, slew, luff = (float(row[c]) for c in cols)
+        g = cm.update(
+            tx, ty, 0.0, 0.0, h, 0.0, slew, luff, float(row[tilt[0]]), float(row[tilt[1]]), 1e-3
+        )
+        ez = g.ez_inertial
+        out[k] = ez[0] * row[tcols[0]] + ez[1] * row[tcols[1]] + ez[2] * row[tcols[2]]
+    return out
+
+
+def _truth_index() -> dict[str, int]:
+    from sim_plant.observe import TRUTH_INDEX
+
+    return TRUTH_INDEX
 
 
 def rig_drive_node(rig: Rig, cable: int) -> int:
@@ -141,17 +172,18 @@ def main(argv: list[str] | None = None) -> int:
     with mp.get_context("spawn").Pool(a.workers) as pool:
         rows = pool.map(measure, jobs)
     head = (
-        "| scenario | law | mode | lift min / mg | anti-swing min N | max N | lost cable min..max N"
-        " | swing RMS deg | end state |"
+        "| scenario | law | mode | lift min / mg | pull max / lift limit | anti-swing min N | max N"
+        " | lost cable min..max N | swing RMS deg | end state |"
     )
     print(head)
-    print("|" + "---|" * 9)
+    print("|" + "---|" * 10)
     for r in rows:
         lost_txt = (
             f"{r['lost_min_n']:.1f}..{r['lost_max_n']:.1f}" if lost else "-"
         )  # fmt: skip
         print(
             f"| {r['scenario']} | {r['law']} | {r['mode']} | {100 * r['lift_min_frac']:.1f} % | "
+            f"{100 * r['pull_max_frac']:.1f} % | "
             f"{r['cable_min_n']:.1f} | {r['cable_max_n']:.1f} | {lost_txt} | "
             f"{r['swing_rms_deg']:.2f} | {r['final_state']} |"
         )

@@ -200,6 +200,18 @@ def _constant(ez: Vec3, lim: AllocationLimits) -> tuple[Vec3, bool]:
     return (t, t, t), False
 
 
+def _balanced(level: float, n1: float, n2: float, n3: float, nmin: float) -> Vec3:
+    """level·n/nmin with the smallest cable at exactly *level*: level/nmin·nmin can round an
+    ulp below it, and a pretension an ulp below t_min_n (the slack guard's floor equals t_pre_n
+    by default) reads as breaking the bound, so the allocators would give up the demand."""
+    q = level / nmin
+    return (
+        level if n1 == nmin else q * n1,
+        level if n2 == nmin else q * n2,
+        level if n3 == nmin else q * n3,
+    )
+
+
 def _pretension(r: tuple[float, ...], n: Vec3, lim: AllocationLimits) -> tuple[Vec3, bool, bool]:
     """(F_b, fallback, scaled) for the flattened geometry r and its raw null vector n."""
     ez = (r[6], r[7], r[8])
@@ -214,17 +226,15 @@ def _pretension(r: tuple[float, ...], n: Vec3, lim: AllocationLimits) -> tuple[V
     if nmin <= 0.0 or n1 * n1 + n2 * n2 + n3 * n3 <= _RANK_EPS * trace * trace:
         fb, scaled = _constant(ez, lim)
         return fb, True, scaled
-    q = lim.t_pre_n / nmin
-    f1, f2, f3 = q * n1, q * n2, q * n3
+    f1, f2, f3 = _balanced(lim.t_pre_n, n1, n2, n3, nmin)
     k = _capped(f1, f2, f3, ez, lim)
     if k >= 1.0:
         return (f1, f2, f3), False, False
     if k * lim.t_pre_n >= lim.t_min_n:
-        return (k * f1, k * f2, k * f3), False, True
+        return _balanced(k * lim.t_pre_n, n1, n2, n3, nmin), False, True
     # The ½-caps would push the smallest cable below t_min_n: keep min = t_min_n if the hard
     # bounds still hold, else balanced pretension is impossible here.
-    q = lim.t_min_n / nmin
-    f1, f2, f3 = q * n1, q * n2, q * n3
+    f1, f2, f3 = _balanced(lim.t_min_n, n1, n2, n3, nmin)
     v = ez[0] * f1 + ez[1] * f2 + ez[2] * f3
     if max(f1, f2, f3) <= lim.t_max_n and v <= lim.lift_max_n:
         return (f1, f2, f3), False, True

@@ -201,7 +201,7 @@ class Controller:
         force = self._demand(now_s, state, geo)
         if not finite2(force):
             return self._refuse("non-finite force from the anti-swing law", "nonfinite")
-        limits = self._limits(state, snap, dt, geo)
+        limits = self._limits(state, snap, dt, geo, est, force)
         if state == State.DEGRADED:
             lost = sup.lost_drive
             res = allocate_two_cable(geo.a_matrix, geo.ez_inertial, force, limits, lost)
@@ -297,24 +297,25 @@ class Controller:
             force = (w * force[0], w * force[1])
         return force
 
-    def _limits(self, state: State, snap: SensorSnapshot, dt: float, geo) -> AllocationLimits:
+    def _limits(
+        self, state: State, snap: SensorSnapshot, dt: float, geo, est, force: Vec2
+    ) -> AllocationLimits:
         """The allocation limits: with the tension assist's pretension in ACTIVE and HOLD, and
-        tightened by the slack guard in ACTIVE, HOLD and DEGRADED."""
+        tightened by the slack guard (for the demand *force* and the estimate *est*) in
+        ACTIVE, HOLD and DEGRADED."""
         if state not in (State.ACTIVE, State.HOLD, State.DEGRADED):
             self.assist.reset()
-            self.guard.reset()
             return self.alloc_limits
-        base, lost = self.alloc_limits, -1
+        base = self.alloc_limits
         if state == State.DEGRADED:
             self.assist.reset()  # two cables: no weight taken off the lifting cable
-            lost = self.supervisor.lost_drive
         else:
             base = self.assist.limits(base, snap.lift_tension_n, dt, geo)
         if not self.cfg.limits.slack_guard:
             return base
-        g = self.guard
-        return g.limits(
-            base, geo.ez_inertial, snap.tension_n, self.shaper.last, snap.lift_tension_n, dt, lost
+        x = self._law_in
+        return self.guard.limits(
+            base, force, est.theta_x_rad, est.theta_y_rad, x.roll_rad, x.pitch_rad
         )
 
     def _refuse(self, cause: str, count: str) -> DriveCommand:
@@ -338,7 +339,6 @@ class Controller:
         tau = self.rig.winch.drum_radius_m * self.cfg.limits.t_pre_n
         cmd.torque_n_m[0] = cmd.torque_n_m[1] = cmd.torque_n_m[2] = tau
         self.assist.reset()
-        self.guard.reset()
 
 
 def _finite_command(cmd: DriveCommand) -> bool:

@@ -1,95 +1,117 @@
-"""Slack guard: the allocation's limits tightened by what the load cells show the cables carry.
+"""Slack guard: the allocation's limits tightened by fixed and model-based margins.
 
 The allocation bounds the *targets*: every cable within [t_min, t_max], the three cables'
 vertical pull ez·T within lift_max. The tension loop follows the targets with an error (a tick
-of latency on every target step, the drums' inertia and friction: 4-6 N RMS, peaks of 20-27 N
-measured with ACAT), and the lifting cable's own dynamics (the payload's vertical acceleration)
-come on top; so true tensions broke the bounds the targets kept (docs/control.md, "Slack
-margins"). Two margins close that gap, both from the load cells, both peak-held and decaying
-over ``guard_hold_s`` so a margin once needed stays for a swing period:
+of latency on every target step, the drums' inertia and friction), and the lifting cable
+carries what gravity puts along it minus what the cables pull along it, which is not the
+vertical pull once the payload swings; so true tensions broke the bounds the targets kept
+(docs/control.md, "Slack margins"). Three margins close that gap. None of them reads a load
+cell, so the direct backend and the bus (whose samples are quantised and one SYNC older) get
+the same limits from the same estimate (the measured-feedback guard this replaces did not):
 
-* the **vertical-pull excess** ez·(T_measured − T_target of the last tick), when positive:
-  lift_max is lowered by it, so the limit holds for the true pull, not only for the targets;
-* the **lifting-cable shortfall** (lift_floor_fraction + lift_margin_fraction)·m g minus the
-  measured lifting-cable tension, when positive: lift_max is lowered by it too, so the
-  cables give back vertical pull before the lifting cable nears slack (DNV-RP-H103's sling
-  criterion: >= 10 % of the static weight).
+* the **pull margin** ``pull_margin_n``: the targets' vertical pull stays that far below
+  lift_fraction·m g, so the true pull (targets plus the loop's tracking excess) stays within
+  the allocation's vertical-pull limit;
+* the **lifting-cable budget**: the cables' pull *along the lifting cable* must leave it
+  (lift_floor_fraction + lift_margin_fraction)·m g of the static weight gravity puts along
+  it (m g cos of the swing angle from the inertial vertical). With the law's horizontal
+  demand F (ship frame) known before the allocation, that is a bound on the vertical pull:
+  ez·T <= (budget - max(0, h·F)) · q_zz / cos, h the along-cable share of a horizontal
+  force (derived in :func:`rod_lift_limit`); max(0, ·) because the allocator realises
+  gamma·F with gamma in [0, 1];
+* the **floor headroom** ``floor_headroom_n``: the anti-swing targets never go below
+  t_min + floor_headroom_n (as ``headroom_n`` keeps them below t_max), so the tracking
+  undershoot leaves the true tensions above t_min.
 
-The anti-swing floor is a fixed margin, ``floor_headroom_n`` above t_min (like ``headroom_n``
-below t_max): the targets never go below t_min + floor_headroom_n, so the tracking undershoot
-leaves the true tensions above t_min. Pure arithmetic on values in memory; one small limits
-object per tick (as the tension assist makes).
+Pure arithmetic on values in memory; one small limits object per tick (as the tension assist
+makes).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 from ppcdm_ctrl.control.allocation import AllocationLimits
 from ppcdm_ctrl.model.params import Controller
 
-Vec3 = tuple[float, float, float]
+Vec2 = tuple[float, float]
 # lift_max is never cut below this share of the weight (the pretension's own vertical pull must
 # stay possible; the allocator then gives up the demand, not the pretension)
 MIN_LIFT_FRACTION = 0.15
-# the floor (and the pretension with it) is raised by at most this much (N)
-MAX_RAISE_N = 10.0
+
+
+def rod_lift_limit(
+    budget_n: float,
+    force_n: Vec2,
+    theta_x: float,
+    theta_y: float,
+    roll: float,
+    pitch: float,
+) -> float:
+    """The largest inertial vertical pull V = ez·T (N) that keeps the cables' pull along the
+    lifting cable P <= *budget_n*, for the horizontal demand *force_n* (ship frame).
+
+    u = (sin tx, cos tx sin ty, -cos tx cos ty) is the lifting cable's downward direction in
+    the ship frame (the swing angles are relative to the deck), q2 the inertial vertical in the
+    ship frame (row 2 of Q = R_y(pitch) R_x(roll)). The cables' net force f = (Fx, Fy, Fz)
+    (ship frame) has V = q2·f and P = -u·f; eliminating Fz:
+    P = h·(Fx, Fy) + V (-u_z / q2_z), h = (-u_x + u_z q2_x / q2_z, -u_y + u_z q2_y / q2_z).
+    """
+    sx, cx = math.sin(theta_x), math.cos(theta_x)
+    sy, cy = math.sin(theta_y), math.cos(theta_y)
+    ux, uy, uz = sx, cx * sy, -cx * cy
+    sp, cp = math.sin(pitch), math.cos(pitch)
+    sr, cr = math.sin(roll), math.cos(roll)
+    qx, qy, qz = -sp, cp * sr, cp * cr
+    hx = -ux + uz * qx / qz
+    hy = -uy + uz * qy / qz
+    side = hx * force_n[0] + hy * force_n[1]
+    return (budget_n - (side if side > 0.0 else 0.0)) * qz / -uz
+
+
+def down_share(theta_x: float, theta_y: float, roll: float, pitch: float) -> float:
+    """cos of the lifting cable's angle from the inertial vertical: the share of m g along it."""
+    sx, cx = math.sin(theta_x), math.cos(theta_x)
+    sy, cy = math.sin(theta_y), math.cos(theta_y)
+    sp, cp = math.sin(pitch), math.cos(pitch)
+    sr, cr = math.sin(roll), math.cos(roll)
+    return sp * sx - cp * sr * cx * sy + cp * cr * cx * cy
 
 
 class SlackGuard:
-    """The peak-held margins (:attr:`excess_n`, :attr:`shortfall_n`) and the limits they give."""
+    """The guarded allocation limits; holds no state (every margin is fixed or from the model)."""
 
     def __init__(self, cfg: Controller, weight_n: float) -> None:
         self.cfg = cfg
         self.weight_n = weight_n
-        self.excess_n = 0.0
-        self.shortfall_n = 0.0
-        self.undershoot_n = 0.0
-
-    def reset(self) -> None:
-        self.excess_n = self.shortfall_n = self.undershoot_n = 0.0
-
-    @property
-    def cut_n(self) -> float:
-        """How far lift_max is lowered now (N)."""
-        return self.excess_n + self.shortfall_n
+        self.cut_n = 0.0  # how far lift_max was lowered at the last call (telemetry, tests)
 
     def limits(
         self,
         base: AllocationLimits,
-        ez: Vec3,
-        measured: Sequence[float],
-        last_target: Vec3,
-        lift_tension_n: float,
-        dt: float,
-        lost: int = -1,
+        force_n: Vec2,
+        theta_x: float,
+        theta_y: float,
+        roll: float,
+        pitch: float,
     ) -> AllocationLimits:
-        """Update the margins from this tick's load cells; *base* tightened by them. The cable
-        *lost* (DEGRADED: braked, not tension-controlled) is left out of the floor's raise."""
+        """*base* tightened by the pull margin, the lifting-cable budget and the floor headroom,
+        for the law's horizontal demand *force_n* and the swing estimate / deck tilt (rad)."""
         lim = self.cfg.limits
-        decay = math.exp(-dt / lim.guard_hold_s)
-        pull = ez[0] * measured[0] + ez[1] * measured[1] + ez[2] * measured[2]
-        wanted = ez[0] * last_target[0] + ez[1] * last_target[1] + ez[2] * last_target[2]
-        excess = pull - wanted
-        if not math.isfinite(excess):
-            excess = 0.0
-        self.excess_n = max(excess, decay * self.excess_n, 0.0)
-        goal = (lim.lift_floor_fraction + lim.lift_margin_fraction) * self.weight_n
-        short = goal - lift_tension_n if math.isfinite(lift_tension_n) else 0.0
-        self.shortfall_n = max(short, decay * self.shortfall_n, 0.0)
+        w = self.weight_n
+        keep = lim.lift_floor_fraction + lim.lift_margin_fraction
+        budget = w * (down_share(theta_x, theta_y, roll, pitch) - keep)
+        rod = rod_lift_limit(budget, force_n, theta_x, theta_y, roll, pitch)
+        lift_max = min(base.lift_max_n - lim.pull_margin_n, rod)
+        if not math.isfinite(lift_max):
+            lift_max = MIN_LIFT_FRACTION * w
+        lift_max = min(max(lift_max, MIN_LIFT_FRACTION * w), base.lift_max_n)
+        self.cut_n = base.lift_max_n - lift_max
         floor = lim.t_min_n + lim.floor_headroom_n
-        low = min(t for i, t in enumerate(measured) if i != lost)
-        under = floor - low if math.isfinite(low) else 0.0
-        self.undershoot_n = min(max(under, decay * self.undershoot_n, 0.0), MAX_RAISE_N)
-        floor += self.undershoot_n
-        lift_max = max(base.lift_max_n - self.cut_n, MIN_LIFT_FRACTION * self.weight_n)
-        if lift_max >= base.lift_max_n and floor <= base.t_min_n:
-            return base
         return AllocationLimits(
             t_min_n=max(base.t_min_n, floor),
             t_max_n=base.t_max_n,
-            lift_max_n=min(lift_max, base.lift_max_n),
+            lift_max_n=lift_max,
             t_pre_n=max(base.t_pre_n, floor),
             pretension=base.pretension,
         )

@@ -41,6 +41,31 @@ class TargetShaper:
             _clamped(measured[2], lo, hi),
         )
 
+    def _approach(self, t: Vec3) -> Vec3:
+        """*t* with every falling target slowed near the floor (t_min, plus the slack guard's
+        floor headroom): it falls at most (its distance to the floor)·(1 - exp(-dt / tau))
+        plus ``floor_arrival_rate_n_s``·dt per tick, tau = ``floor_approach_s``.
+
+        A target that falls at the full slew rate onto the floor makes the true tension
+        undershoot it (one tick of latency, the drum's inertia on the stiff cable): measured
+        5-12 N below with ACAT on sea-state-3. So it arrives at about the arrival rate; far
+        above the floor (where the slew step is the smaller) and for small moves near it
+        nothing changes."""
+        cfg = self.cfg
+        lim = cfg.limits
+        tau = lim.floor_approach_s
+        if tau <= 0.0:
+            return t
+        floor = lim.t_min_n + (lim.floor_headroom_n if lim.slack_guard else 0.0)
+        share = 1.0 - math.exp(-1.0 / (cfg.rate_hz * tau))
+        step = lim.floor_arrival_rate_n_s / cfg.rate_hz
+        p = self.last
+        return (
+            _above(t[0], p[0], floor, share, step),
+            _above(t[1], p[1], floor, share, step),
+            _above(t[2], p[2], floor, share, step),
+        )
+
     def shape(
         self, now_s: float, state: State, res: AllocationResult, measured: Sequence[float]
     ) -> Vec3:
@@ -67,14 +92,12 @@ class TargetShaper:
             target = res.pretension_n
         else:
             self._ramp_start_s = math.nan
-            rate = cfg.mpc.max_tension_rate_n_s if self.law == "mpc" else cfg.max_tension_rate_n_s
-            step = rate * (1.0 / cfg.rate_hz)
-            t, p = target, self.last
-            target = (
-                min(max(t[0], p[0] - step), p[0] + step),
-                min(max(t[1], p[1] - step), p[1] + step),
-                min(max(t[2], p[2] - step), p[2] + step),
-            )
+            if self.law == "mpc":
+                target = _slewed(target, self.last, cfg.mpc.max_tension_rate_n_s / cfg.rate_hz)
+            else:
+                target = self._approach(
+                    _slewed(target, self.last, cfg.max_tension_rate_n_s / cfg.rate_hz)
+                )
         if ramp is not None:
             w = min(1.0, (now_s - self._ramp_start_s) / ramp)
             a, b = self._ramp_from, target
@@ -88,6 +111,21 @@ class TargetShaper:
                 self.finished = state
         self.last = target
         return target
+
+
+def _slewed(t: Vec3, p: Vec3, step: float) -> Vec3:
+    """*t* within *step* of the last target *p*, per cable."""
+    return (
+        min(max(t[0], p[0] - step), p[0] + step),
+        min(max(t[1], p[1] - step), p[1] + step),
+        min(max(t[2], p[2] - step), p[2] + step),
+    )
+
+
+def _above(t: float, p: float, floor: float, share: float, step: float) -> float:
+    """*t*, but not more than share·(p - floor) + step below the last target *p*."""
+    lo = p - step - (share * (p - floor) if p > floor else 0.0)
+    return t if t >= lo else lo
 
 
 def _finite_or(t: float, default: float) -> float:

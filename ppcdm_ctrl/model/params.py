@@ -317,12 +317,32 @@ class Limits(Section):
         40.0, ge=0, le=1e5, description="targets stay this far below t_max (tracking overshoot)"
     )
     slack_guard: bool = Field(
-        False,
-        description="the slack guard (limits tightened from the load cells; docs/control.md): "
-        "off by default until the laws are re-tuned and re-measured with it",
+        True,
+        description="the slack guard: allocation limits tightened by fixed and model-based "
+        "margins (pull_margin_n, the lifting-cable budget, floor_headroom_n; docs/control.md)",
     )
     floor_headroom_n: float = Field(
         5.0, ge=0, le=1e5, description="targets stay this far above t_min (tracking undershoot)"
+    )
+    pull_margin_n: float = Field(
+        15.0,
+        ge=0,
+        le=1e5,
+        description="the targets' vertical pull stays this far below lift_fraction x weight "
+        "(tracking excess), so the true pull keeps the limit",
+    )
+    floor_approach_s: float = Field(
+        0.04,
+        ge=0,
+        le=10,
+        description="acat, hold: a falling target nears the floor (t_min + floor_headroom) no "
+        "faster than (its distance to it) / this + floor_arrival_rate_n_s (no undershoot); 0: off",
+    )
+    floor_arrival_rate_n_s: float = Field(
+        400.0,
+        ge=0,
+        le=1e6,
+        description="acat, hold: plus this rate, so small moves near the floor stay as fast",
     )
     lift_floor_fraction: float = Field(
         0.10,
@@ -331,13 +351,11 @@ class Limits(Section):
         description="lifting-cable tension never below this x payload weight (DNV-RP-H103)",
     )
     lift_margin_fraction: float = Field(
-        0.10,
+        0.05,
         ge=0,
         le=1,
-        description="the slack guard gives back vertical pull below floor + this, x weight",
-    )
-    guard_hold_s: float = Field(
-        1.0, gt=0, le=60, description="the slack guard's margins decay over this (peak hold)"
+        description="the slack guard keeps the modelled lifting-cable tension at floor + this, "
+        "x weight (tracking error, unmodelled dynamics)",
     )
 
     @model_validator(mode="after")
