@@ -214,7 +214,9 @@ class Controller:
             # the plain pretension on every cable (as SAFE does, but under tension control)
             t_pre = self.cfg.limits.t_pre_n
             res = res._replace(tensions_n=(t_pre, t_pre, t_pre), pretension_n=(t_pre,) * 3)
-        target = self.shaper.shape(now_s, state, res, snap.tension_n)
+        target = self.shaper.shape(
+            now_s, state, res, snap.tension_n, geo.ez_inertial, limits.lift_max_n
+        )
         out.finished = self.shaper.finished
         # in HOLD the swing estimate is not trusted: no kinematic feed-forward from it
         self.loop.run(target, geo.length_rates_m_s, snap.tension_n, dt, cmd, state != State.HOLD)

@@ -66,7 +66,7 @@ def rod_lift_limit(
     hx = -ux + uz * qx / qz
     hy = -uy + uz * qy / qz
     side = hx * force_n[0] + hy * force_n[1]
-    return (budget_n - (side if side > 0.0 else 0.0)) * qz / -uz
+    return (budget_n - (0.0 if side <= 0.0 else side)) * qz / -uz  # a NaN stays NaN
 
 
 def down_share(theta_x: float, theta_y: float, roll: float, pitch: float) -> float:
@@ -102,9 +102,9 @@ class SlackGuard:
         keep = lim.lift_floor_fraction + lim.lift_margin_fraction
         budget = w * (down_share(theta_x, theta_y, roll, pitch) - keep)
         rod = rod_lift_limit(budget, force_n, theta_x, theta_y, roll, pitch)
-        lift_max = min(base.lift_max_n - lim.pull_margin_n, rod)
-        if not math.isfinite(lift_max):
-            lift_max = MIN_LIFT_FRACTION * w
+        # a non-finite model (never reached: the controller refuses a non-finite demand
+        # first) gives the smallest limit, not the largest (min() would drop a NaN)
+        lift_max = min(base.lift_max_n - lim.pull_margin_n, rod) if math.isfinite(rod) else 0.0
         lift_max = min(max(lift_max, MIN_LIFT_FRACTION * w), base.lift_max_n)
         self.cut_n = base.lift_max_n - lift_max
         floor = lim.t_min_n + lim.floor_headroom_n

@@ -44,7 +44,7 @@ class TargetShaper:
     def _approach(self, t: Vec3) -> Vec3:
         """*t* with every falling target slowed near the floor (t_min, plus the slack guard's
         floor headroom): it falls at most (its distance to the floor)·(1 - exp(-dt / tau))
-        plus ``floor_arrival_rate_n_s``·dt per tick, tau = ``floor_approach_s``.
+        plus ``arrival_rate_n_s``·dt per tick, tau = ``approach_s``.
 
         A target that falls at the full slew rate onto the floor makes the true tension
         undershoot it (one tick of latency, the drum's inertia on the stiff cable): measured
@@ -53,12 +53,12 @@ class TargetShaper:
         nothing changes."""
         cfg = self.cfg
         lim = cfg.limits
-        tau = lim.floor_approach_s
+        tau = lim.approach_s
         if tau <= 0.0:
             return t
         floor = lim.t_min_n + (lim.floor_headroom_n if lim.slack_guard else 0.0)
         share = 1.0 - math.exp(-1.0 / (cfg.rate_hz * tau))
-        step = lim.floor_arrival_rate_n_s / cfg.rate_hz
+        step = lim.arrival_rate_n_s / cfg.rate_hz
         p = self.last
         return (
             _above(t[0], p[0], floor, share, step),
@@ -66,10 +66,40 @@ class TargetShaper:
             _above(t[2], p[2], floor, share, step),
         )
 
+    def _ceiling(self, t: Vec3, ez: Vec3, lift_max_n: float) -> Vec3:
+        """*t* moved less far from the last target when its vertical pull ez·t rises toward
+        *lift_max_n*: by at most share·(distance left) + the arrival step per tick, share and
+        step as for the floor. The true pull overshoots a target pull that rises fast onto
+        the limit (measured 11.5 N above it with ACAT on table4-10deg and sea-state-3)."""
+        lim = self.cfg.limits
+        tau = lim.approach_s
+        p = self.last
+        vp = ez[0] * p[0] + ez[1] * p[1] + ez[2] * p[2]
+        vt = ez[0] * t[0] + ez[1] * t[1] + ez[2] * t[2]
+        if tau <= 0.0 or not vt > vp:
+            return t
+        rate = self.cfg.rate_hz
+        left = lift_max_n - vp
+        hi = vp + lim.arrival_rate_n_s / rate
+        if left > 0.0:
+            hi += left * (1.0 - math.exp(-1.0 / (rate * tau)))
+        if vt <= hi:
+            return t
+        a = (hi - vp) / (vt - vp)  # in (0, 1): the move scaled, its direction kept
+        return (p[0] + a * (t[0] - p[0]), p[1] + a * (t[1] - p[1]), p[2] + a * (t[2] - p[2]))
+
     def shape(
-        self, now_s: float, state: State, res: AllocationResult, measured: Sequence[float]
+        self,
+        now_s: float,
+        state: State,
+        res: AllocationResult,
+        measured: Sequence[float],
+        ez: Vec3 | None = None,
+        lift_max_n: float = math.inf,
     ) -> Vec3:
-        """Pretension ramp in PRETENSION, stop ramp in STOPPING, else the slew-limited tensions."""
+        """Pretension ramp in PRETENSION, stop ramp in STOPPING, else the slew-limited tensions
+        (acat, hold: slowed near the floor and, given the cables' inertial vertical parts *ez*,
+        near the lift limit *lift_max_n*)."""
         cfg = self.cfg
         self.finished = None
         target = res.tensions_n
@@ -95,9 +125,10 @@ class TargetShaper:
             if self.law == "mpc":
                 target = _slewed(target, self.last, cfg.mpc.max_tension_rate_n_s / cfg.rate_hz)
             else:
-                target = self._approach(
-                    _slewed(target, self.last, cfg.max_tension_rate_n_s / cfg.rate_hz)
-                )
+                step = cfg.max_tension_rate_n_s / cfg.rate_hz
+                target = self._approach(_slewed(target, self.last, step))
+                if ez is not None:
+                    target = self._ceiling(target, ez, lift_max_n)
         if ramp is not None:
             w = min(1.0, (now_s - self._ramp_start_s) / ramp)
             a, b = self._ramp_from, target

@@ -322,27 +322,28 @@ class Limits(Section):
         "margins (pull_margin_n, the lifting-cable budget, floor_headroom_n; docs/control.md)",
     )
     floor_headroom_n: float = Field(
-        5.0, ge=0, le=1e5, description="targets stay this far above t_min (tracking undershoot)"
+        4.0, ge=0, le=1e5, description="targets stay this far above t_min (tracking undershoot)"
     )
     pull_margin_n: float = Field(
-        15.0,
+        8.0,
         ge=0,
         le=1e5,
         description="the targets' vertical pull stays this far below lift_fraction x weight "
         "(tracking excess), so the true pull keeps the limit",
     )
-    floor_approach_s: float = Field(
+    approach_s: float = Field(
         0.04,
         ge=0,
         le=10,
-        description="acat, hold: a falling target nears the floor (t_min + floor_headroom) no "
-        "faster than (its distance to it) / this + floor_arrival_rate_n_s (no undershoot); 0: off",
+        description="acat, hold: a falling target nears the floor (t_min + floor_headroom), the "
+        "targets' rising vertical pull nears the lift limit, no faster than (the distance "
+        "left) / this + arrival_rate_n_s (the loop's overshoot); 0: off",
     )
-    floor_arrival_rate_n_s: float = Field(
+    arrival_rate_n_s: float = Field(
         400.0,
         ge=0,
         le=1e6,
-        description="acat, hold: plus this rate, so small moves near the floor stay as fast",
+        description="acat, hold: ... plus this rate, so small moves near a bound stay as fast",
     )
     lift_floor_fraction: float = Field(
         0.10,
