@@ -317,7 +317,13 @@ class Controller:
             return base
         x = self._law_in
         return self.guard.limits(
-            base, force, est.theta_x_rad, est.theta_y_rad, x.roll_rad, x.pitch_rad
+            base,
+            force,
+            est.theta_x_rad,
+            est.theta_y_rad,
+            x.roll_rad,
+            x.pitch_rad,
+            state == State.DEGRADED,
         )
 
     def _refuse(self, cause: str, count: str) -> DriveCommand:

@@ -38,6 +38,11 @@ Vec2 = tuple[float, float]
 # lift_max is never cut below this share of the weight (the pretension's own vertical pull must
 # stay possible; the allocator then gives up the demand, not the pretension)
 MIN_LIFT_FRACTION = 0.15
+# DEGRADED (one drum braked): the floor is raised by this much more. The braked cable cannot
+# follow the payload, so the two healthy ones see its swing as a disturbance: with the floor
+# headroom alone ACAT's table4-10deg run slackened cable 3 at 2.9 s after the loss (SAFE); the
+# measured-feedback guard this replaces raised the floor by up to 10 N there
+DEGRADED_RAISE_N = 10.0
 
 
 def rod_lift_limit(
@@ -94,9 +99,11 @@ class SlackGuard:
         theta_y: float,
         roll: float,
         pitch: float,
+        degraded: bool = False,
     ) -> AllocationLimits:
-        """*base* tightened by the pull margin, the lifting-cable budget and the floor headroom,
-        for the law's horizontal demand *force_n* and the swing estimate / deck tilt (rad)."""
+        """*base* tightened by the pull margin, the lifting-cable budget and the floor headroom
+        (plus :data:`DEGRADED_RAISE_N` when *degraded*), for the law's horizontal demand
+        *force_n* and the swing estimate / deck tilt (rad)."""
         lim = self.cfg.limits
         w = self.weight_n
         keep = lim.lift_floor_fraction + lim.lift_margin_fraction
@@ -107,7 +114,7 @@ class SlackGuard:
         lift_max = min(base.lift_max_n - lim.pull_margin_n, rod) if math.isfinite(rod) else 0.0
         lift_max = min(max(lift_max, MIN_LIFT_FRACTION * w), base.lift_max_n)
         self.cut_n = base.lift_max_n - lift_max
-        floor = lim.t_min_n + lim.floor_headroom_n
+        floor = lim.t_min_n + lim.floor_headroom_n + (DEGRADED_RAISE_N if degraded else 0.0)
         return AllocationLimits(
             t_min_n=max(base.t_min_n, floor),
             t_max_n=base.t_max_n,

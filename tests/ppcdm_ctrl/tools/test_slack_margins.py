@@ -1,11 +1,11 @@
 """True tensions in the offline closed loop: the lifting cable never near slack, the anti-swing
 cables above the slack threshold plus a margin, and a lost winch (DEGRADED vs SAFE).
 
-The slack guard (ppcdm_ctrl/control/slack_guard.py) is what keeps the lifting cable above
-DNV-RP-H103's 10 % of m g; the hard case gives the cables a lift limit of 95 % of the weight
-(the allocation alone would let them take the lifting cable down to 2 % of m g: measured with
-the guard off, below). Figures are the plant's truth, every physics step from the first ACTIVE
-tick (after the engage ramp) or from one second after the drive loss.
+The slack guard (ppcdm_ctrl/control/slack_guard.py, on by default) is what keeps the lifting
+cable above DNV-RP-H103's 10 % of m g; the hard case gives the cables a lift limit of 95 % of
+the weight (the allocation alone lets them take the lifting cable down to 2 % of m g: measured
+with the guard off, below). Figures are the plant's truth, every physics step from the first
+ACTIVE tick (after the engage ramp) or from one second after the drive loss.
 """
 
 from __future__ import annotations
@@ -32,7 +32,6 @@ ANTI_SWING_MARGIN_N = 5.0
 def _rig(**changes: dict) -> Rig:
     """The shipped rig with *changes* (section -> {key: value}) in ``controller``."""
     data = shipped_rig().model_dump()
-    data["controller"]["limits"]["slack_guard"] = True  # what these tests measure
     for section, values in changes.items():
         target = data["controller"] if section == "controller" else data["controller"][section]
         target.update(values)
@@ -63,19 +62,19 @@ def test_lifting_cable_stays_above_the_dnv_floor_on_a_hard_case(law: str) -> Non
 
 
 def test_the_hard_case_is_hard_without_the_guard() -> None:
-    """The same run with the guard's lift margin and floor headroom off and the lifting-cable
-    floor at 0 goes below the DNV floor: the test above measures the guard, not the case."""
-    rig = _rig(
-        limits={
-            "lift_fraction": 0.95,
-            "lift_floor_fraction": 0.0,
-            "lift_margin_fraction": 0.0,
-            "floor_headroom_n": 0.0,
-        }
-    )
+    """The same run with the guard off (the target shaping's approach too) goes below the DNV
+    floor: the test above measures the guard, not the case."""
+    rig = _rig(limits={"lift_fraction": 0.95, "slack_guard": False, "approach_s": 0.0})
     run = run_closed_loop(rig, make_scenario("table4-10deg", duration_s=12.0), "acat")
     lift = _from_active(run)[:, IX["T_lift_N"]] / rig.weight_n
     assert lift.min() < DNV_FLOOR
+
+
+def test_the_default_rig_runs_the_guard() -> None:
+    """The shipped config has the guard on: the tests above measure what ships."""
+    lim = shipped_rig().controller.limits
+    assert lim.slack_guard
+    assert lim.t_min_n + lim.floor_headroom_n <= lim.t_pre_n
 
 
 LOSS_AT_S = 5.0
