@@ -17,6 +17,13 @@ from ppcdm_ctrl.control.supervisor import State
 from ppcdm_ctrl.model.params import Controller
 
 Vec3 = tuple[float, float, float]
+# the laws whose targets approach the floor and the lift limit slowly (:meth:`_approach`,
+# :meth:`_ceiling`): ACAT's bracketing demand swings its targets between the bounds at the
+# full slew rate. Hold's targets move smoothly; for it the approach changed no minimum
+# (its undershoot comes from the deck's motion) but made it more sensitive to the transport
+# (hoist-and-slew theta_y p-p +4.6 % through the bus against +1.9 % without); mpc plans its
+# own steps
+APPROACH_LAWS = ("acat",)
 
 
 class TargetShaper:
@@ -98,8 +105,8 @@ class TargetShaper:
         lift_max_n: float = math.inf,
     ) -> Vec3:
         """Pretension ramp in PRETENSION, stop ramp in STOPPING, else the slew-limited tensions
-        (acat, hold: slowed near the floor and, given the cables' inertial vertical parts *ez*,
-        near the lift limit *lift_max_n*)."""
+        (ACAT in ACTIVE: slowed near the floor and, given the cables' inertial vertical parts
+        *ez*, near the lift limit *lift_max_n*)."""
         cfg = self.cfg
         self.finished = None
         target = res.tensions_n
@@ -125,8 +132,9 @@ class TargetShaper:
             if self.law == "mpc":
                 target = _slewed(target, self.last, cfg.mpc.max_tension_rate_n_s / cfg.rate_hz)
             else:
-                step = cfg.max_tension_rate_n_s / cfg.rate_hz
-                target = self._approach(_slewed(target, self.last, step))
+                target = _slewed(target, self.last, cfg.max_tension_rate_n_s / cfg.rate_hz)
+            if self.law in APPROACH_LAWS and state == State.ACTIVE:
+                target = self._approach(target)
                 if ez is not None:
                     target = self._ceiling(target, ez, lift_max_n)
         if ramp is not None:
