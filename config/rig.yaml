@@ -100,7 +100,7 @@ controller:
     headroom_n: 40.0           # allocation targets stay below t_max - 40 N (tracking overshoot)
     slack_guard: true          # fixed + model-based margins on the limits (docs/control.md)
     floor_headroom_n: 4.0      # and above t_min + 4 N (tracking undershoot; docs/control.md)
-    approach_s: 0.04           # acat, hold: targets slow down near the floor and the lift limit
+    approach_s: 0.04           # acat: targets slow down near the floor and the lift limit
     arrival_rate_n_s: 400.0    # ... arriving at about this rate (tracking over/undershoot)
     pull_margin_n: 8.0         # targets' vertical pull <= lift_fraction m g - 8 N (tracking excess)
     lift_floor_fraction: 0.10  # lifting cable >= 10 % of m g (DNV-RP-H103's slack-sling criterion)

@@ -335,7 +335,7 @@ class Limits(Section):
         0.04,
         ge=0,
         le=10,
-        description="acat, hold: a falling target nears the floor (t_min + floor_headroom), the "
+        description="acat (ACTIVE): a falling target nears the floor (t_min + floor_headroom), the "
         "targets' rising vertical pull nears the lift limit, no faster than (the distance "
         "left) / this + arrival_rate_n_s (the loop's overshoot); 0: off",
     )
@@ -343,7 +343,7 @@ class Limits(Section):
         400.0,
         ge=0,
         le=1e6,
-        description="acat, hold: ... plus this rate, so small moves near a bound stay as fast",
+        description="acat (ACTIVE): ... plus this rate, so small moves near a bound stay as fast",
     )
     lift_floor_fraction: float = Field(
         0.10,

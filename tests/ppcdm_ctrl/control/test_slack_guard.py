@@ -169,8 +169,8 @@ def test_a_falling_target_slows_down_near_the_floor() -> None:
     assert last_big < 15
 
 
-def test_without_the_approach_or_with_mpc_the_target_falls_at_the_slew_limit() -> None:
-    for shaper in (_shaper(approach_s=0.0), _shaper("mpc")):
+def test_without_the_approach_or_with_hold_or_mpc_the_target_falls_at_the_slew_limit() -> None:
+    for shaper in (_shaper(approach_s=0.0), _shaper("hold"), _shaper("mpc")):
         cfg = shaper.cfg
         slew = (
             cfg.mpc.max_tension_rate_n_s if shaper.law == "mpc" else cfg.max_tension_rate_n_s
