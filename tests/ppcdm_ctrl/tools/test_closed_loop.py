@@ -67,7 +67,11 @@ class Level(NamedTuple):
     bound: float
 
 
-# Measured with the shipped config/rig.yaml by running each case of this suite and printing its
+# Measured with the shipped config/rig.yaml (with the slack guard on since it became the
+# default the figures moved by up to 16 %: hold's table4-5deg swing space 0.059 -> 0.069 cm^2,
+# its floor headroom; ACAT's hoist-and-slew theta_y 4.63 -> 5.11 deg, where the guarded lift
+# limit binds; docs/control.md "Slack margins"; the bounds are the earlier ones) by running
+# each case of this suite and printing its
 # metrics (``.venv/bin/python -m pytest -s -m 'hil or not hil' tests/ppcdm_ctrl/tools/
 # test_closed_loop.py -k reduced``: the test prints measured/bound per metric). The bound is the
 # larger of the two figures times a stated margin: 1.5x for acat (its swing is degrees, set by
@@ -80,24 +84,24 @@ class Level(NamedTuple):
 # 722.7 cm^2; hoist-and-slew 60 s 14.27 / 13.65 deg, 2629.9 cm^2.
 LEVELS: dict[tuple[str, str], dict[str, Level]] = {
     ("table4-5deg", "acat"): {
-        "theta_x_pp_deg": Level(4.913, 4.908, 7.4),
-        "theta_y_pp_deg": Level(5.025, 5.023, 7.6),
-        "swing_space_cm2": Level(58.97, 58.88, 89.0),
+        "theta_x_pp_deg": Level(4.937, 4.931, 7.4),
+        "theta_y_pp_deg": Level(4.960, 4.957, 7.6),
+        "swing_space_cm2": Level(58.49, 58.38, 89.0),
     },
     ("table4-5deg", "hold"): {
-        "theta_x_pp_deg": Level(0.0973, 0.0972, 0.25),
-        "theta_y_pp_deg": Level(0.2553, 0.2595, 0.65),
-        "swing_space_cm2": Level(0.0594, 0.0603, 0.16),
+        "theta_x_pp_deg": Level(0.1066, 0.1061, 0.25),
+        "theta_y_pp_deg": Level(0.2684, 0.2695, 0.65),
+        "swing_space_cm2": Level(0.0685, 0.0684, 0.16),
     },
     ("hoist-and-slew", "acat"): {
-        "theta_x_pp_deg": Level(4.543, 4.544, 6.9),
-        "theta_y_pp_deg": Level(4.626, 4.628, 7.0),
-        "swing_space_cm2": Level(1084.6, 1084.8, 1630.0),
+        "theta_x_pp_deg": Level(4.848, 4.858, 6.9),
+        "theta_y_pp_deg": Level(5.114, 5.110, 7.0),
+        "swing_space_cm2": Level(1099.9, 1100.9, 1630.0),
     },
     ("hoist-and-slew", "hold"): {
-        "theta_x_pp_deg": Level(1.884, 1.888, 4.8),
-        "theta_y_pp_deg": Level(1.175, 1.187, 3.0),
-        "swing_space_cm2": Level(733.9, 733.3, 1840.0),
+        "theta_x_pp_deg": Level(1.910, 1.912, 4.8),
+        "theta_y_pp_deg": Level(1.185, 1.207, 3.0),
+        "swing_space_cm2": Level(744.6, 743.0, 1840.0),
     },
 }
 
@@ -107,7 +111,8 @@ LEVELS: dict[tuple[str, str], dict[str, Level]] = {
 # adds: the profile's quantisation (angles 0.001 deg, load cells 0.05 N, torque 9 mN m) and the
 # one-SYNC age of every sample. REL_TOL = 3 % (1.8x the measured 1.7 %) would still catch a lost
 # or late sample (tens of percent); for the tiny hold angles the inclinometer's resolution is
-# an absolute floor. The README states the same 3 %.
+# an absolute floor. The README states the same 3 %. With the slack guard on (the default
+# since): largest difference 1.9 % (hold, hoist-and-slew, theta_y p-p 1.207 vs 1.185 deg).
 REL_TOL = 0.03
 COMPARED = ("theta_x_pp_deg", "theta_y_pp_deg", "theta_x_rms_deg", "theta_y_rms_deg")
 
