@@ -202,8 +202,8 @@ def _constant(ez: Vec3, lim: AllocationLimits) -> tuple[Vec3, bool]:
 
 def _balanced(level: float, n1: float, n2: float, n3: float, nmin: float) -> Vec3:
     """level·n/nmin with the smallest cable at exactly *level*: level/nmin·nmin can round an
-    ulp below it, and a pretension an ulp below t_min_n (the slack guard's floor equals t_pre_n
-    by default) reads as breaking the bound, so the allocators would give up the demand."""
+    ulp below it, and a pretension an ulp below t_min_n (the slack guard's floor may equal
+    t_pre_n) reads as breaking the bound, so the allocators would give up the demand."""
     q = level / nmin
     return (
         level if n1 == nmin else q * n1,

@@ -122,7 +122,7 @@ def test_guard_never_cuts_below_the_pretension_share_nor_raises_the_limit() -> N
 
 @pytest.mark.parametrize("allocate", [allocate_bracketing, allocate_min_norm])
 def test_a_floor_equal_to_the_pretension_still_realises_the_demand(allocate) -> None:
-    """The guard's default floor t_min + 5 N equals t_pre (15 N). The balanced pretension's
+    """The guard's floor t_min + floor_headroom_n may equal t_pre. The balanced pretension's
     smallest cable must be exactly t_pre, not an ulp below t_min (then the allocators gave up
     the whole demand: gamma 0 on 295 of 2400 ticks of ACAT on table4-5deg)."""
     lim = AllocationLimits(t_min_n=15.0, t_max_n=260.0, lift_max_n=150.0, t_pre_n=15.0)
