@@ -70,15 +70,17 @@ controller:
     feedforward: true
   mpc:                         # the predictive law (docs/control.md, the predictive law)
     max_tension_rate_n_s: 2000.0 # its own target slew limit: its plan assumes the steps are followed
-    step_s: 0.05               # prediction step; horizon = 12 x 0.05 = 0.6 s
-    horizon_steps: 12
+    step_s: 0.05               # prediction steps: 6 x 0.05 s, then 14 x 0.1 s (horizon 1.7 s)
+    short_steps: 6
+    long_step_s: 0.1
+    horizon_steps: 20
     position_scale_m: 0.005    # Bryson scales of the cost (smaller = heavier)
     velocity_scale_m_s: 0.05
-    tension_scale_n: 150.0
-    tension_step_scale_n: 100.0
+    tension_scale_n: 300.0
+    tension_step_scale_n: 200.0
     terminal_factor: 5.0
-    tension_margin_n: 5.0      # the plan stays >= t_min + 5 N
-    lift_margin: 0.05          # and its vertical pull <= 95 % of the lift limit
+    tension_margin_n: 5.0      # the plan and the allocation targets stay >= t_min + 5 N
+    lift_margin: 0.0           # its vertical pull <= the lift limit (x (1 - this))
     deck_prediction: taylor
     solver_time_limit_s: 0.002 # a slower solve: hold's demand for that tick (counted)
     iteration_limit: 200

@@ -34,7 +34,7 @@ from ppcdm_ctrl.control.assist import TensionAssist
 from ppcdm_ctrl.control.cable_geometry import CableGeometry, CableModel
 from ppcdm_ctrl.control.derivative import Derivative
 from ppcdm_ctrl.control.estimator import EstimatorConfig, SwingEstimator
-from ppcdm_ctrl.control.laws.base import LawInputs, Vec2, finite2
+from ppcdm_ctrl.control.laws.base import Law, LawInputs, Vec2, finite2
 from ppcdm_ctrl.control.laws.table import law_by_name
 from ppcdm_ctrl.control.slack_guard import SlackGuard
 from ppcdm_ctrl.control.supervisor import Outcome, SensorRanges, State, Supervisor
@@ -68,10 +68,18 @@ class TickRecord:
     assist_n: float = 0.0
 
 
-def _alloc_limits(cfg: ControllerParams, weight_n: float) -> AllocationLimits:
+def _alloc_limits(cfg: ControllerParams, weight_n: float, law: Law) -> AllocationLimits:
+    """The allocation's limits from the tuning; t_min raised by the law's own floor margin."""
     lim = cfg.limits
+    floor = lim.t_min_n + (law.floor_margin_n(cfg) if law.floor_margin_n is not None else 0.0)
+    if floor > lim.t_pre_n:
+        raise ValueError(
+            f"controller.limits.t_min_n {lim.t_min_n} + the law's floor margin "
+            f"{floor - lim.t_min_n} (controller.mpc.tension_margin_n for mpc) must not exceed "
+            f"controller.limits.t_pre_n {lim.t_pre_n}"
+        )
     return AllocationLimits(
-        t_min_n=lim.t_min_n,
+        t_min_n=floor,
         t_max_n=lim.t_max_n - lim.headroom_n,
         lift_max_n=lim.lift_fraction * weight_n,
         t_pre_n=lim.t_pre_n,
@@ -99,7 +107,7 @@ class Controller:
         # the braked tip: the cable goes slack, then snatches; docs/control.md)
         self._degraded_law = law_by_name(DEGRADED_LAW)
         self.cfg = c
-        self.alloc_limits = _alloc_limits(c, rig.weight_n)
+        self.alloc_limits = _alloc_limits(c, rig.weight_n, self._law)
         sigma, q, gate = _estimator_noise(c)
         self.estimator = SwingEstimator(
             EstimatorConfig(
@@ -146,7 +154,7 @@ class Controller:
         state (estimate, integrals, supervisor state) carries on.
         """
         self.estimator.set_noise(*_estimator_noise(cfg))
-        self.alloc_limits = _alloc_limits(cfg, self.rig.weight_n)
+        self.alloc_limits = _alloc_limits(cfg, self.rig.weight_n, self._law)
         self.supervisor.limits = cfg.limits
         self.supervisor.on_drive_loss = cfg.supervisor.on_drive_loss
         self.cfg = self.shaper.cfg = self.loop.cfg = self.assist.cfg = cfg

@@ -236,9 +236,18 @@ class Mpc(Section):
         "tensions follow its steps); the other laws: controller.max_tension_rate_n_s",
     )
     step_s: float = Field(
-        0.05, ge=0.005, le=0.5, description="prediction step; the input is held over it"
+        0.05,
+        ge=0.005,
+        le=0.5,
+        description="prediction step at the horizon's start; the input is held over each step",
     )
-    horizon_steps: int = Field(12, ge=2, le=40, description="prediction steps in the horizon")
+    short_steps: int = Field(
+        6, ge=1, le=40, description="steps of step_s at the start; the rest are long_step_s"
+    )
+    long_step_s: float = Field(
+        0.1, ge=0.005, le=0.5, description="prediction step after the short ones (>= step_s)"
+    )
+    horizon_steps: int = Field(20, ge=2, le=40, description="prediction steps in the horizon")
     position_scale_m: float = Field(
         0.005, gt=0, le=10, description="Bryson scale of the displacement from the hold point"
     )
@@ -246,10 +255,10 @@ class Mpc(Section):
         0.05, gt=0, le=100, description="Bryson scale of the payload's deck-relative speed"
     )
     tension_scale_n: float = Field(
-        150.0, gt=0, le=1e5, description="Bryson scale of a cable's tension above the pretension"
+        300.0, gt=0, le=1e5, description="Bryson scale of a cable's tension above the pretension"
     )
     tension_step_scale_n: float = Field(
-        100.0, gt=0, le=1e5, description="Bryson scale of a cable's tension change per step"
+        200.0, gt=0, le=1e5, description="Bryson scale of a cable's tension change per step"
     )
     terminal_factor: float = Field(
         5.0, ge=1, le=1e3, description="weight of the last predicted state, x the stage weight"
@@ -258,15 +267,28 @@ class Mpc(Section):
         5.0,
         ge=0,
         le=1e4,
-        description="the plan stays this far above t_min (tracking dips below it)",
+        description="the plan and the allocation's targets stay this far above t_min (the "
+        "tension loop's ripple dips below them); t_min + this must not exceed t_pre",
     )
     lift_margin: float = Field(
-        0.05, ge=0, lt=1, description="vertical pull stays below (1 - this) x the lift limit"
+        0.0, ge=0, lt=1, description="vertical pull stays below (1 - this) x the lift limit"
     )
-    deck_prediction: Literal["taylor", "none"] = Field(
+    deck_prediction: Literal["taylor", "harmonic", "none"] = Field(
         "taylor",
         description="roll/pitch over the horizon: taylor (from the measured angle, rate and "
-        "acceleration, the acceleration held), none (the deck force held at this tick's)",
+        "acceleration, the acceleration held), harmonic (the oscillation through them at each "
+        "axis' frequency, estimated online; taylor until a window of data is in), none (the "
+        "deck force held at this tick's)",
+    )
+    harmonic_window_s: float = Field(
+        20.0,
+        gt=0,
+        le=600,
+        description="time constant of the online estimate of roll's and pitch's frequencies "
+        "(rms rate / rms angle)",
+    )
+    harmonic_period_range_s: tuple[float, float] = Field(
+        (3.0, 25.0), description="the estimated periods are clipped into this range (s)"
     )
     solver_time_limit_s: float = Field(
         2e-3,
@@ -280,6 +302,32 @@ class Mpc(Section):
         le=100000,
         description="QP iterations allowed; beyond them: hold's demand (counted)",
     )
+
+    @model_validator(mode="after")
+    def _steps(self) -> Mpc:
+        lo, hi = self.harmonic_period_range_s
+        if not 0.0 < lo <= hi <= 1e3:
+            raise ValueError(
+                f"mpc: harmonic_period_range_s must be [low, high] with 0 < low <= high <= 1000,"
+                f" got {list(self.harmonic_period_range_s)}"
+            )
+        if self.long_step_s < self.step_s:
+            raise ValueError(
+                f"mpc: need long_step_s >= step_s, got long_step_s {self.long_step_s} < "
+                f"step_s {self.step_s}"
+            )
+        if self.short_steps > self.horizon_steps:
+            raise ValueError(
+                f"mpc: need short_steps <= horizon_steps, got short_steps {self.short_steps} > "
+                f"horizon_steps {self.horizon_steps}"
+            )
+        return self
+
+    @property
+    def step_lengths_s(self) -> tuple[float, ...]:
+        """Every prediction step's length, in order (short ones first)."""
+        n, k = self.horizon_steps, self.short_steps
+        return (self.step_s,) * k + (self.long_step_s,) * (n - k)
 
 
 class Limits(Section):

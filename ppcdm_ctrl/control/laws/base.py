@@ -46,11 +46,15 @@ class Law(NamedTuple):
 
     ``new_state`` (optional) builds the law's own state for one controller (e.g. a solver
     workspace kept for warm starts); the controller puts it in ``LawInputs.state``.
+    ``floor_margin_n`` (optional) raises the allocation's t_min by the law's own margin.
     """
 
     force: Callable[[LawInputs], Vec2]
     allocate: Callable[[Any, Any, Vec2, AllocationLimits], AllocationResult]
     new_state: Callable[[LawInputs], Any] | None = None
+    # the law's own margin above t_min for the allocation's targets (N, from the tuning), or
+    # None: the predictive law keeps its targets where its plan keeps the tensions
+    floor_margin_n: Callable[[Controller], float] | None = None
 
 
 def finite2(v: Vec2) -> bool:

@@ -8,18 +8,27 @@ payload's deck-plane displacement d from the hold point obeys
 where A T is the horizontal force of the three cable tensions T (``allocation``'s A) and W the
 force the deck's motion asks of a payload that moves with it (``hold.deck_feedforward``), which
 is predicted over the horizon from the ship-motion sensor: roll and pitch extrapolated from
-their measured values, rates and accelerations, the acceleration held (the horizon, ~0.6 s, is
-short against the ship's periods of 5 s and more; a harmonic extrapolation at a frequency
-fitted online was tried and dropped: a poor early fit faulted sea-state-2 with a slack cable).
-Air drag is left out of the model (the feedback takes it). The input (the tensions) is held
-over each prediction step.
+their measured values, rates and accelerations, the acceleration held (``taylor``), or along
+the oscillation through them at each axis' frequency estimated online (``harmonic``: it
+predicts the deck's acceleration 1-1.5 s ahead with a third to a half of the Taylor error, but
+bought nothing measurable in sea-state-3, so it is not the default; a harmonic fit tried
+earlier, without the Taylor start, faulted sea-state-2 with a slack cable). Air drag is left
+out of the model (the feedback takes it). The input (the tensions) is held over each step.
+
+The grid is non-uniform: ``short_steps`` of ``step_s`` (50 ms: the reaction to a push), then
+``long_step_s`` (100 ms) to a horizon of 1.7 s (the lift-limited episode of sea-state-3 wants
+the longer look: 0.6 s of uniform 50 ms steps gave theta_y 88 % there where 1.7 s gives 91 %).
+Stage weights count in proportion to a step's length.
 
 The decision variables are the three tensions at every step, so the constraints are explicit
 and exact for the linearised model: T_min + margin <= T_i <= T_max - headroom (simple bounds),
-ez . T <= (1 - margin) lift limit (the cables' vertical pull), and the cable speeds
-|L'_i| = |A_i . d'| <= the speed limit at each predicted state (soft: a state already beyond
-it cannot make the problem infeasible). The cost (Bryson scales, ``controller.mpc``) weighs d,
-d', the tension above the pretension and the tension change per step.
+ez_k . T <= (1 - margin) lift limit (the cables' vertical pull; ez_k the cables' inertial
+vertical parts at step k, turned with the predicted roll and pitch, the cables' ship-frame
+directions held), and the cable speeds |L'_i| = |A_i . d'| <= the speed limit at each
+predicted state of the short steps (soft: a state already beyond it cannot make the problem
+infeasible; far from binding when the payload is held). The cost (Bryson scales,
+``controller.mpc``) weighs d, d', the tension above the pretension and the tension change per
+step.
 
 The solver is DAQP (dense dual active set, warm-started from the last tick's multipliers).
 When it fails, runs out of iterations or over its time budget, or gives a non-finite answer,
@@ -27,7 +36,9 @@ the law returns position hold's demand for that tick instead: counted in ``count
 controller's ``law_counts``, in status and the sim's summary), never silent.
 
 The first step's force A T_0 is the demand; the allocation (``allocate``) realises it as a net
-force with the least change from the pretension in force, within the same bounds.
+force with the least change from the pretension in force, within the same bounds: its floor is
+the plan's, t_min + ``tension_margin_n`` (``floor_margin_n``; with the plain t_min it put a
+cable at 10 N where the plan had 15 N, and the true tension dipped to 4 N).
 """
 
 from __future__ import annotations
@@ -81,34 +92,43 @@ class Prediction:
     def __init__(self, mass_kg: float, g_m_s2: float, hoist_m: float, cfg: Controller) -> None:
         p = cfg.mpc
         n = p.horizon_steps
+        dts = np.array(p.step_lengths_s)
         w2 = g_m_s2 / hoist_m
         ac = np.array([[0.0, 1.0, 0.0], [-w2, 0.0, 1.0 / mass_kg], [0.0, 0.0, 0.0]])
-        e = _expm(ac * p.step_s)
-        phi, gam = e[:2, :2], e[:2, 2]
+        steps = {}  # (Phi, Gam) per distinct step length
+        for dt in set(p.step_lengths_s):
+            e = _expm(ac * dt)
+            steps[dt] = (e[:2, :2], e[:2, 2])
         sx = np.zeros((2 * n, 2))
         su = np.zeros((2 * n, n))
         pk = np.eye(2)
-        powers = []
-        for k in range(n):
-            powers.append(pk @ gam)  # Phi^k Gam
+        for k, dt in enumerate(p.step_lengths_s):
+            phi, gam = steps[dt]
             pk = phi @ pk
             sx[2 * k : 2 * k + 2] = pk
-        for k in range(n):
-            for j in range(k + 1):
-                su[2 * k : 2 * k + 2, j] = powers[k - j]
-        q = np.tile([p.position_scale_m**-2, p.velocity_scale_m_s**-2], n)
+            su[2 * k : 2 * k + 2, k] = gam
+            if k > 0:
+                su[2 * k : 2 * k + 2, :k] = phi @ su[2 * k - 2 : 2 * k, :k]
+        # stage weights in proportion to the time a step stands for (a long step counts more)
+        rel = dts / p.step_s
+        q = np.repeat(rel, 2) * np.tile([p.position_scale_m**-2, p.velocity_scale_m_s**-2], n)
         q[-2:] *= p.terminal_factor
+        self.sx, self.su = sx, su  # kept for the tests and the benchmark
         self.g = su.T @ (q[:, None] * su)
         self.fz = su.T @ (q[:, None] * sx)
-        self.vx = np.ascontiguousarray(sx[1::2])
-        self.vu = np.ascontiguousarray(su[1::2])
+        # the cable speeds are checked over the short steps only: far from binding when the
+        # payload is held (the bound's 0.04 m/s against 1.5), and 3 rows a step cost solve time
+        ns = self.n_speed = p.short_steps
+        self.vx = np.ascontiguousarray(sx[1::2][:ns])
+        self.vu = np.ascontiguousarray(su[1::2][:ns])
         r_t = p.tension_scale_n**-2
         r_d = p.tension_step_scale_n**-2
         dtd = 2.0 * np.eye(n) - np.eye(n, k=1) - np.eye(n, k=-1)
         dtd[-1, -1] = 1.0
-        self.reg = r_t * np.eye(3 * n) + r_d * np.kron(dtd, np.eye(3))
+        self.reg = r_t * np.kron(np.diag(rel), np.eye(3)) + r_d * np.kron(dtd, np.eye(3))
         self.r_t, self.r_d = r_t, r_d
-        self.tau = (np.arange(n) + 0.5) * p.step_s  # mid-step times of the disturbance
+        self.rt_rel = np.repeat(r_t * rel, 3)  # the linear term's tension weights, per variable
+        self.tau = np.cumsum(dts) - 0.5 * dts  # mid-step times of the disturbance
         # the disturbance is evaluated at a few knots and interpolated (cubic Lagrange)
         knots = np.unique(np.linspace(0, n - 1, min(n, _KNOTS)).round().astype(int))
         tk = self.tau[knots]
@@ -124,20 +144,68 @@ class Prediction:
         # workspace, filled in place every tick
         self.h4 = np.empty((n, 3, n, 3))
         self.h = self.h4.reshape(3 * n, 3 * n)
-        self.amat = np.zeros((4 * n, 3 * n))
+        self.amat = np.zeros((n + 3 * ns, 3 * n))
         self.lift3 = self.amat[:n].reshape(n, n, 3)  # a view: lift row k is block (k, k)
         self.diag = np.arange(n)
-        self.speed4 = self.amat[n:].reshape(n, 3, n, 3)
-        self.bu = np.empty(7 * n)
-        self.bl = np.empty(7 * n)
+        self.speed4 = self.amat[n:].reshape(ns, 3, n, 3)
+        self.bu = np.empty(4 * n + 3 * ns)
+        self.bl = np.empty(4 * n + 3 * ns)
         self.bu[3 * n : 4 * n] = 0.0
         self.bl[3 * n : 4 * n] = -_INF
-        self.sense = np.zeros(7 * n, dtype=np.intc)
+        self.sense = np.zeros(4 * n + 3 * ns, dtype=np.intc)
         self.sense[4 * n :] = _SOFT
         self.w = np.empty((n, 2))
         self.wk = np.empty((knots.size, 2))
+        # the inertial vertical in ship axes (row 2 of Q) at the knots and at every step
+        self.zk = np.empty((knots.size, 3))
+        self.zrow = np.empty((n, 3))
+        self.ez_steps = np.empty((n, 3))
+        self.dirs = np.empty((3, 3))  # ship-frame cable directions, one column per cable
         self.g4 = self.g[:, None, :, None]
         self.vu4 = -self.vu[:, None, :, None]
+
+
+class Frequency:
+    """One deck axis' frequency, online: omega = rms(rate) / rms(angle - its mean), each an
+    exponential average over ``window_s`` (exact for one sinusoid; no fit that can go wrong
+    early: until a window of data is in, ``omega`` is 0, i.e. the Taylor prediction)."""
+
+    __slots__ = ("mean", "omega", "seen_s", "var_angle", "var_rate")
+
+    def __init__(self) -> None:
+        self.mean = self.var_angle = self.var_rate = self.seen_s = self.omega = 0.0
+
+    def update(self, angle: float, rate: float, dt: float, window_s: float, band) -> float:
+        """Fold in one sample; the frequency (rad/s) clipped into *band* (w_lo, w_hi), or 0."""
+        if not (math.isfinite(angle) and math.isfinite(rate)) or dt <= 0.0:
+            return self.omega
+        a = min(dt / window_s, 1.0)
+        self.mean += a * (angle - self.mean)
+        dev = angle - self.mean
+        self.var_angle += a * (dev * dev - self.var_angle)
+        self.var_rate += a * (rate * rate - self.var_rate)
+        self.seen_s += dt
+        if self.seen_s < window_s or not self.var_angle > 0.0:
+            self.omega = 0.0
+        else:
+            w = math.sqrt(self.var_rate / self.var_angle)
+            self.omega = min(max(w, band[0]), band[1])
+        return self.omega
+
+
+def _oscillate(angle: float, rate: float, acc: float, omega: float, tau: float):
+    """Angle, rate, acceleration *tau* s ahead on c + A cos(wt) + B sin(wt) through the
+    measured angle, rate and acceleration (the Taylor prediction, acceleration held, if w = 0)."""
+    if omega <= 0.0:
+        return angle + tau * (rate + 0.5 * tau * acc), rate + tau * acc, acc
+    w2 = omega * omega
+    a, b = -acc / w2, rate / omega
+    c, s = math.cos(omega * tau), math.sin(omega * tau)
+    return (
+        angle - a + a * c + b * s,
+        omega * (b * c - a * s),
+        -w2 * (a * c + b * s),
+    )
 
 
 class MpcState:
@@ -154,6 +222,8 @@ class MpcState:
         self.last_solve_s = 0.0
         self.fallback = False
         self.force_failure = False  # tests: make the next solves fail
+        self.roll_freq = Frequency()
+        self.pitch_freq = Frequency()
 
     def prediction(self, x: LawInputs) -> Prediction:
         """The prediction for this tick's hoist length and tuning (rebuilt on a change)."""
@@ -181,20 +251,60 @@ def disturbance(x: LawInputs, st: MpcState, pred: Prediction) -> np.ndarray:
     p, pd = x.pitch_rad, _fin(x.pitch_rate_rad_s)
     w, m, g, p0 = pred.w, x.mass_kg, x.g_m_s2, geo.hold_point_m
     mode = x.cfg.mpc.deck_prediction
+    if mode == "none":
+        pred.zrow[:] = _vertical(r, p)
+        if x.cfg.hold.feedforward:
+            ra, pa = x.roll_acc_rad_s2, x.pitch_acc_rad_s2
+            w[:] = hold.deck_feedforward(m, g, p0, r, rd, ra, p, pd, pa)
+        else:
+            w[:] = 0.0
+        return w
+    wk, zk = pred.wk, pred.zk
+    ra, pa = x.roll_acc_rad_s2, x.pitch_acc_rad_s2
+    wr = wp = 0.0
+    if mode == "harmonic":
+        mp = x.cfg.mpc
+        lo, hi = mp.harmonic_period_range_s
+        band = (2.0 * math.pi / hi, 2.0 * math.pi / lo)
+        dt = 1.0 / x.cfg.rate_hz
+        wr = st.roll_freq.update(r, rd, dt, mp.harmonic_window_s, band)
+        wp = st.pitch_freq.update(p, pd, dt, mp.harmonic_window_s, band)
+    for k, tau in enumerate(pred.knot_tau):
+        rk, rdk, rak = _oscillate(r, rd, ra, wr, tau)
+        pk, pdk, pak = _oscillate(p, pd, pa, wp, tau)
+        wk[k] = hold.deck_feedforward(m, g, p0, rk, rdk, rak, pk, pdk, pak)
+        zk[k] = _vertical(rk, pk)
+    np.matmul(pred.lagrange, zk, out=pred.zrow)
     if not x.cfg.hold.feedforward:
         w[:] = 0.0
         return w
-    if mode == "none":
-        w[:] = hold.deck_feedforward(m, g, p0, r, rd, x.roll_acc_rad_s2, p, pd, x.pitch_acc_rad_s2)
-        return w
-    wk = pred.wk
-    ra, pa = x.roll_acc_rad_s2, x.pitch_acc_rad_s2
-    for k, tau in enumerate(pred.knot_tau):  # the acceleration held over the horizon
-        rk, rdk = r + tau * (rd + 0.5 * tau * ra), rd + tau * ra
-        pk, pdk = p + tau * (pd + 0.5 * tau * pa), pd + tau * pa
-        wk[k] = hold.deck_feedforward(m, g, p0, rk, rdk, ra, pk, pdk, pa)
     np.matmul(pred.lagrange, wk, out=w)
     return w
+
+
+def _vertical(roll: float, pitch: float) -> tuple[float, float, float]:
+    """The inertial vertical in ship axes (row 2 of the deck rotation Q)."""
+    cp = math.cos(pitch)
+    return (-math.sin(pitch), cp * math.sin(roll), cp * math.cos(roll))
+
+
+def predicted_vertical_pull(x: LawInputs, pred: Prediction, a2: np.ndarray) -> np.ndarray:
+    """Each cable's inertial vertical component at every step (N x 3), the deck's roll and
+    pitch as predicted (``disturbance`` fills them): the lift rows' coefficients.
+
+    The cables' ship-frame directions are held (the payload near the hold point, the anchors
+    and the boom tip ship-fixed); the vertical turns with the deck. Their deck-normal parts
+    come from this tick's inertial vertical parts and the measured roll and pitch.
+    """
+    geo = x.geometry
+    assert geo is not None
+    z0 = _vertical(x.roll_rad, x.pitch_rad)
+    d = pred.dirs
+    d[0], d[1] = a2[0], a2[1]
+    ez = geo.ez_inertial
+    for i in range(3):
+        d[2, i] = (ez[i] - z0[0] * a2[0, i] - z0[1] * a2[1, i]) / z0[2]
+    return np.matmul(pred.zrow, d, out=pred.ez_steps)
 
 
 def solve(x: LawInputs, st: MpcState) -> np.ndarray | None:
@@ -206,7 +316,6 @@ def solve(x: LawInputs, st: MpcState) -> np.ndarray | None:
     lim = cfg.limits
     n = pred.n
     a2 = np.array(geo.a_matrix)
-    ez = np.array(geo.ez_inertial)
     ata = a2.T @ a2
     base = AllocationLimits(
         t_min_n=lim.t_min_n,
@@ -226,11 +335,11 @@ def solve(x: LawInputs, st: MpcState) -> np.ndarray | None:
     h += pred.reg
     gz = pred.fz @ z0 - pred.g @ w  # N x 2
     f = (gz @ a2).ravel()
-    f -= np.tile(pred.r_t * tb, n)
+    f -= pred.rt_rel * np.tile(tb, n)
     f[:3] -= pred.r_d * t_prev
     # constraints: bounds (3N), lift rows (N), speed rows (3N, soft)
     amat, bu, bl = pred.amat, pred.bu, pred.bl
-    pred.lift3[pred.diag, pred.diag] = ez
+    pred.lift3[pred.diag, pred.diag] = predicted_vertical_pull(x, pred, a2)
     np.multiply(pred.vu4, ata[None, :, None, :], out=pred.speed4)
     hv = pred.vx @ z0 - pred.vu @ w  # predicted velocity with zero force, N x 2
     c = (hv @ a2).ravel()  # minus the cable speed offsets
@@ -311,4 +420,11 @@ def allocate(A: Any, ez: Any, F_d: Vec2, limits: AllocationLimits) -> Allocation
     return allocate_min_norm(A, ez, (fx, fy), limits)
 
 
-LAW = Law(force=force, allocate=allocate, new_state=MpcState)
+def floor_margin_n(cfg: Controller) -> float:
+    """The allocation's targets stay as far above t_min as the plan does (``tension_margin_n``):
+    with the plain t_min the min-norm allocation put a cable at 10 N where the plan had 15 N,
+    and the tension loop's ripple took the true tension to 4 N."""
+    return cfg.mpc.tension_margin_n
+
+
+LAW = Law(force=force, allocate=allocate, new_state=MpcState, floor_margin_n=floor_margin_n)

@@ -25,6 +25,7 @@ M, G, H0 = RIG.payload.mass_kg, RIG.gravity_m_s2, RIG.payload.hoist_length_m
 C = C.model_copy(update={"mpc": C.mpc.model_copy(update={"solver_time_limit_s": 0.05})})
 HI = LIM.t_max_n - LIM.headroom_n
 LO = LIM.t_min_n + C.mpc.tension_margin_n
+TOL = 1e-5  # N: DAQP's primal feasibility tolerance (a bound may be missed by ~2 uN)
 
 
 def _inputs(
@@ -52,7 +53,7 @@ def test_a_small_swing_is_opposed_within_the_bounds() -> None:
     _fx, fy = mpc.force(_inputs(theta=(0.0, 0.02)))
     # the payload is displaced toward +y: the demand pulls it back (toward -y)
     assert fy < -1.0
-    assert np.all(plan >= LO - 1e-6) and np.all(plan <= HI + 1e-6)
+    assert np.all(plan >= LO - TOL) and np.all(plan <= HI + TOL)
 
 
 @pytest.mark.parametrize("theta", [(0.3, 0.3), (0.0, -0.35), (0.3, -0.3), (-0.3, -0.3)])
@@ -62,9 +63,9 @@ def test_a_demand_beyond_t_max_is_clipped_at_the_limit(theta) -> None:
     x = _inputs(theta=theta, rate=(3 * theta[0], 3 * theta[1]))
     plan = mpc.solve(x, x.state)
     assert plan is not None
-    assert plan.max() <= HI + 1e-6
+    assert plan.max() <= HI + TOL
     assert plan.max() >= HI - 1e-3  # at the limit, not short of it
-    assert plan.min() >= LO - 1e-6
+    assert plan.min() >= LO - TOL
 
 
 def test_the_lift_limit_holds_on_every_step() -> None:
@@ -75,7 +76,7 @@ def test_the_lift_limit_holds_on_every_step() -> None:
     assert plan is not None
     lift_max = (1.0 - cfg.mpc.lift_margin) * cfg.limits.lift_fraction * M * G
     lift = _lift(x, plan)
-    assert np.all(lift <= lift_max + 1e-6)
+    assert np.all(lift <= lift_max + TOL)
     assert lift.max() >= lift_max - 1e-3  # the constraint binds here
     # and without the low limit the plan would have pulled harder upward
     free = _inputs(theta=(0.0, -0.3), rate=(0.0, -1.0))
@@ -122,6 +123,116 @@ def test_the_deck_prediction_extrapolates_the_measured_motion() -> None:
     assert np.all(wn == wn[0])
 
 
+def test_a_long_step_predicts_what_two_short_ones_with_the_same_input_do() -> None:
+    """The non-uniform grid: 2 x 50 ms then 100 ms steps against 4 x 50 ms, the input held
+    over each 100 ms; the states at the common times agree (the model is exact per step)."""
+    mixed_p = C.mpc.model_copy(
+        update={"step_s": 0.05, "short_steps": 2, "long_step_s": 0.1, "horizon_steps": 3}
+    )
+    fine_p = C.mpc.model_copy(update={"step_s": 0.05, "short_steps": 4, "horizon_steps": 4})
+    mixed = mpc.Prediction(M, G, H0, C.model_copy(update={"mpc": mixed_p}))
+    fine = mpc.Prediction(M, G, H0, C.model_copy(update={"mpc": fine_p}))
+    np.testing.assert_allclose(mixed.tau, [0.025, 0.075, 0.15])
+    z0 = np.array([0.02, -0.1])
+    u_mixed = np.array([3.0, -2.0, 5.0])
+    u_fine = np.array([3.0, -2.0, 5.0, 5.0])
+    z_mixed = (mixed.sx @ z0 + mixed.su @ u_mixed).reshape(-1, 2)  # after each step
+    z_fine = (fine.sx @ z0 + fine.su @ u_fine).reshape(-1, 2)
+    np.testing.assert_allclose(z_mixed, z_fine[[0, 1, 3]], rtol=1e-9, atol=1e-12)
+    # and both are the model's motion, integrated finely
+    np.testing.assert_allclose(z_mixed[-1], _simulate((0.05, 0.05, 0.1), z0, u_mixed),
+                               rtol=1e-6, atol=1e-9)  # fmt: skip
+    assert mixed.speed4.shape[0] == mixed_p.short_steps  # speed rows on the short steps
+
+
+def _simulate(steps: tuple[float, ...], z0: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """m d'' = u - (m g / H) d, integrated finely (RK4, 1 ms) over *steps*, u held per step."""
+    z = z0.astype(float).copy()
+    w2 = G / H0
+
+    def f(z: np.ndarray, uk: float) -> np.ndarray:
+        return np.array([z[1], uk / M - w2 * z[0]])
+
+    for dt, uk in zip(steps, u, strict=True):
+        n = round(dt / 1e-3)
+        h = dt / n
+        for _ in range(n):
+            k1 = f(z, uk)
+            k2 = f(z + 0.5 * h * k1, uk)
+            k3 = f(z + 0.5 * h * k2, uk)
+            k4 = f(z + h * k3, uk)
+            z = z + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return z
+
+
+def test_the_lift_rows_turn_with_the_predicted_deck() -> None:
+    """A still deck: every step's vertical parts are this tick's; a rolling one: they follow
+    the extrapolated roll (the cables' ship-frame directions held)."""
+    x = _inputs(roll=0.1)
+    assert x.geometry is not None
+    pred = x.state.prediction(x)
+    mpc.disturbance(x, x.state, pred)
+    a2 = np.array(x.geometry.a_matrix)
+    ez = mpc.predicted_vertical_pull(x, pred, a2)
+    np.testing.assert_allclose(ez, np.tile(x.geometry.ez_inertial, (pred.n, 1)), atol=1e-12)
+    x.roll_rate_rad_s = 0.2
+    mpc.disturbance(x, x.state, pred)
+    ez = mpc.predicted_vertical_pull(x, pred, a2).copy()
+    k = pred.n - 1
+    later = _inputs(roll=0.1 + 0.2 * pred.tau[k])  # the deck where the prediction puts it
+    assert later.geometry is not None
+    # the payload held at the hold point: ship-frame directions fixed, so the vertical parts
+    # at the later roll are what the cable model gives there (to the interpolation's error)
+    np.testing.assert_allclose(ez[k], later.geometry.ez_inertial, atol=2e-3)
+    assert np.max(np.abs(ez[k] - ez[0])) > 0.01  # it does change over the horizon
+
+
+def test_the_frequency_estimate_finds_a_sinusoid_and_waits_for_its_window() -> None:
+    f = mpc.Frequency()
+    w, dt, window = 2 * np.pi / 8.0, 0.005, 20.0
+    band = (2 * np.pi / 25.0, 2 * np.pi / 3.0)
+    t = 0.0
+    while t < window - 1.0:
+        assert f.update(0.2 * np.sin(w * t), 0.2 * w * np.cos(w * t), dt, window, band) == 0.0
+        t += dt
+    while t < 4 * window:
+        got = f.update(0.2 * np.sin(w * t), 0.2 * w * np.cos(w * t), dt, window, band)
+        t += dt
+    assert got == pytest.approx(w, rel=0.03)
+    # a motion far outside the band is clipped into it
+    g = mpc.Frequency()
+    for i in range(int(2 * window / dt)):
+        g.update(0.1 * np.sin(10.0 * i * dt), np.cos(10.0 * i * dt), dt, window, band)
+    assert g.omega == pytest.approx(band[1])
+
+
+def test_the_harmonic_prediction_follows_a_sinusoid_the_taylor_one_drifts_from() -> None:
+    w, tau = 2 * np.pi / 8.0, 1.5
+    ang, rate, acc = 0.2 * np.sin(0.3), 0.2 * w * np.cos(0.3), -0.2 * w * w * np.sin(0.3)
+    exact = 0.2 * np.sin(0.3 + w * tau), 0.2 * w * np.cos(0.3 + w * tau)
+    harm = mpc._oscillate(ang, rate, acc, w, tau)
+    taylor = mpc._oscillate(ang, rate, acc, 0.0, tau)
+    assert harm[0] == pytest.approx(exact[0], abs=1e-12)
+    assert harm[1] == pytest.approx(exact[1], abs=1e-12)
+    assert abs(taylor[0] - exact[0]) > 0.01
+    held = (ang + tau * rate + 0.5 * tau * tau * acc, rate + tau * acc, acc)
+    assert taylor == pytest.approx(held)
+
+
+def test_the_allocation_floor_is_the_plan_floor_and_a_floor_above_the_pretension_is_refused():
+    """The targets stay at t_min + tension_margin_n for mpc (the plan's floor), at t_min for
+    the other laws; a margin that would put the floor above t_pre is refused, naming keys."""
+    from ppcdm_ctrl.control.controller import Controller as Ctl
+
+    assert Ctl(RIG, "mpc").alloc_limits.t_min_n == LIM.t_min_n + C.mpc.tension_margin_n
+    assert Ctl(RIG, "hold").alloc_limits.t_min_n == LIM.t_min_n
+    big = C.model_copy(update={"mpc": C.mpc.model_copy(update={"tension_margin_n": 50.0})})
+    rig = RIG.model_copy(update={"controller": big})
+    with pytest.raises(ValueError, match=r"tension_margin_n.*t_pre_n"):
+        Ctl(rig, "mpc")
+    Ctl(rig, "hold")  # the other laws do not use it
+
+
 def test_a_forced_solver_failure_falls_back_to_hold_and_is_counted() -> None:
     x = _inputs(theta=(0.0, 0.05), rate=(0.0, 0.1))
     x.state.force_failure = True
@@ -163,7 +274,13 @@ def test_the_config_section_is_validated() -> None:
     with pytest.raises(ValidationError, match="horizon_steps"):
         Mpc(horizon_steps=1)
     with pytest.raises(ValidationError, match="deck_prediction"):
-        Mpc(deck_prediction="harmonic")  # type: ignore[arg-type]
+        Mpc(deck_prediction="fourier")  # type: ignore[arg-type]
+    with pytest.raises(ValidationError, match="long_step_s"):
+        Mpc(step_s=0.1, long_step_s=0.05)
+    with pytest.raises(ValidationError, match="short_steps"):
+        Mpc(short_steps=12, horizon_steps=10)
+    with pytest.raises(ValidationError, match="harmonic_period_range_s"):
+        Mpc(harmonic_period_range_s=(10.0, 5.0))
     with pytest.raises(ValidationError, match="lift_margin"):
         Mpc(lift_margin=1.0)
     assert Mpc.model_fields["step_s"].description
