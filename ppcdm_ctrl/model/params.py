@@ -287,8 +287,11 @@ class Mpc(Section):
         description="time constant of the online estimate of roll's and pitch's frequencies "
         "(rms rate / rms angle)",
     )
-    harmonic_period_range_s: tuple[float, float] = Field(
-        (3.0, 25.0), description="the estimated periods are clipped into this range (s)"
+    harmonic_min_period_s: float = Field(
+        3.0, gt=0, le=1e3, description="the estimated periods are clipped to at least this"
+    )
+    harmonic_max_period_s: float = Field(
+        25.0, gt=0, le=1e3, description="the estimated periods are clipped to at most this"
     )
     solver_time_limit_s: float = Field(
         2e-3,
@@ -305,11 +308,10 @@ class Mpc(Section):
 
     @model_validator(mode="after")
     def _steps(self) -> Mpc:
-        lo, hi = self.harmonic_period_range_s
-        if not 0.0 < lo <= hi <= 1e3:
+        if self.harmonic_min_period_s > self.harmonic_max_period_s:
             raise ValueError(
-                f"mpc: harmonic_period_range_s must be [low, high] with 0 < low <= high <= 1000,"
-                f" got {list(self.harmonic_period_range_s)}"
+                f"mpc: need harmonic_min_period_s <= harmonic_max_period_s, got "
+                f"{self.harmonic_min_period_s} > {self.harmonic_max_period_s}"
             )
         if self.long_step_s < self.step_s:
             raise ValueError(

@@ -264,7 +264,7 @@ def disturbance(x: LawInputs, st: MpcState, pred: Prediction) -> np.ndarray:
     wr = wp = 0.0
     if mode == "harmonic":
         mp = x.cfg.mpc
-        lo, hi = mp.harmonic_period_range_s
+        lo, hi = mp.harmonic_min_period_s, mp.harmonic_max_period_s
         band = (2.0 * math.pi / hi, 2.0 * math.pi / lo)
         dt = 1.0 / x.cfg.rate_hz
         wr = st.roll_freq.update(r, rd, dt, mp.harmonic_window_s, band)

@@ -279,8 +279,8 @@ def test_the_config_section_is_validated() -> None:
         Mpc(step_s=0.1, long_step_s=0.05)
     with pytest.raises(ValidationError, match="short_steps"):
         Mpc(short_steps=12, horizon_steps=10)
-    with pytest.raises(ValidationError, match="harmonic_period_range_s"):
-        Mpc(harmonic_period_range_s=(10.0, 5.0))
+    with pytest.raises(ValidationError, match="harmonic_min_period_s"):
+        Mpc(harmonic_min_period_s=10.0, harmonic_max_period_s=5.0)
     with pytest.raises(ValidationError, match="lift_margin"):
         Mpc(lift_margin=1.0)
     assert Mpc.model_fields["step_s"].description
