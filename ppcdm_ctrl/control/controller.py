@@ -34,7 +34,7 @@ from ppcdm_ctrl.control.assist import TensionAssist
 from ppcdm_ctrl.control.cable_geometry import CableGeometry, CableModel
 from ppcdm_ctrl.control.derivative import Derivative
 from ppcdm_ctrl.control.estimator import EstimatorConfig, SwingEstimator
-from ppcdm_ctrl.control.laws.base import LawInputs, Vec2, finite2
+from ppcdm_ctrl.control.laws.base import Law, LawInputs, Vec2, finite2
 from ppcdm_ctrl.control.laws.table import law_by_name
 from ppcdm_ctrl.control.mass_estimator import MassEstimate
 from ppcdm_ctrl.control.slack_guard import SlackGuard
@@ -71,10 +71,18 @@ class TickRecord:
     assist_n: float = 0.0
 
 
-def _alloc_limits(cfg: ControllerParams, weight_n: float) -> AllocationLimits:
+def _alloc_limits(cfg: ControllerParams, weight_n: float, law: Law) -> AllocationLimits:
+    """The allocation's limits from the tuning; t_min raised by the law's own floor margin."""
     lim = cfg.limits
+    floor = lim.t_min_n + (law.floor_margin_n(cfg) if law.floor_margin_n is not None else 0.0)
+    if floor > lim.t_pre_n:
+        raise ValueError(
+            f"controller.limits.t_min_n {lim.t_min_n} + the law's floor margin "
+            f"{floor - lim.t_min_n} (controller.mpc.tension_margin_n for mpc) must not exceed "
+            f"controller.limits.t_pre_n {lim.t_pre_n}"
+        )
     return AllocationLimits(
-        t_min_n=lim.t_min_n,
+        t_min_n=floor,
         t_max_n=lim.t_max_n - lim.headroom_n,
         lift_max_n=lim.lift_fraction * weight_n,
         t_pre_n=lim.t_pre_n,
@@ -103,7 +111,7 @@ class Controller:
         # the braked tip: the cable goes slack, then snatches; docs/control.md)
         self._degraded_law = law_by_name(DEGRADED_LAW)
         self.cfg = c
-        self.alloc_limits = _alloc_limits(c, rig.weight_n)
+        self.alloc_limits = _alloc_limits(c, rig.weight_n, self._law)
         sigma, q, gate = _estimator_noise(c)
         self.estimator = SwingEstimator(
             EstimatorConfig(
@@ -157,7 +165,8 @@ class Controller:
         """
         self.estimator.set_noise(*_estimator_noise(cfg))
         self.mass.cfg = cfg.estimator.mass
-        self.alloc_limits = _alloc_limits(cfg, self._mass_used_kg * self.rig.gravity_m_s2)
+        w = self._mass_used_kg * self.rig.gravity_m_s2
+        self.alloc_limits = _alloc_limits(cfg, w, self._law)
         if not cfg.estimator.mass.enabled:
             self._use_mass(self.rig.payload.mass_kg, cfg)
         self.supervisor.limits = cfg.limits
@@ -323,7 +332,7 @@ class Controller:
         the estimate has moved by MASS_STEP: the tick stays allocation-light)."""
         w = mass_kg * self.rig.gravity_m_s2
         self._mass_used_kg = self._law_in.mass_kg = mass_kg
-        self.alloc_limits = _alloc_limits(cfg, w)
+        self.alloc_limits = _alloc_limits(cfg, w, self._law)
         self.assist.weight_n = self.guard.weight_n = w
 
     def _demand(self, now_s: float, state: State, geo: CableGeometry) -> Vec2:
