@@ -64,6 +64,7 @@ _SOFT = 8  # DAQP sense: a soft constraint
 _OPTIMAL = (1, 2)  # DAQP exit flags: optimal; optimal with soft constraints violated
 _INF = 1e30
 _KNOTS = 4  # deck-motion force evaluated at this many steps, interpolated between
+REBUILD_SHARE = 0.01  # the prediction is rebuilt when the hoist or the mass estimate moves more
 
 
 def _expm(m: np.ndarray) -> np.ndarray:
@@ -139,6 +140,7 @@ class Prediction:
                     lag[:, j] *= (self.tau - tk[m]) / (tk[j] - tk[m])
         self.knot_tau, self.lagrange = tk, lag
         self.hoist_m = hoist_m
+        self.mass_kg = mass_kg
         self.cfg = cfg
         self.n = n
         # workspace, filled in place every tick
@@ -226,14 +228,20 @@ class MpcState:
         self.pitch_freq = Frequency()
 
     def prediction(self, x: LawInputs) -> Prediction:
-        """The prediction for this tick's hoist length and tuning (rebuilt on a change)."""
+        """The prediction for this tick's hoist length, payload mass and tuning (rebuilt when
+        one changes: the hoist or the mass estimate by more than ``REBUILD_SHARE``)."""
         h = x.hoist_m if math.isfinite(x.hoist_m) and x.hoist_m > 0.05 else math.nan
         p = self.pred
         if math.isnan(h):
             if p is not None and p.cfg is x.cfg:
                 return p
             h = 1.0
-        if p is None or p.cfg is not x.cfg or abs(h - p.hoist_m) > 0.01 * p.hoist_m:
+        if (
+            p is None
+            or p.cfg is not x.cfg
+            or abs(h - p.hoist_m) > REBUILD_SHARE * p.hoist_m
+            or abs(x.mass_kg - p.mass_kg) > REBUILD_SHARE * p.mass_kg
+        ):
             p = self.pred = Prediction(x.mass_kg, x.g_m_s2, h, x.cfg)
             self.lam = None
         return p

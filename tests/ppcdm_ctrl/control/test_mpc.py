@@ -123,6 +123,20 @@ def test_the_deck_prediction_extrapolates_the_measured_motion() -> None:
     assert np.all(wn == wn[0])
 
 
+def test_the_prediction_follows_the_mass_estimate() -> None:
+    """The online mass estimate moves x.mass_kg: the model (1/m in the swing) is rebuilt when
+    it moves more than REBUILD_SHARE, and kept (with its warm start) for smaller moves."""
+    x = _inputs()
+    first = x.state.prediction(x)
+    x.mass_kg = M * (1.0 + 0.5 * mpc.REBUILD_SHARE)
+    assert x.state.prediction(x) is first
+    x.mass_kg = 0.6 * M
+    light = x.state.prediction(x)
+    assert light is not first and light.mass_kg == pytest.approx(0.6 * M)
+    # the same force moves a lighter payload further: the input's gain scales with 1/m
+    assert np.max(np.abs(light.su)) == pytest.approx(np.max(np.abs(first.su)) / 0.6, rel=0.05)
+
+
 def test_a_long_step_predicts_what_two_short_ones_with_the_same_input_do() -> None:
     """The non-uniform grid: 2 x 50 ms then 100 ms steps against 4 x 50 ms, the input held
     over each 100 ms; the states at the common times agree (the model is exact per step)."""
