@@ -21,9 +21,11 @@ Vec3 = tuple[float, float, float]
 # :meth:`_ceiling`): ACAT's bracketing demand swings its targets between the bounds at the
 # full slew rate. Hold's targets move smoothly; for it the approach changed no minimum
 # (its undershoot comes from the deck's motion) but made it more sensitive to the transport
-# (hoist-and-slew theta_y p-p +4.6 % through the bus against +1.9 % without); mpc plans its
-# own steps
-APPROACH_LAWS = ("acat",)
+# (hoist-and-slew theta_y p-p +4.6 % through the bus against +1.9 % without). mpc plans steps
+# of up to its own 2000 N/s slew: without the approach its true anti-swing tensions dipped to
+# 5.5-6.1 N (sea-state-1/3, push) and its true vertical pull passed the limit by 0.5-0.8 %
+# (table4-10deg, sea-state-3); with it >= 8.1 N and <= 97.9 % (docs/control.md)
+APPROACH_LAWS = ("acat", "mpc")
 
 
 class TargetShaper:
@@ -105,8 +107,8 @@ class TargetShaper:
         lift_max_n: float = math.inf,
     ) -> Vec3:
         """Pretension ramp in PRETENSION, stop ramp in STOPPING, else the slew-limited tensions
-        (ACAT in ACTIVE: slowed near the floor and, given the cables' inertial vertical parts
-        *ez*, near the lift limit *lift_max_n*)."""
+        (ACAT and mpc in ACTIVE: slowed near the floor and, given the cables' inertial
+        vertical parts *ez*, near the lift limit *lift_max_n*)."""
         cfg = self.cfg
         self.finished = None
         target = res.tensions_n

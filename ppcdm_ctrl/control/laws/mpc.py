@@ -354,7 +354,11 @@ def solve(x: LawInputs, st: MpcState) -> np.ndarray | None:
     vmax = lim.max_cable_speed_m_s
     bu[: 3 * n] = lim.t_max_n - lim.headroom_n
     bl[: 3 * n] = lim.t_min_n + mp.tension_margin_n
-    bu[3 * n : 4 * n] = (1.0 - mp.lift_margin) * base.lift_max_n
+    # with the slack guard on, the allocation keeps the targets' pull pull_margin_n below the
+    # limit (the tension loop's overshoot): the plan must keep the same margin or the
+    # allocation cuts its first step
+    pull_margin = lim.pull_margin_n if lim.slack_guard else 0.0
+    bu[3 * n : 4 * n] = (1.0 - mp.lift_margin) * base.lift_max_n - pull_margin
     np.add(c, vmax, out=bu[4 * n :])
     np.subtract(c, vmax, out=bl[4 * n :])
     sense = pred.sense.copy()

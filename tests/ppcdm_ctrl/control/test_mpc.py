@@ -69,12 +69,15 @@ def test_a_demand_beyond_t_max_is_clipped_at_the_limit(theta) -> None:
 
 
 def test_the_lift_limit_holds_on_every_step() -> None:
-    """With a low lift limit the vertical pull of the plan is at the limit, never above."""
+    """With a low lift limit the vertical pull of the plan is at the limit, never above; with
+    the slack guard on, at the limit less the guard's pull margin (the allocation's limit)."""
     cfg = C.model_copy(update={"limits": LIM.model_copy(update={"lift_fraction": 0.12})})
     x = _inputs(theta=(0.0, -0.3), rate=(0.0, -1.0), cfg=cfg)
     plan = mpc.solve(x, x.state)
     assert plan is not None
+    assert cfg.limits.slack_guard and cfg.limits.pull_margin_n > 1.0  # the rig's default
     lift_max = (1.0 - cfg.mpc.lift_margin) * cfg.limits.lift_fraction * M * G
+    lift_max -= cfg.limits.pull_margin_n
     lift = _lift(x, plan)
     assert np.all(lift <= lift_max + TOL)
     assert lift.max() >= lift_max - 1e-3  # the constraint binds here

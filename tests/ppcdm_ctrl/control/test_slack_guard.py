@@ -150,12 +150,14 @@ def _fall(shaper: TargetShaper, ticks: int, start: float = 120.0) -> list[float]
     return [shaper.shape(0.0, State.ACTIVE, res, (0.0,) * 3)[0] for _ in range(ticks)]
 
 
-def test_a_falling_target_slows_down_near_the_floor() -> None:
-    shaper = _shaper()
+@pytest.mark.parametrize("law", ["acat", "mpc"])
+def test_a_falling_target_slows_down_near_the_floor(law: str) -> None:
+    shaper = _shaper(law)
     cfg = shaper.cfg
     lim = cfg.limits
     floor = lim.t_min_n + lim.floor_headroom_n
-    slew = cfg.max_tension_rate_n_s / cfg.rate_hz
+    rate = cfg.mpc.max_tension_rate_n_s if law == "mpc" else cfg.max_tension_rate_n_s
+    slew = rate / cfg.rate_hz
     arrive = lim.arrival_rate_n_s / cfg.rate_hz
     seq = _fall(shaper, 60)
     steps = -np.diff([120.0, *seq])
@@ -169,8 +171,8 @@ def test_a_falling_target_slows_down_near_the_floor() -> None:
     assert last_big < 15
 
 
-def test_without_the_approach_or_with_hold_or_mpc_the_target_falls_at_the_slew_limit() -> None:
-    for shaper in (_shaper(approach_s=0.0), _shaper("hold"), _shaper("mpc")):
+def test_without_the_approach_or_with_hold_the_target_falls_at_the_slew_limit() -> None:
+    for shaper in (_shaper(approach_s=0.0), _shaper("mpc", approach_s=0.0), _shaper("hold")):
         cfg = shaper.cfg
         slew = (
             cfg.mpc.max_tension_rate_n_s if shaper.law == "mpc" else cfg.max_tension_rate_n_s
