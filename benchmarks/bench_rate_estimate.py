@@ -298,15 +298,8 @@ def _print_models(label: str, t, rates, truth, sc: Scenario, settle: float) -> N
     )
     base = math.nan
     for model, rate in zip(MODELS, rates, strict=True):
-        lag, err = lag_and_error(t[keep], rate[keep], truth, sc.physics_dt_s)
-        rel = err / scale
-        total = float(np.hypot(*err))
-        if model == MODELS[0]:
-            base = total
-        print(
-            f"  {model:20s} {1e3 * lag:7.0f} {err[0] * DEG:16.3f} {err[1] * DEG:7.3f} "
-            f"{100 * rel[0]:6.1f} {100 * rel[1]:6.1f} {total / base:6.2f}"
-        )
+        base = _model_row(model, t[keep], rate[keep], truth, sc.physics_dt_s, scale, base)
+        print()
 
 
 def compare_models(rig: Rig, sc: Scenario, law: str, settle: float, mass: bool) -> None:
@@ -330,15 +323,24 @@ def compare_models(rig: Rig, sc: Scenario, law: str, settle: float, mass: bool) 
     base = math.nan
     for model in MODELS:
         rate, m_end = replay_rates(with_model(rig, model, mass), sc, law, rec)
-        lag, err = lag_and_error(t[keep], rate[keep], truth, sc.physics_dt_s)
-        rel = err / scale
-        total = float(np.hypot(*err))
-        if model == MODELS[0]:
-            base = total
-        print(
-            f"  {model:20s} {1e3 * lag:7.0f} {err[0] * DEG:16.3f} {err[1] * DEG:7.3f} "
-            f"{100 * rel[0]:6.1f} {100 * rel[1]:6.1f} {total / base:6.2f} {m_end:8.2f}"
-        )
+        base = _model_row(model, t[keep], rate[keep], truth, sc.physics_dt_s, scale, base)
+        print(f" {m_end:8.2f}")
+
+
+def _model_row(model, t, rate, truth, dt, scale, base: float) -> float:
+    """Print one model's lag and error (no line end); returns the baseline total error (the
+    first model's, constant velocity, which the ratio column compares against)."""
+    lag, err = lag_and_error(t, rate, truth, dt)
+    rel = err / scale
+    total = float(np.hypot(*err))
+    if model == MODELS[0]:
+        base = total
+    print(
+        f"  {model:20s} {1e3 * lag:7.0f} {err[0] * DEG:16.3f} {err[1] * DEG:7.3f} "
+        f"{100 * rel[0]:6.1f} {100 * rel[1]:6.1f} {total / base:6.2f}",
+        end="",
+    )
+    return base
 
 
 def _shortened(name: str, duration_s: float) -> Scenario:
