@@ -64,29 +64,24 @@ def test_ctrl_c_keeps_finished_runs_and_the_next_start_resumes(tmp_path, rig_fil
     sweep.write_text(text.replace("duration_s: 20.0", "duration_s: 4.0"))
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "ppcdm_ctrl.cli", "tune", str(sweep), "--out", str(out)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # SIGINT at its default in the child: a runner started in the background by a shell
+    # without job control ignores SIGINT, the child inherits that and the sweep runs to its
+    # end (seen when .ci/run was started with '&')
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     journal = out / "runs.jsonl"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and (
         not journal.exists() or journal.read_text().count("\n") < 4
     ):
         time.sleep(0.2)
-    # Ctrl-C; again if the sweep is plainly still running (the journal still growing 3 s on),
-    # as an operator would press it again: once, in a CI run on a loaded machine, a single
-    # SIGINT was not acted on and the sweep ran to its end (exit 0; cause not found). A second
-    # one during the clean-up after a handled first would break that clean-up, hence the check.
-    for _ in range(5):
-        proc.send_signal(signal.SIGINT)
-        sent_at = journal.read_text().count("\n")
-        try:
-            stdout, stderr = proc.communicate(timeout=3)
-            break
-        except subprocess.TimeoutExpired:
-            if journal.read_text().count("\n") < sent_at + 2:
-                stdout, stderr = proc.communicate(timeout=60)
-                break
-    else:
-        stdout, stderr = proc.communicate(timeout=60)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr
     done = journal.read_text().count("\n")
     assert 4 <= done < 200
