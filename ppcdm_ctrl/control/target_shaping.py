@@ -108,7 +108,8 @@ class TargetShaper:
     ) -> Vec3:
         """Pretension ramp in PRETENSION, stop ramp in STOPPING, else the slew-limited tensions
         (ACAT and mpc in ACTIVE: slowed near the floor and, given the cables' inertial
-        vertical parts *ez*, near the lift limit *lift_max_n*)."""
+        vertical parts *ez*, near the lift limit *lift_max_n*; every law in DEGRADED: near the
+        lift limit)."""
         cfg = self.cfg
         self.finished = None
         target = res.tensions_n
@@ -139,6 +140,10 @@ class TargetShaper:
                 target = self._approach(target)
                 if ez is not None:
                     target = self._ceiling(target, ez, lift_max_n)
+            elif state == State.DEGRADED and ez is not None:
+                # two stiff cables and a braked one: the true pull passed the limit by
+                # 1.5-3 % (table4-10deg, sea-state-3) until the rising pull slowed near it too
+                target = self._ceiling(target, ez, lift_max_n)
         if ramp is not None:
             w = min(1.0, (now_s - self._ramp_start_s) / ramp)
             a, b = self._ramp_from, target

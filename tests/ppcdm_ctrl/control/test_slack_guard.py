@@ -182,3 +182,24 @@ def test_without_the_approach_or_with_hold_the_target_falls_at_the_slew_limit() 
         n_full = math.floor((120.0 - floor) / slew)
         assert seq[n_full - 1] == pytest.approx(120.0 - n_full * slew)
         assert seq[-1] == pytest.approx(floor)
+
+
+def test_in_degraded_a_rising_vertical_pull_slows_down_near_the_lift_limit_for_any_law() -> None:
+    """DEGRADED (two healthy cables, hold's demand) shapes the targets' rising vertical pull
+    onto the lift limit as ACAT does in ACTIVE: without it the true pull passed the limit by
+    1.5-3 % on table4-10deg and sea-state-3 (docs/control.md, "Losing a winch")."""
+    ez, lift_max = (0.5, 0.5, 0.5), 80.0
+    res = AllocationResult((100.0,) * 3, 1.0, (0.0, 0.0), (15.0,) * 3, False, False, False, False)
+    pulls = {}
+    for state in (State.ACTIVE, State.DEGRADED):
+        shaper = _shaper("hold")
+        shaper.last = (50.0, 50.0, 50.0)  # vertical pull 75 N, 5 N below the limit
+        t = shaper.shape(0.0, state, res, (50.0,) * 3, ez, lift_max)
+        pulls[state] = sum(e * x for e, x in zip(ez, t, strict=True))
+    cfg = _shaper().cfg
+    slew = cfg.max_tension_rate_n_s / cfg.rate_hz
+    assert pulls[State.ACTIVE] == pytest.approx(75.0 + 1.5 * slew)  # hold in ACTIVE: slew only
+    share = 1.0 - math.exp(-1.0 / (cfg.rate_hz * cfg.limits.approach_s))
+    step = cfg.limits.arrival_rate_n_s / cfg.rate_hz
+    assert pulls[State.DEGRADED] == pytest.approx(75.0 + 5.0 * share + step)
+    assert pulls[State.DEGRADED] < lift_max
