@@ -537,6 +537,21 @@ class Controller(Section):
     assist: Assist = Field(default_factory=Assist)
     supervisor: SupervisorSettings = Field(default_factory=SupervisorSettings)
 
+    @model_validator(mode="after")
+    def _mpc_floor(self) -> Controller:
+        # mpc's allocation floor is t_min + tension_margin_n and must stay within the
+        # pretension; checked for every law (a run may pick mpc with --controller) and here, in
+        # the schema, so that check-config and a reload (tension_margin_n is reloadable) refuse
+        # it instead of the controller raising in the tick
+        lim = self.limits
+        if lim.t_min_n + self.mpc.tension_margin_n > lim.t_pre_n:
+            raise ValueError(
+                f"need limits.t_min_n + mpc.tension_margin_n <= limits.t_pre_n (mpc's "
+                f"allocation floor within the pretension), got {lim.t_min_n} + "
+                f"{self.mpc.tension_margin_n} > {lim.t_pre_n}"
+            )
+        return self
+
 
 def host_local_group(text: str) -> str:
     """*text* if it is an IPv6 multicast group of interface-local scope (``ff01::/16``,

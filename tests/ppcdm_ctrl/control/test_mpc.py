@@ -250,6 +250,17 @@ def test_the_allocation_floor_is_the_plan_floor_and_a_floor_above_the_pretension
     Ctl(rig, "hold")  # the other laws do not use it
 
 
+def test_a_floor_above_the_pretension_is_refused_by_the_schema_before_any_reload() -> None:
+    """tension_margin_n is reloadable: the schema refuses a margin that puts mpc's floor above
+    t_pre (so check-config and the reloader's validation do), not the controller in the tick."""
+    doc = C.model_dump()
+    doc["mpc"]["tension_margin_n"] = LIM.t_pre_n - LIM.t_min_n + 1.0
+    with pytest.raises(ValidationError, match=r"t_min_n \+ mpc.tension_margin_n <= limits.t_pre_n"):
+        Controller.model_validate(doc)
+    doc["mpc"]["tension_margin_n"] = LIM.t_pre_n - LIM.t_min_n
+    assert Controller.model_validate(doc).mpc.tension_margin_n == LIM.t_pre_n - LIM.t_min_n
+
+
 def test_a_forced_solver_failure_falls_back_to_hold_and_is_counted() -> None:
     x = _inputs(theta=(0.0, 0.05), rate=(0.0, 0.1))
     x.state.force_failure = True
