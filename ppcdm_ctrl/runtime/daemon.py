@@ -18,6 +18,9 @@ in real time until told to stop; arm, stop and reset on an operator's command.
 * SIGHUP or ``ppcdm reload``: reload the tuning (:mod:`ppcdm_ctrl.runtime.reload`).
 * One daemon per rig (an exclusive lock in the state directory); the status/command socket is
   authorised by peer credentials (:mod:`ppcdm_ctrl.runtime.control_socket`).
+* The commands are carried out by :mod:`ppcdm_ctrl.runtime.operator_commands`, the status
+  document is built by :mod:`ppcdm_ctrl.runtime.status_document`; this module is the
+  lifecycle and the tick.
 * The live stream (``subscribe`` on that socket, :mod:`ppcdm_ctrl.runtime.stream`): the tick
   leaves its row for a publisher thread, which sends every ``daemon.stream_hz``-th of a second's
   newest row and every event to the subscribers (``ppcdm view``).
@@ -36,7 +39,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
 from hal.base import RigInterface
-from hal.errors import HalError
 from hal.registry import backend_class, create_backend
 from hal.types import DriveCommand, SensorSnapshot, Status
 from ppcdm_ctrl.control.controller import Controller
@@ -63,9 +65,11 @@ from ppcdm_ctrl.runtime.control_socket import (
 from ppcdm_ctrl.runtime.latch import LatchRecord, StateDir, StateDirError, utc_now
 from ppcdm_ctrl.runtime.logsetup import setup_logging
 from ppcdm_ctrl.runtime.loop import FixedRateLoop
+from ppcdm_ctrl.runtime.operator_commands import OperatorCommands, wait_until
 from ppcdm_ctrl.runtime.realtime import freeze_gc, setup_realtime, thaw_gc
 from ppcdm_ctrl.runtime.reload import Reloader
 from ppcdm_ctrl.runtime.sdnotify import SystemdNotifier
+from ppcdm_ctrl.runtime.status_document import latch_cause, status_document
 from ppcdm_ctrl.runtime.stream import StreamPublisher
 from ppcdm_ctrl.runtime.transitions import TransitionReporter
 
@@ -85,7 +89,6 @@ __all__ = ["RECORD_COLUMNS", "Daemon", "main", "setup_logging"]
 RECORD_COLUMNS = list(TICK_SCHEMA.names)
 RECORD_STRING_COLUMNS = TICK_SCHEMA.string_names
 ARMED_STATES = (State.PRETENSION, State.ACTIVE, State.HOLD, State.STOPPING)
-COMMAND_TIMEOUT_S = 20.0  # how long a command waits for the tick to carry it out
 STREAM_STATS_TICKS = 2048  # the stream's loop percentiles: the newest ticks (10 s at 200 Hz)
 
 
@@ -175,6 +178,7 @@ class Daemon:
         self._disarm = threading.Event()  # the tick asks the HAL worker to disable the drives
         self._fault_reset_granted = False  # an operator reset allows one drive fault reset
         self._command_lock = threading.Lock()  # one operator command at a time
+        self.commands = OperatorCommands(self)
         self._write_status = Status.OK  # the last write's, judged by the next tick
 
     # --- signals ----------------------------------------------------------------------------
@@ -479,101 +483,8 @@ class Daemon:
 
     # --- operator commands (client threads of the control socket) ------------------------------
     def handle_command(self, command: str, peer: Peer) -> dict:
-        """Carry out *command* for *peer*; the outcome as the client's answer."""
-        log.info("command %s from %s (uid %d, pid %d)", command, peer.user, peer.uid, peer.pid)
-        if self.controller is None or self.loop is None or self.backend is None:
-            ok, message = False, "the daemon is still starting"
-        else:
-            with self._command_lock:
-                ok, message = getattr(self, f"_cmd_{command}")(peer)
-        log.log(logging.INFO if ok else logging.WARNING, "command %s: %s", command, message)
-        if self.stream is not None:
-            self.stream.publish("command", command=command, user=peer.user, ok=ok, message=message)
-        sup = self.controller.supervisor if self.controller is not None else None
-        return {
-            "ok": ok,
-            "message": message,
-            "state": sup.state.name if sup is not None else "STARTING",
-            "armed": self.armed,
-            "latched": self.latch_cause() is not None,
-        }
-
-    def _wait(self, done: Callable[[], bool], timeout_s: float = COMMAND_TIMEOUT_S) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while not done():
-            if time.monotonic() > deadline:
-                return False
-            time.sleep(0.01)
-        return True
-
-    def _cmd_arm(self, peer: Peer) -> tuple[bool, str]:
-        assert self.controller is not None and self.backend is not None  # handle_command checks
-        sup = self.controller.supervisor
-        if self.stop_signals:
-            return False, "the daemon is shutting down"
-        if self.latch is not None:
-            return False, f"latched: {self.latch.describe()}; `ppcdm reset` first"
-        if self.armed or self._hal_busy or sup.state != State.IDLE:
-            return False, f"already armed ({sup.state.name})"
-        self._hal_busy = True
-        try:
-            self._activate()
-        except (HalError, OSError) as exc:
-            with _LogSuppressed():
-                self.backend.deactivate()
-            self.armed = False
-            return False, f"arm failed, drives disabled: {exc}"
-        finally:
-            self._hal_busy = False
-        self._start_request = True
-        if not self._wait(lambda: not self._start_request):
-            return False, "armed, but the loop did not start the controller"
-        return True, f"armed by {peer.user}: {sup.state.name}"
-
-    def _cmd_stop(self, peer: Peer) -> tuple[bool, str]:
-        assert self.controller is not None and self.backend is not None  # handle_command checks
-        sup = self.controller.supervisor
-        state = sup.state
-        if state == State.STOPPING:
-            return True, "already stopping"
-        if state in (State.SAFE, State.DEGRADED):
-            return False, f"in {state.name}: nothing to ramp; `ppcdm reset` brings it to rest"
-        if state not in (State.PRETENSION, State.ACTIVE, State.HOLD):
-            return False, f"nothing to stop: {state.name}, drives disabled"
-        self._stop_request = f"operator stop by {peer.user}"
-        if not self._wait(lambda: not self.armed and not self._hal_busy):
-            return False, f"stop requested; still {sup.state.name} after {COMMAND_TIMEOUT_S:g} s"
-        return True, f"stopped ({sup.state.name}): drives disabled"
-
-    def _cmd_reset(self, peer: Peer) -> tuple[bool, str]:
-        assert self.controller is not None and self.backend is not None  # handle_command checks
-        sup = self.controller.supervisor
-        state = sup.state
-        latched = state in (State.SAFE, State.DEGRADED)
-        if self.latch is None and not latched:
-            return False, "nothing to reset: no fault is latched"
-        if state == State.FAULT or (self.latch is not None and self.armed and not latched):
-            return False, f"wait: {state.name} is still settling"
-        if latched:
-            blocker = persisting_fault(sup, self.snap, self.loop_now())
-            if blocker:
-                return False, f"reset refused: the cause persists: {blocker}"
-            self._reset_request = True
-            if not self._wait(lambda: sup.state == State.IDLE and not self.armed):
-                return False, f"reset requested; still {sup.state.name}"
-        elif not self.backend.healthy():
-            return False, "reset refused: the bus is not healthy (receive thread stopped)"
-        was = self.latch.cause if self.latch is not None else sup.cause
-        self.state_dir.clear_latch()
-        self.latch = None
-        self._fault_reset_granted = True
-        return True, f"reset by {peer.user}: latch cleared (was: {was}); `ppcdm arm` to start"
-
-    def _cmd_reload(self, peer: Peer) -> tuple[bool, str]:
-        ok, message = self.reloader.reload_now()
-        if ok and not self._wait(lambda: not self.reloader.has_pending, 5.0):
-            return False, "reload validated but not applied within 5 s"
-        return ok, "reload applied" if ok else message
+        """Carry out *command* for *peer* (:mod:`ppcdm_ctrl.runtime.operator_commands`)."""
+        return self.commands.handle(command, peer)
 
     def loop_now(self) -> float:
         """The loop's clock (controller time)."""
@@ -633,7 +544,7 @@ class Daemon:
             st.compute_max_s * 1e6,
         )
         self.notifier.stopping(f"stopped: {sup.cause}")
-        self._wait(lambda: not self._hal_busy, 5.0)  # a disarm in progress finishes first
+        wait_until(lambda: not self._hal_busy, 5.0)  # a disarm in progress finishes first
         clean = False
         try:
             if self.backend is not None and self._configured:
@@ -666,110 +577,12 @@ class Daemon:
 
     # --- status -----------------------------------------------------------------------------
     def latch_cause(self) -> str | None:
-        """Why the rig is latched, or None: the latch on disk, or a FAULT/SAFE the reporter
-        thread has not written yet (it looks every 0.2 s)."""
-        if self.latch is not None:
-            return self.latch.cause
-        sup = self.controller.supervisor if self.controller is not None else None
-        if sup is not None and sup.state in (State.FAULT, State.SAFE, State.DEGRADED):
-            return sup.cause
-        return None
+        """Why the rig is latched, or None (:func:`status_document.latch_cause`)."""
+        return latch_cause(self)
 
     def status_document(self, last_ticks: int | None = None) -> dict:
-        """The status document; with *last_ticks*, the loop's percentiles over those newest
-        ticks only (``loop_window_ticks`` says over how many)."""
-        ctl = self.controller
-        loop = self.loop
-        latch = self.latch
-        cause = self.latch_cause()
-        base = {
-            "armed": self.armed,
-            "latched": cause is not None,
-            "latch_cause": cause,
-            "latch": latch.__dict__ if latch is not None else None,
-        }
-        if ctl is None or loop is None:
-            return {"state": "STARTING", **base}
-        st = loop.stats(last_ticks)
-        sup = ctl.supervisor
-        s = self.snap
-        us = 1e6
-        backend = self.backend
-        return {
-            "state": sup.state.name,
-            "cause": sup.cause,
-            **base,
-            "law": ctl.law,
-            "law_counts": ctl.law_counts,  # the law's own, e.g. mpc: solved, fallback
-            "run_id": self.run_id,
-            "uptime_s": time.monotonic() - self.started_wall,
-            "rate_hz": 1.0 / loop.period_s,
-            "ticks": st.ticks,
-            "overruns": st.overruns,
-            "skipped_cycles": st.skipped_cycles,
-            "loop_window_ticks": st.window,
-            "latency_us": {
-                "p50": st.latency_p50_s * us,
-                "p99": st.latency_p99_s * us,
-                "p999": st.latency_p999_s * us,
-                "max": st.latency_max_s * us,
-            },
-            "compute_us": {
-                "p50": st.compute_p50_s * us,
-                "p99": st.compute_p99_s * us,
-                "max": st.compute_max_s * us,
-            },
-            "health": {
-                "loop": "running",
-                "bus_healthy": backend.healthy() if backend is not None else False,
-                "hal_read_errors": ctl.hal_errors["read"],
-                "hal_write_errors": ctl.hal_errors["write"],
-                "recording": "on" if self.recorder is not None else "off",
-                "recorder_dropped": self.recorder.dropped if self.recorder else 0,
-                "bus": backend.health() if backend is not None else {},
-            },
-            "tension_n": list(s.tension_n),
-            "lift_tension_n": s.lift_tension_n,
-            "swing_deg": [math.degrees(s.theta_x_rad), math.degrees(s.theta_y_rad)],
-            "active_faults": [sup.cause]
-            if sup.state in (State.HOLD, State.FAULT, State.SAFE, State.DEGRADED)
-            else [],
-            "transitions": [_describe(t, self._t0) for t in list(sup.transitions)[-10:]],
-            "recorded": self.recorder.accepted if self.recorder else 0,
-            "written": self.recorder.written if self.recorder else 0,
-            "dropped": self.recorder.dropped if self.recorder else 0,
-            "reloads": {"applied": self.reloader.applied, "refused": self.reloader.refused},
-            "stream": {
-                "subscribers": self.stream.subscribers if self.stream else 0,
-                "dropped_subscribers": self.stream.dropped_subscribers if self.stream else 0,
-            },
-        }
-
-
-def persisting_fault(sup: Supervisor, snap: SensorSnapshot, now_s: float) -> str:
-    """What of the supervisor's hard-fault conditions still holds on *snap* ('' if none): a
-    reset of SAFE or DEGRADED is refused while its cause persists (in DEGRADED the lost drive
-    is judged like any other: its lost heartbeat blocks the reset). A drive's own fault state
-    (its FAULT, its emergency) does not count: only the fault reset on the arm after the reset
-    can clear it, and that arm fails if the drive's cause persists."""
-    cause = sup._hard_fault(now_s, snap, Status.OK, Status.OK, sup.limits, exempt_lost=False)
-    return "" if cause.startswith(DRIVE_STATE_FAULT) else cause
-
-
-DRIVE_STATE_FAULT = "drive fault: drive "  # the supervisor's cause for a drive's own state
-
-
-class _LogSuppressed:
-    """``contextlib.suppress(Exception)`` that also logs what it swallowed."""
-
-    def __enter__(self) -> None:
-        return None
-
-    def __exit__(self, kind: object, exc: BaseException | None, tb: object) -> bool:
-        if exc is not None and isinstance(exc, Exception):
-            log.warning("%s: %s", type(exc).__name__, exc)
-            return True
-        return False
+        """The status document (:mod:`ppcdm_ctrl.runtime.status_document`)."""
+        return status_document(self, last_ticks)
 
 
 def _check_writable(directory: Path, key: str) -> None:
@@ -781,10 +594,6 @@ def _check_writable(directory: Path, key: str) -> None:
         probe.unlink()
     except OSError as exc:
         raise StartRefusedError(f"{key} {directory}: {exc.strerror or exc}") from None
-
-
-def _describe(t: Transition, t0: float) -> str:
-    return f"{t.t_s - t0:.3f} s {t.source.name}->{t.target.name}: {t.cause}"
 
 
 def main(config_path: str, compose: Callable[[Rig], BackendProvider | None] | None = None) -> int:
