@@ -63,7 +63,7 @@ def run_job(job: Job) -> dict:
         from ppcdm_ctrl.tools.bound.feasibility import hold_feasibility
         from ppcdm_ctrl.tools.bound.world import World
 
-        f = hold_feasibility(World(rig, sc), sample_s=0.01, with_push=True)
+        f = hold_feasibility(World(rig, sc, opts["margins"]), sample_s=0.01, with_push=True)
         out["summary"] = f.summary(sc.metrics_from_s)
     elif kind.startswith("bound"):
         base, _, weight = kind.partition("/")
@@ -72,7 +72,7 @@ def run_job(job: Job) -> dict:
 
         changes = {**opts["settings"], "velocity_weight": float(weight)}
         settings = PreviewSettings(**changes, preview_push=base == "bound-push")
-        run = preview_bound(World(rig, sc), settings)
+        run = preview_bound(World(rig, sc, opts["margins"]), settings)
         out["metrics"] = run.metrics(sc.metrics_from_s)
         out["solver_failures"] = run.solver_failures
         out["solve_s"] = run.solve_s
@@ -202,6 +202,12 @@ def main() -> None:
         metavar="JSON",
         help="preview-bound settings to change, e.g. '{\"velocity_weight\": 0.1}'",
     )
+    ap.add_argument(
+        "--margins",
+        action="store_true",
+        help="the bound within the margins the controller's targets keep (headroom below "
+        "t_max; with the slack guard: floor headroom, pull margin, lifting-cable budget)",
+    )
     args = ap.parse_args()
     wall0 = time.perf_counter()
     names = [n for n in args.scenarios.split(",") if n]
@@ -211,11 +217,13 @@ def main() -> None:
     from ppcdm_ctrl.tools.bound.world import BoundLimits
 
     weights = [float(w) for w in args.rate_weights.split(",") if w]
-    lim, ps = BoundLimits.from_rig(rig), PreviewSettings(**args.settings)
+    lim, ps = BoundLimits.from_rig(rig, args.margins), PreviewSettings(**args.settings)
+    margins = "the targets' margins" if args.margins else "no headroom: ideal actuators"
     print(
-        f"rig {RIG_FILE}: T in [{lim.t_min_n:g}, {lim.t_max_n:g}] N (no headroom: ideal "
-        f"actuators), cables' vertical pull <= {lim.lift_max_n:.1f} N, lifting cable >= "
-        f"{lim.lift_floor_n:.2f} N (10 % m g), cable speed <= {lim.cable_speed_m_s:g} m/s, "
+        f"rig {RIG_FILE}: T in [{lim.t_min_n:g}, {lim.t_max_n:g}] N ({margins}), cables' "
+        f"vertical pull <= {lim.lift_max_n:.1f} N, lifting cable >= "
+        f"{lim.lift_floor_n:.2f} N ({lim.lift_floor_n / rig.weight_n:.0%} m g), cable speed "
+        f"<= {lim.cable_speed_m_s:g} m/s, "
         f"drive force <= {lim.cable_force_n:g} N (torque limit / drum radius)\n"
         f"preview bound: step {ps.step_s:g} s, horizon {ps.horizon_steps} steps "
         f"({ps.horizon_steps * ps.step_s:g} s), {ps.substeps} RK4 substeps per step, weights "
@@ -228,6 +236,7 @@ def main() -> None:
         "duration_s": args.duration,
         "metrics_from_s": args.metrics_from,
         "settings": args.settings,
+        "margins": args.margins,
     }
     bounds = [f"bound/{w:g}" for w in weights]
     jobs: list[Job] = [(n, k, opts) for n in names for k in ("none", "feasibility", *bounds, *laws)]

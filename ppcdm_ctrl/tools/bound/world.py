@@ -42,9 +42,13 @@ class BoundLimits:
     """The limits any controller must keep (N, m/s, kg).
 
     ``t_max_n`` is the rig's own tension limit; a controller keeps its targets ``headroom_n``
-    below it for tracking overshoot, which :meth:`from_rig` applies only when asked, since an
-    ideal tension actuator needs no headroom. ``lift_max_n`` is the allocation's limit on the
-    cables' (inertial) vertical pull, ``lift_floor_n`` the lowest lifting-cable tension allowed.
+    below it for tracking overshoot, and with the slack guard ``floor_headroom_n`` above
+    t_min, ``pull_margin_n`` below the vertical-pull limit and a lifting cable of
+    (lift_floor_fraction + lift_margin_fraction) m g. :meth:`from_rig` applies those margins
+    only when asked, since an ideal tension actuator needs none: with them, the bound is the
+    best a controller can do whose targets keep today's margins. ``lift_max_n`` is the
+    allocation's limit on the cables' (inertial) vertical pull, ``lift_floor_n`` the lowest
+    lifting-cable tension allowed.
     ``cable_speed_m_s`` and ``cable_force_n`` (the drive's torque limit at the drum radius) and
     ``winch_mass_kg`` (J / r^2) are what the winches allow; the bound checks its trajectory
     against them.
@@ -72,14 +76,20 @@ class BoundLimits:
             )
 
     @classmethod
-    def from_rig(cls, rig: Rig, headroom: bool = False) -> BoundLimits:
-        """The limits of *rig*'s config (``controller.limits``, ``winch``)."""
+    def from_rig(cls, rig: Rig, margins: bool = False) -> BoundLimits:
+        """The limits of *rig*'s config (``controller.limits``, ``winch``); with *margins*, as
+        the controller's targets keep them (its headroom, and the slack guard's margins when
+        ``limits.slack_guard`` is on)."""
         lim, w = rig.controller.limits, rig.winch
+        guard = margins and lim.slack_guard
+        lift_floor = SLACK_SLING_FRACTION
+        if guard:
+            lift_floor = lim.lift_floor_fraction + lim.lift_margin_fraction
         return cls(
-            t_min_n=lim.t_min_n,
-            t_max_n=lim.t_max_n - (lim.headroom_n if headroom else 0.0),
-            lift_max_n=lim.lift_fraction * rig.weight_n,
-            lift_floor_n=SLACK_SLING_FRACTION * rig.weight_n,
+            t_min_n=lim.t_min_n + (lim.floor_headroom_n if guard else 0.0),
+            t_max_n=lim.t_max_n - (lim.headroom_n if margins else 0.0),
+            lift_max_n=lim.lift_fraction * rig.weight_n - (lim.pull_margin_n if guard else 0.0),
+            lift_floor_n=lift_floor * rig.weight_n,
             t_pre_n=lim.t_pre_n,
             cable_speed_m_s=min(lim.max_cable_speed_m_s, w.speed_limit_rad_s * w.drum_radius_m),
             cable_force_n=w.torque_limit_n_m / w.drum_radius_m,
@@ -155,7 +165,7 @@ class World:
         does not model; the message names the scenario and the key.
     """
 
-    def __init__(self, rig: Rig, scenario: Scenario, headroom: bool = False) -> None:
+    def __init__(self, rig: Rig, scenario: Scenario, margins: bool = False) -> None:
         cm = scenario.crane_motion
         moving = [k for k in ("hoist", "slew", "luff") if getattr(cm, k)]
         if moving:
@@ -167,7 +177,7 @@ class World:
         self.scenario = scenario
         self.mass_kg = rig.payload.mass_kg
         self.g_m_s2 = rig.gravity_m_s2
-        self.limits = BoundLimits.from_rig(rig, headroom)
+        self.limits = BoundLimits.from_rig(rig, margins)
         self.geometry = hold_geometry(rig, scenario.base_height_m)
         self.base_z_m = scenario.base_height_m
         self.ship = build_ship(scenario.ship, scenario.seed)

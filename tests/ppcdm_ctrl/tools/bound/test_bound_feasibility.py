@@ -123,3 +123,24 @@ def test_bad_input_is_refused_with_a_message(rig, scenario):
     moving = scenario("hoist-and-slew", duration_s=1.0)
     with pytest.raises(ValueError, match=r"crane_motion\.hoist"):
         World(rig, moving)
+
+
+def test_margins_tighten_every_limit_by_the_configured_amounts(rig):
+    lim = rig.controller.limits
+    ideal, kept = BoundLimits.from_rig(rig), BoundLimits.from_rig(rig, margins=True)
+    assert kept.t_min_n == pytest.approx(ideal.t_min_n + lim.floor_headroom_n)
+    assert kept.t_max_n == pytest.approx(ideal.t_max_n - lim.headroom_n)
+    assert kept.lift_max_n == pytest.approx(ideal.lift_max_n - lim.pull_margin_n)
+    share = lim.lift_floor_fraction + lim.lift_margin_fraction
+    assert kept.lift_floor_n == pytest.approx(share * rig.weight_n)
+    assert kept.lift_floor_n > ideal.lift_floor_n
+    off = rig.model_copy(
+        update={
+            "controller": rig.controller.model_copy(
+                update={"limits": lim.model_copy(update={"slack_guard": False})}
+            )
+        }
+    )
+    unguarded = BoundLimits.from_rig(off, margins=True)  # only the headroom below t_max
+    assert (unguarded.t_min_n, unguarded.lift_max_n) == (ideal.t_min_n, ideal.lift_max_n)
+    assert unguarded.t_max_n == kept.t_max_n
