@@ -35,9 +35,7 @@ ANTI_SWING_MARGIN_N = 5.0  # the slack threshold plus this (docs/control.md, "Sl
 def _run(mode: str) -> tuple[ClosedLoopRun, Rig]:
     data = load_rig(RIG_FILE).model_dump()
     data["controller"]["supervisor"]["on_drive_loss"] = mode
-    # the degraded mode as measured (docs/control.md): with the slack guard on, at 1000 N/s
-    data["controller"]["limits"]["slack_guard"] = True
-    data["controller"]["max_tension_rate_n_s"] = 1000.0
+    # the shipped config otherwise (slack guard on, its target slew limit): docs/control.md
     rig = Rig.model_validate(data)
     fault = DeviceFault(kind="emergency", node=NODE, start_s=LOSS_AT_S)
     scenario = load_scenario("table4-10deg").model_copy(
