@@ -50,15 +50,14 @@ def _backend() -> CanBackend:
     take = getattr(backend, "_take_rated_torques", None)
     if take is not None:
         take(dict.fromkeys(p.DRIVE_IDS, p.RATED_TORQUE_MNM / 1000.0))
-    alive = SimpleNamespace(is_alive=lambda: True)
     backend.network = SimpleNamespace(  # type: ignore[assignment]
         notifier=SimpleNamespace(exception=None, stopped=False)
     )
-    backend._heartbeat = SimpleNamespace(thread=alive, stop=lambda: None)  # type: ignore[assignment]
+    backend._heartbeat = SimpleNamespace(alive=True, stop=lambda: None)  # type: ignore[assignment]
     backend.cache.handlers()
     now = time.monotonic()
     for nid in p.ALL_IDS:
-        backend.cache.heartbeat_wall_s[nid] = now + 1e6  # never stale during the run
+        backend.cache.heartbeat_s[nid] = now + 1e6  # never stale during the run
     backend.active = True
     return backend
 

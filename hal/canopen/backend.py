@@ -24,6 +24,11 @@ and the quick-stop deceleration 0x6085, as the bus file's ``failsafe`` says, and
 back. So a controller that is killed (no heartbeat) or hangs (no RPDO / SYNC) leaves drums at
 rest and braked, not pulling.
 
+Heartbeat clock (:mod:`hal.canopen.heartbeat_clock`): the master's heartbeat is produced, and
+the nodes' heartbeats are stamped and judged (``heartbeat_timeout_s``), on ``heartbeat_clock``:
+the wall clock by default (the rig, real-time runs), a lockstep run's simulated time when the
+HIL tool passes its :class:`~hal.canopen.heartbeat_clock.SteppedClock`.
+
 Bus supervision (:mod:`hal.canopen.cache` judges, the tick copies):
 
 =====================================  ===============================  ======================
@@ -56,14 +61,12 @@ import dataclasses
 import logging
 import math
 import queue
-import threading
 import time
 from pathlib import Path
 from typing import cast
 
 import can
 import canopen
-from can.broadcastmanager import ThreadBasedCyclicSendTask
 from canopen.sdo import SdoClient
 from canopen.sdo.exceptions import SdoError
 
@@ -73,6 +76,7 @@ from hal.canopen.bus_layout import BusLayout, NodeLayout, load_bus_layout
 from hal.canopen.bus_open import open_bus
 from hal.canopen.cache import BusCache, StandardFrameListener
 from hal.canopen.drive_rpdo import DriveOutput
+from hal.canopen.heartbeat_clock import WALL_CLOCK, HeartbeatClock, PeriodicFrame
 from hal.canopen.node_setup import setup_node
 from hal.errors import HalActivationError, HalConfigurationError
 from hal.types import DriveCommand, DriveMode, SensorSnapshot, Status
@@ -156,6 +160,8 @@ class CanBackend(RigInterface):
     :param master_heartbeat_period_s: the master's heartbeat period; *consumer_time_s* the
         drives' timeout for it (> the period); *rpdo_timeout_s* the drives' RPDO deadline;
         *quick_stop_decel_rad_s2* the drums' quick-stop deceleration.
+    :param heartbeat_clock: produces the master's heartbeat and times the nodes' (default: the
+        wall clock; a lockstep run passes its simulated one).
     """
 
     def __init__(
@@ -172,6 +178,7 @@ class CanBackend(RigInterface):
         rpdo_timeout_s: float = 0.1,
         quick_stop_decel_rad_s2: float = p.QUICK_STOP_DECEL_MRAD_S2 / 1000.0,
         layout: BusLayout | None = None,
+        heartbeat_clock: HeartbeatClock = WALL_CLOCK,
     ) -> None:
         super().__init__()
         if layout is None:
@@ -201,7 +208,9 @@ class CanBackend(RigInterface):
         self.consumer_time_s = consumer_time_s
         self.rpdo_timeout_s = rpdo_timeout_s
         self.quick_stop_decel_rad_s2 = quick_stop_decel_rad_s2
-        self._heartbeat: ThreadBasedCyclicSendTask | None = None
+        self.heartbeat_clock = heartbeat_clock
+        self._heartbeat_now = heartbeat_clock.now  # bound once: the tick calls it
+        self._heartbeat: PeriodicFrame | None = None
         self.heartbeat_send_errors = 0
         self.drum_radius_m = drum_radius_m
         self.hold_torque_n_m = hold_torque_n_m
@@ -211,7 +220,7 @@ class CanBackend(RigInterface):
         self.node_timeout_s = node_timeout_s
         self.heartbeat_timeout_s = heartbeat_timeout_s
         self.network: canopen.Network | None = None
-        self.cache = BusCache(layout)
+        self.cache = BusCache(layout, heartbeat_clock.now)
         self.nodes: dict[int, canopen.RemoteNode] = {}
         self._sync_times = [math.nan] * SYNC_HISTORY
         # prepared from the layout: ids in cable order, labels, the sensor roles' node ids
@@ -322,23 +331,22 @@ class CanBackend(RigInterface):
         self.network.nmt.state = state
 
     def _start_heartbeat(self) -> None:
-        """The master's heartbeat (NMT state OPERATIONAL), from python-can's thread-based
-        cyclic task rather than ``bus.send_periodic``: SocketCAN would use the kernel's CAN_BCM,
-        which the vcan guest's kernel lacks; the thread is a daemon and dies with the
-        process, as the drives must notice."""
-        msg = can.Message(
-            arbitration_id=p.HEARTBEAT_BASE + self.master_node_id,
-            data=bytes([p.NMT_OPERATIONAL]),
-            is_extended_id=False,
-        )
+        """The master's heartbeat (NMT state OPERATIONAL) on the heartbeat clock: on the wall
+        clock from python-can's thread-based cyclic task rather than ``bus.send_periodic``
+        (SocketCAN would use the kernel's CAN_BCM, which the vcan guest's kernel lacks); the
+        thread is a daemon and dies with the process, as the drives must notice."""
 
         def on_error(exc: Exception) -> bool:
             self.heartbeat_send_errors += 1
             return True  # keep beating: a transient bus error must not stop the drives
 
         assert self._bus is not None  # configure() opened it
-        self._heartbeat = ThreadBasedCyclicSendTask(
-            self._bus, threading.Lock(), msg, self.master_heartbeat_period_s, on_error=on_error
+        self._heartbeat = self.heartbeat_clock.start_periodic(
+            self._bus,
+            p.HEARTBEAT_BASE + self.master_node_id,
+            bytes([p.NMT_OPERATIONAL]),
+            self.master_heartbeat_period_s,
+            on_error=on_error,
         )
 
     def _configure_failsafe(self, n: NodeLayout, node: canopen.RemoteNode) -> None:
@@ -402,7 +410,7 @@ class CanBackend(RigInterface):
     def _wait_for_nodes(self) -> None:
         """Wait (up to node_timeout_s) until every node has sent a heartbeat."""
         deadline = time.monotonic() + self.node_timeout_s
-        hb = self.cache.heartbeat_wall_s
+        hb = self.cache.heartbeat_s
         while True:
             missing = [nid for nid in self.layout.node_ids if math.isnan(hb[nid])]
             if not missing:
@@ -509,7 +517,7 @@ class CanBackend(RigInterface):
         if net is None or net.notifier is None:
             return False
         hb = self._heartbeat
-        if hb is None or hb.thread is None or not hb.thread.is_alive():
+        if hb is None or not hb.alive:
             return False
         return net.notifier.exception is None and not net.notifier.stopped
 
@@ -517,11 +525,11 @@ class CanBackend(RigInterface):
         """Per node: kind, NMT state from its heartbeat, heartbeat age, EMCY or fault text;
         and the bus's frame counters (for ``ppcdm status``)."""
         c = self.cache
-        wall = time.monotonic()
+        now = self._heartbeat_now()
         nodes = {}
         for n in self.layout.nodes:
             nid = n.node_id
-            age = wall - c.heartbeat_wall_s[nid]
+            age = now - c.heartbeat_s[nid]
             slot = c.drives.get(nid)
             emcy = f"0x{slot.emcy_code:04X}" if slot is not None and slot.emcy_code else ""
             nodes[str(nid)] = {
@@ -639,20 +647,21 @@ class CanBackend(RigInterface):
         c = self.cache
         if c.foreign_master:
             return c.foreign_master, -1
-        wall = time.monotonic()
+        now = self._heartbeat_now()
         first, lost, n = "", -1, 0
         for k, nid in enumerate(self._drive_ids):
-            why = self._one_drive_fault(k, nid, wall)
+            why = self._one_drive_fault(k, nid, now)
             if why:
                 n += 1
                 if not first:
                     first, lost = why, k
         return first, (lost if n == 1 else -1)
 
-    def _one_drive_fault(self, k: int, nid: int, wall: float) -> str:
-        """What is wrong with drive *nid* (cable index *k*), or ''."""
+    def _one_drive_fault(self, k: int, nid: int, now: float) -> str:
+        """What is wrong with drive *nid* (cable index *k*), or '' (*now* on the heartbeat
+        clock)."""
         c = self.cache
-        age = wall - c.heartbeat_wall_s[nid]
+        age = now - c.heartbeat_s[nid]
         if not age <= self.heartbeat_timeout_s:
             what = "never received" if math.isnan(age) else f"{1000 * age:.0f} ms old"
             return f"{self._short[nid]} heartbeat lost ({what})"

@@ -320,9 +320,14 @@ class BusCache:
 
     :param layout: the compiled bus (node ids, PDOs, scales); :meth:`set_scales` takes a layout
         with the rated torques filled in at configure.
+    :param heartbeat_now: the heartbeat clock's ``now`` (:mod:`hal.canopen.heartbeat_clock`):
+        each node's heartbeat is stamped with it in :attr:`heartbeat_s`.
     """
 
-    def __init__(self, layout: BusLayout) -> None:
+    def __init__(
+        self, layout: BusLayout, heartbeat_now: Callable[[], float] = time.monotonic
+    ) -> None:
+        self._heartbeat_now = heartbeat_now
         self.layout = layout
         self.drive_ids = tuple(d.node_id for d in layout.drives)
         self.sensor_ids = tuple(n.node_id for n in layout.sensors.values())
@@ -335,7 +340,8 @@ class BusCache:
         # sensor values in SI units (SENSOR_ORDER) and the SYNC index they answered
         self.sensor_values: dict[int, tuple[float, ...]] = {}
         self.sensor_sync = dict.fromkeys(self.sensor_ids, -1)
-        self.heartbeat_wall_s = dict.fromkeys(self.all_ids, math.nan)
+        # when each node's last heartbeat arrived, on the heartbeat clock (NaN: never)
+        self.heartbeat_s = dict.fromkeys(self.all_ids, math.nan)
         self.heartbeat_state = dict.fromkeys(self.all_ids, -1)
         self.frames_received = 0  # every frame seen (after the decoders ran)
         self.malformed = 0
@@ -462,7 +468,7 @@ class BusCache:
         if len(data) != 1:
             self.malformed += 1
             return
-        self.heartbeat_wall_s[nid] = time.monotonic()
+        self.heartbeat_s[nid] = self._heartbeat_now()
         state = data[0] & 0x7F
         self.heartbeat_state[nid] = state
         if not self.nmt_armed:

@@ -6,7 +6,12 @@ lazily. Two clockings:
 * ``sync`` (lockstep, deterministic, faster than real time): each SYNC advances the physics by
   one control period; the loop's clock waits until every frame the rig sent in answer has been
   decoded by the controller's receive thread before the next tick. One process, python-can's
-  ``virtual`` bus.
+  ``virtual`` bus. The heartbeats run on simulated time too: the backend and the emulated rig
+  share one :class:`~hal.canopen.heartbeat_clock.SteppedClock`, which the rig advances with the
+  plant; the master's heartbeat and the devices' go out as it passes their periods, and both
+  the master's "heartbeat lost" check and the drives' consumers judge ages on it. A wall-clock
+  stall of the process (a loaded machine) is no lost heartbeat then, and the wait for the
+  rig's answer does not time out while the rig is busy answering or the process was stalled.
 * ``realtime``: the physics runs in its own thread paced by the wall clock and the loop runs on
   the monotonic clock, exactly as on the rig (``virtual`` bus in one process, or SocketCAN).
 """
@@ -29,8 +34,10 @@ from ppcdm_ctrl.tools.offline import ClosedLoopRun, ProgressHook, run_loop
 if TYPE_CHECKING:
     from sim_plant.devices.emulated_rig import Clocking
 
-LOCKSTEP_TIMEOUT_S = 0.5
+LOCKSTEP_TIMEOUT_S = 0.5  # polling for an answer that does not come (the rig idle)
 FIRST_ANSWER_TIMEOUT_S = 60.0  # the first SYNC may wait for numba to load the physics kernels
+STALL_S = 0.05  # one poll this late: the process (or the GIL) was taken away, not counted
+HUNG_S = 300.0  # waiting this long in all, however busy the rig: it is hung, go on
 
 
 class CountingBus:
@@ -52,7 +59,14 @@ class CountingBus:
 
 
 class LockstepClock(SimulatedClock):
-    """A simulated clock that, before each wake-up, waits for the rig's answers to arrive."""
+    """A simulated clock that, before each wake-up, waits for the rig's answers to arrive.
+
+    The wait gives up (counted in :attr:`timeouts`) after polling LOCKSTEP_TIMEOUT_S for an
+    answer while the rig was idle (a SYNC that never reached it). Time in which the rig was
+    busy answering (*answering*), and polls that came back more than STALL_S late (the process
+    was not running), do not count: a loaded machine slows a lockstep run but does not change
+    it.
+    """
 
     def __init__(
         self,
@@ -60,21 +74,31 @@ class LockstepClock(SimulatedClock):
         received: Callable[[], int],
         answered: Callable[[], int],
         syncs_sent: Callable[[], int],
+        answering: Callable[[], bool] = lambda: False,
     ) -> None:
         super().__init__()
         self.rig_bus = rig_bus
         self.received = received
         self.answered = answered
         self.syncs_sent = syncs_sent
+        self.answering = answering
         self.timeouts = 0
+        self.stalls = 0  # polls that came back more than STALL_S late
+        self._event = threading.Event()
 
     def sleep_until(self, deadline_s: float) -> None:
-        cond = threading.Event()
         limit = FIRST_ANSWER_TIMEOUT_S if self.sleeps < 2 else LOCKSTEP_TIMEOUT_S
-        start = time.monotonic()
+        start = last = time.monotonic()
+        idle = 0.0
         while self.answered() < self.syncs_sent() or self.received() < self.rig_bus.sent:
-            cond.wait(0.0002)
-            if time.monotonic() - start > limit:
+            self._event.wait(0.0002)
+            now = time.monotonic()
+            step, last = now - last, now
+            if step > STALL_S:
+                self.stalls += 1
+            elif not self.answering():
+                idle += step
+            if idle > limit or now - start > HUNG_S:
                 self.timeouts += 1
                 break
         super().sleep_until(deadline_s)
@@ -101,16 +125,21 @@ def run_hil(
     """The closed loop through the CAN backend and the emulated rig on a virtual bus.
 
     *keep*, when given, receives the backend and the emulated rig (for fault injection and
-    inspection in tests); everything is closed before returning.
+    inspection in tests), and with ``sync`` clocking the loop's :class:`LockstepClock`;
+    everything is closed before returning.
     """
     from hal.canopen.backend import CanBackend
+    from hal.canopen.heartbeat_clock import WALL_CLOCK, HeartbeatClock, SteppedClock
     from sim_plant.devices.emulated_rig import EmulatedRig
 
     period = 1.0 / rig.controller.rate_hz
     rig_bus, ctl_bus, _ = virtual_pair(channel)
     counting = CountingBus(rig_bus)
-    emu = EmulatedRig(rig_bus, rig, scenario, period, clocking=clocking)
-    backend = CanBackend.from_rig(rig, bus=ctl_bus)  # the registry's "can" backend
+    # lockstep: one simulated heartbeat clock for both ends; otherwise the wall clock, as on the rig
+    beat: HeartbeatClock = SteppedClock() if clocking == "sync" else WALL_CLOCK
+    emu = EmulatedRig(rig_bus, rig, scenario, period, clocking=clocking, heartbeat_clock=beat)
+    # the registry's "can" backend
+    backend = CanBackend.from_rig(rig, bus=ctl_bus, heartbeat_clock=beat)
     if keep is not None:
         keep.update(backend=backend, emulated=emu)
     try:
@@ -123,7 +152,10 @@ def run_hil(
                 lambda: backend.cache.frames_received,
                 lambda: emu.answered,
                 lambda: backend.cache.sync_index + 1,
+                lambda: emu.answering,
             )
+            if keep is not None:
+                keep["clock"] = clock
         else:
             clock = MonotonicClock()
             emu.start()

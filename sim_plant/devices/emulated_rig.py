@@ -30,11 +30,20 @@ taken), is not counted against the master: a frame may still be queued behind it
 ``clocking="sync"`` the RPDO deadline runs on the plant's clock: lockstep runs on simulated
 time, the wall-clock gaps between a healthy master's RPDOs are whatever the test process
 makes them, and a master that stops sending also stops the physics.
+
+Heartbeats: on the wall clock by default. A lockstep rig given a
+:class:`~hal.canopen.heartbeat_clock.SteppedClock` (``heartbeat_clock``; the master's backend
+gets the same one) advances it to the plant's time after each physics advance, which sends the
+heartbeats that became due (the devices' and the master's), and judges its devices' heartbeat
+consumers and RPDO deadlines at each SYNC on that time, not in the supervision thread: a
+wall-clock stall of the process is then no lost heartbeat, and a lost one is found at the same
+SYNC in every run.
 """
 
 from __future__ import annotations
 
 import contextlib
+import math
 import threading
 import time
 from pathlib import Path
@@ -45,6 +54,7 @@ import canopen
 import numpy as np
 
 from hal.canopen.bus_layout import BusLayout, load_bus_layout
+from hal.canopen.heartbeat_clock import WALL_CLOCK, HeartbeatClock, SteppedClock
 from ppcdm_ctrl.model.bus_schema import default_bus_file
 from ppcdm_ctrl.model.params import Rig
 from sim_plant.devices.drive import DriveNode
@@ -82,6 +92,9 @@ class EmulatedRig:
         per SYNC.
     :param record: keep the truth of every physics step (:meth:`record`).
     :param layout: the compiled bus to emulate (default: :func:`rig_bus_layout` of *rig*).
+    :param heartbeat_clock: the devices' heartbeat clock (default: the wall clock); a
+        :class:`~hal.canopen.heartbeat_clock.SteppedClock` (``sync`` clocking only) is advanced
+        with the plant (see the module docstring).
     """
 
     def __init__(
@@ -93,10 +106,17 @@ class EmulatedRig:
         clocking: Clocking = "sync",
         record: bool = True,
         layout: BusLayout | None = None,
+        heartbeat_clock: HeartbeatClock = WALL_CLOCK,
     ) -> None:
         if clocking not in ("sync", "sync-wall", "realtime"):
             raise ValueError(
                 f"clocking must be 'sync', 'sync-wall' or 'realtime', not {clocking!r}"
+            )
+        stepped = heartbeat_clock if isinstance(heartbeat_clock, SteppedClock) else None
+        if stepped is not None and clocking != "sync":
+            raise ValueError(
+                f"a stepped heartbeat clock needs clocking='sync' (simulated time), not "
+                f"{clocking!r}: with {clocking!r} the heartbeats run on the wall clock"
             )
         if not control_period_s > 0:
             raise ValueError(f"control_period_s must be > 0, not {control_period_s!r}")
@@ -134,8 +154,13 @@ class EmulatedRig:
         self.drives = [DriveNode(d, self.plant, self.lock) for d in self.layout.drives]
         self.sensors = [SensorNode(n, self.plant, self.lock) for n in self.layout.sensors.values()]
         self.nodes: dict[int, DeviceNode] = {n.id: n for n in (*self.drives, *self.sensors)}
-        if clocking == "sync":
-            for node in self.nodes.values():
+        self.heartbeat_clock = heartbeat_clock
+        self._stepped = stepped
+        if stepped is not None:
+            stepped.advance_to(self.plant.t)
+        for node in self.nodes.values():
+            node.heartbeat_clock = heartbeat_clock
+            if clocking == "sync":
                 node.rpdo_clock = self._plant_time
         self._faults = list(scenario.device_faults)
         self._fault_state = ["pending"] * len(self._faults)
@@ -188,6 +213,8 @@ class EmulatedRig:
             while self.plant.t < self._t_target - half:
                 self._step()
             self._after_physics()
+            if self._stepped is not None:
+                self._stepped.advance_to(self.plant.t)  # sends the heartbeats now due
             if self.plant.t >= self.scenario.duration_s - half:
                 self.finished.set()  # the scenario's end (sync clocking: physics stops here)
 
@@ -211,8 +238,8 @@ class EmulatedRig:
                     if not self._in_sync and len(self.stall_restarts) < 10_000:
                         self.stall_restarts.append((now, now - previous))
                 previous = now
-                if self._in_sync:
-                    continue
+                if self._in_sync or self._stepped is not None:
+                    continue  # a stepped clock's supervision runs at each SYNC
                 for node in self.nodes.values():
                     node.supervise(now, self._supervised_since)
 
@@ -233,6 +260,10 @@ class EmulatedRig:
                 node.sync_apply()
             if self.clocking == "sync":
                 self.advance(self.control_period_s)
+                if self._stepped is not None:
+                    now = self._stepped.now()
+                    for node in self.nodes.values():
+                        node.supervise(now, -math.inf)
             elif self.clocking == "sync-wall":
                 # the physics follows the wall clock between SYNCs, so a late or missed SYNC
                 # (an overrun of the controller) is seen by the payload as in real life
@@ -251,6 +282,11 @@ class EmulatedRig:
         with self._answered_cond:
             self._answered += 1
             self._answered_cond.notify_all()
+
+    @property
+    def answering(self) -> bool:
+        """The rig is answering a SYNC now (physics, TPDOs)."""
+        return self._in_sync
 
     @property
     def answered(self) -> int:

@@ -29,14 +29,18 @@ values with the bus file's scaling).
 * faults: ``silenced`` (receives nothing, sends nothing: no PDO, heartbeat, SDO answer, EMCY),
   ``quiet`` (the bus is quiet: sends nothing, still receives), and emergencies (EMCY frame per
   CiA 301 ``EmcyProducer.send``, error register 0x1001);
-* communication supervision (CiA 301), judged on the wall clock by :meth:`DeviceNode.supervise`
-  (the rig's supervision thread calls it): the heartbeat consumer (0x1016: each entry's node
+* communication supervision (CiA 301), judged by :meth:`DeviceNode.supervise` (the rig's
+  supervision thread calls it on the wall clock; a lockstep rig at each SYNC on simulated
+  time): the heartbeat consumer (0x1016: each entry's node
   must beat within its consumer time once its first heartbeat was seen) and the RPDO deadline
   (0x1400.. sub 5, event timer: a synchronous RPDO must have *taken effect* at a SYNC within
   it, so a master that stops sending SYNC trips it too; armed by the first RPDO in
   OPERATIONAL). A miss sends EMCY 0x8130 (heartbeat) or 0x8250 (RPDO timeout), sets the
   communication bit of 0x1001 and calls :meth:`DeviceNode.on_connection_lost`; the next
-  heartbeat / RPDO re-arms it and sends EMCY "no error".
+  heartbeat / RPDO re-arms it and sends EMCY "no error";
+* the heartbeat runs on :attr:`DeviceNode.heartbeat_clock` (:mod:`hal.canopen.heartbeat_clock`),
+  both the node's own (producer) and the consumer's stamps: the wall clock by default, a
+  lockstep run's simulated time when the rig is given its stepped clock.
 """
 
 from __future__ import annotations
@@ -52,7 +56,6 @@ from typing import cast
 
 import can
 import canopen.network
-from can.broadcastmanager import ThreadBasedCyclicSendTask
 from canopen import LocalNode
 from canopen.nmt import COMMAND_TO_STATE
 from canopen.objectdictionary import ObjectDictionary, ODVariable
@@ -60,6 +63,7 @@ from canopen.sdo import SdoAbortedError
 
 from hal.canopen import profile as p
 from hal.canopen.bus_layout import STRUCT_CODES, NodeLayout, load_od
+from hal.canopen.heartbeat_clock import WALL_CLOCK, HeartbeatClock
 from sim_plant.plant import Plant
 
 log = logging.getLogger(__name__)
@@ -105,29 +109,6 @@ class _NullTask:
         pass
 
 
-class _ThreadPeriodic:
-    """A periodic frame (the heartbeat) sent by a thread, not by the kernel's CAN_BCM.
-
-    python-can's SocketCAN ``send_periodic`` needs the can-bcm module, which some kernels (the
-    user-mode-linux guest of the vcan tier among them) lack; a device emulator should not
-    depend on it.
-    """
-
-    def __init__(self, bus: can.BusABC, can_id: int, data: bytes, period_s: float) -> None:
-        self.msg = can.Message(arbitration_id=can_id, data=bytes(data), is_extended_id=False)
-        self._task = ThreadBasedCyclicSendTask(bus, threading.Lock(), self.msg, period_s)
-
-    def update(self, data: bytes) -> None:
-        if bytes(data) != bytes(self.msg.data):
-            self.msg = can.Message(
-                arbitration_id=self.msg.arbitration_id, data=bytes(data), is_extended_id=False
-            )
-            self._task.modify_data(self.msg)
-
-    def stop(self) -> None:
-        self._task.stop()
-
-
 class _Gate:
     """The network as the node's canopen services see it: nothing gets out while muted."""
 
@@ -138,11 +119,13 @@ class _Gate:
         self._node.transmit(((can_id, bytes(data)),), count_as_pdo=False)
 
     def send_periodic(self, can_id: int, data: bytes, period: float, remote: bool = False):
+        """The heartbeat, on the node's heartbeat clock (a thread on the wall clock, not the
+        kernel's CAN_BCM, which some kernels lack)."""
         if self._node.muted:
             return _NullTask()
         bus = self._node.network.bus
         assert bus is not None  # a node's network has its bus (EmulatedRig builds it on one)
-        return _ThreadPeriodic(bus, can_id, data, period)
+        return self._node.heartbeat_clock.start_periodic(bus, can_id, data, period)
 
     def __getattr__(self, name: str):
         return getattr(self._node.network, name)
@@ -224,12 +207,14 @@ class DeviceNode(LocalNode):
         self._rpdo_by_number: dict[int, PdoChannel] = {}
         self._rpdo_by_cob: dict[int, PdoChannel] = {}
         self._subscribed: set[int] = set()
-        # heartbeat consumer (0x1016): node id -> consumer time (s); last heartbeat (monotonic)
+        # heartbeat consumer (0x1016): node id -> consumer time (s); last heartbeat (on the
+        # heartbeat clock)
         self.consumed: dict[int, float] = {}
         self._heartbeat_seen: dict[int, float] = {}
         self._hb_subscribed: set[int] = set()
-        # the RPDO deadline's clock: monotonic wall time, or the plant's (lockstep: see
-        # EmulatedRig); the heartbeat consumer is always on the wall clock
+        # the heartbeats' clock (producer and consumer) and the RPDO deadline's: the wall
+        # clock, or a lockstep rig's simulated time (set by EmulatedRig before boot)
+        self.heartbeat_clock: HeartbeatClock = WALL_CLOCK
         self.rpdo_clock: Callable[[], float] = time.monotonic
         self.comm_error_code = 0  # the communication error (EMCY) now signalled, 0: none
         self.heartbeat_losses = 0
@@ -436,9 +421,10 @@ class DeviceNode(LocalNode):
 
     # --- communication supervision (CiA 301 heartbeat consumer, RPDO deadline) --------------
     def supervise(self, now: float, since: float) -> None:
-        """Judge the heartbeat consumer and the RPDO deadlines at wall time *now* (monotonic),
-        counting no time before *since* (the rig's receive thread was stalled until then, so a
-        late frame may still be queued). Called under the lock."""
+        """Judge the heartbeat consumer at time *now* of the heartbeat clock and the RPDO
+        deadlines (on ``rpdo_clock``), counting no time before *since* (the rig's receive
+        thread was stalled until then, so a late frame may still be queued; -inf on simulated
+        time). Called under the lock."""
         if self.silenced:
             return
         lost = []
@@ -483,7 +469,7 @@ class DeviceNode(LocalNode):
         nid = can_id - p.HEARTBEAT_BASE
         with self.lock:
             if nid in self.consumed:
-                self._heartbeat_seen[nid] = time.monotonic()
+                self._heartbeat_seen[nid] = self.heartbeat_clock.now()
                 self._connection_back(p.EMCY_HEARTBEAT_ERROR)
 
     def _load_consumers(self, override=None) -> None:

@@ -52,10 +52,7 @@ STATE_COL = TICK_COLUMNS.index("state")
 TARGET_COLS = [TICK_COLUMNS.index(f"T{i}_target_n") for i in (1, 2, 3)]
 
 FAULT_AT_S = 2.0  # controller time from the first tick
-RUN_S = 3.0
-# the heartbeat consumer judges ages on the wall clock, so lockstep runs (about 3x faster than
-# real time) need about 3 x hal.heartbeat_timeout_s of simulated time to see a loss
-HEARTBEAT_RUN_S = 6.0
+RUN_S = 3.0  # lockstep judges heartbeats on simulated time: a loss shows within it
 HB_TIMEOUT_S = RIG.hal.heartbeat_timeout_s
 HB_PERIOD_S = p.HEARTBEAT_PERIOD_MS / 1000.0
 
@@ -93,6 +90,7 @@ class FaultRun:
     drives_ok: list[bool]
     drive_fault: list[str]
     wall: np.ndarray  # wall clock at each tick's start (before the read)
+    beat: np.ndarray  # the backend's heartbeat clock then (lockstep: simulated time)
     healthy: list[bool]
     keep: dict = field(default_factory=dict)
 
@@ -120,7 +118,7 @@ def _run(
     setup: Callable[[dict], None] | None = None,
 ) -> FaultRun:
     keep: dict = {}
-    log: dict = {"k0": None, "t0": None, "wall": [], "healthy": []}
+    log: dict = {"k0": None, "t0": None, "wall": [], "beat": [], "healthy": []}
     torques: list[list[float]] = []
     modes: list[DriveMode] = []
     write_status: list[Status] = []
@@ -150,6 +148,7 @@ def _run(
             if setup is not None:
                 setup(keep)
         log["wall"].append(time.monotonic())
+        log["beat"].append(backend.heartbeat_clock.now())
         log["healthy"].append(backend.healthy())
         if log["k0"] is None and now - log["t0"] >= FAULT_AT_S - 1e-9:
             log["k0"] = i
@@ -169,6 +168,7 @@ def _run(
         drives_ok,
         drive_fault,
         np.array(log["wall"]),
+        np.array(log["beat"]),
         log["healthy"],
         keep,
     )
@@ -246,33 +246,39 @@ def _check_safe(fr: FaultRun, k_fault: int, cause: str) -> int:
 
 # --- drive heartbeat lost ------------------------------------------------------------------------
 
-# the producers' heartbeats arrive up to a few ms later than their period (threads, GIL): the
-# lower bound allows this much
+# on the wall clock the producers' heartbeats arrive up to a few ms later than their period
+# (threads, GIL): the lower bound allows this much (none on a lockstep run's simulated time)
 HB_JITTER_S = 0.02
 
 
 def _check_heartbeat_loss(fr: FaultRun, node: int, k_fault: int) -> float:
     """The loss is reported on the first read more than HEARTBEAT_TIMEOUT after the node's last
-    heartbeat (wall clock), and that heartbeat came at most a period before the silence.
-    Returns the wall-clock latency from the silence to SAFE."""
-    last_hb = fr.keep["backend"].cache.heartbeat_wall_s[node]
-    w = fr.wall  # each tick's start, just before its read
-    assert last_hb <= w[fr.k0] + 0.005  # none after the silence (but one in flight)
-    assert w[fr.k0] - last_hb <= HB_PERIOD_S + HB_JITTER_S
-    assert w[k_fault - 1] - last_hb <= HB_TIMEOUT_S < w[k_fault + 1] - last_hb
+    heartbeat, and that heartbeat came at most a period before the silence, both on the
+    backend's heartbeat clock (lockstep: simulated time, so exactly that read; real time: the
+    wall clock, within a tick of it). Returns the latency from the silence to SAFE on it."""
+    last_hb = fr.keep["backend"].cache.heartbeat_s[node]
+    lockstep = fr.keep["emulated"].clocking == "sync"
+    jitter = 0.0 if lockstep else HB_JITTER_S
+    b = fr.beat  # each tick's start, just before its read
+    assert last_hb <= b[fr.k0] + 0.005  # none after the silence (but one in flight)
+    assert b[fr.k0] - last_hb <= HB_PERIOD_S + jitter
+    if lockstep:  # the clock stands still from the tick's start to its read
+        assert b[k_fault - 1] - last_hb <= HB_TIMEOUT_S < b[k_fault] - last_hb
+    else:
+        assert b[k_fault - 1] - last_hb <= HB_TIMEOUT_S < b[k_fault + 1] - last_hb
     k_safe = k_fault + 1
-    wall_latency = w[k_safe] - w[fr.k0]
-    tick_wall = np.diff(w[fr.k0 : k_safe + 1]).max()
-    low = HB_TIMEOUT_S - HB_PERIOD_S - HB_JITTER_S
-    high = HB_TIMEOUT_S + 2 * tick_wall + 0.005  # + a heartbeat in flight at the silence
+    latency = b[k_safe] - b[fr.k0]
+    tick = np.diff(b[fr.k0 : k_safe + 1]).max()
+    low = HB_TIMEOUT_S - HB_PERIOD_S - jitter
+    high = HB_TIMEOUT_S + 2 * tick + 0.005  # + a heartbeat in flight at the silence
     print(
         f"  node {node} silent -> FAULT after {k_fault - fr.k0} ticks, SAFE after "
-        f"{k_safe - fr.k0} ticks = {1e3 * wall_latency:.1f} ms wall (bounds "
-        f"{1e3 * low:.0f}..{1e3 * high:.1f} ms; tick <= {1e3 * tick_wall:.2f} ms wall; last "
-        f"heartbeat {1e3 * (w[fr.k0] - last_hb):.1f} ms before the silence)"
+        f"{k_safe - fr.k0} ticks = {1e3 * latency:.1f} ms on the heartbeat clock (bounds "
+        f"{1e3 * low:.0f}..{1e3 * high:.1f} ms; tick <= {1e3 * tick:.2f} ms; last "
+        f"heartbeat {1e3 * (b[fr.k0] - last_hb):.1f} ms before the silence)"
     )
-    assert low <= wall_latency <= high
-    return wall_latency
+    assert low <= latency <= high
+    return latency
 
 
 def _silence_drive_1(keep: dict) -> None:
@@ -281,11 +287,11 @@ def _silence_drive_1(keep: dict) -> None:
 
 @pytest.mark.parametrize("law", LAWS)
 def test_drive_heartbeat_lost_goes_safe_within_the_heartbeat_timeout(law: str) -> None:
-    """Lockstep: the consumer judges heartbeat ages on the wall clock, so the bound is on the
-    wall clock: the last heartbeat came at most HEARTBEAT_PERIOD before the silence, the loss
-    shows at the first read more than HEARTBEAT_TIMEOUT after it, SAFE one tick later. (In
-    ticks this is machine-dependent: about 3x as many as on the rig.)"""
-    fr = _run(law, _silence_drive_1, HEARTBEAT_RUN_S)
+    """Lockstep: heartbeats are produced and judged on simulated time, so the bound is in
+    controller time, as on the rig: the last heartbeat came at most HEARTBEAT_PERIOD before the
+    silence, the loss shows at the first read more than HEARTBEAT_TIMEOUT after it, SAFE one
+    tick later."""
+    fr = _run(law, _silence_drive_1)
     k_fault = fr.first(State.FAULT)
     cause = fr.run.transitions[-2].cause
     assert cause.startswith("drive fault: node 1 (winch_drive) heartbeat lost ("), cause
@@ -388,7 +394,7 @@ def test_angle_sensor_silent_holds_within_the_stale_bound(law: str) -> None:
     """No inclinometer TPDO: HOLD once the last sample is older than stale_after_s. The node's
     heartbeat stops too; a lost sensor node only makes its data stale (a lost drive is a
     fault), so the rig stays in HOLD with the cables under tension control."""
-    fr = _run(law, lambda keep: keep["emulated"].silence(p.INCLINOMETER_ID), HEARTBEAT_RUN_S)
+    fr = _run(law, lambda keep: keep["emulated"].silence(p.INCLINOMETER_ID))
     k_hold = fr.first(State.HOLD)
     n = k_hold - fr.k0
     hold = next(t for t in fr.run.transitions if t.target == State.HOLD)
@@ -528,13 +534,14 @@ def _stop_drive_3(keep: dict) -> None:
 
 
 def test_drive_leaving_nmt_operational_goes_safe_naming_the_node() -> None:
-    """Its next heartbeat (within one period, wall clock) says STOPPED: a drive fault."""
-    fr = _run("hold", _stop_drive_3, HEARTBEAT_RUN_S)
+    """Its next heartbeat (within one period of simulated time, decoded before the next tick)
+    says STOPPED: a drive fault."""
+    fr = _run("hold", _stop_drive_3)
     k_fault = fr.first(State.FAULT)
     cause = fr.run.transitions[-2].cause
     print(f"hold: drive 3 stopped -> FAULT after {k_fault - fr.k0} ticks; {cause}")
     assert cause == "drive fault: node 3 (winch_drive) left NMT Operational (stopped)", cause
-    assert fr.wall[k_fault] - fr.wall[fr.k0] <= HB_PERIOD_S + HB_JITTER_S + 0.05
+    assert k_fault - fr.k0 <= math.ceil(HB_PERIOD_S * RATE_HZ) + 1
     k_safe = _check_safe(fr, k_fault, cause)
     _check_on_the_way(fr, k_safe, torque_floor=False)
     check_record(fr.run)

@@ -15,6 +15,7 @@ import canopen
 import pytest
 
 from hal.canopen import profile as p
+from hal.canopen.heartbeat_clock import SteppedClock
 from hal.canopen.make_eds import kind_of, load_node_od
 from ppcdm_ctrl.model.params import Rig
 from sim_plant.devices import EmulatedRig, cia402_next, statusword
@@ -481,3 +482,22 @@ def test_realtime_clocking_runs_the_physics() -> None:
         rig.close()
         bus.shutdown()
         master.disconnect()
+
+
+@pytest.mark.parametrize("clocking", ["realtime", "sync-wall"])
+def test_a_stepped_heartbeat_clock_is_refused_off_lockstep(clocking: str) -> None:
+    """Simulated heartbeats only where simulated time is the clock: a real-time rig keeps the
+    wall clock (its drives must stop in real time when the master dies)."""
+    channel = f"ppcdm-test-{uuid.uuid4().hex}"
+    with (
+        can.Bus(interface="virtual", channel=channel) as bus,
+        pytest.raises(ValueError, match=f"needs clocking='sync'.*not '{clocking}'"),
+    ):
+        EmulatedRig(
+            bus,
+            Rig(),
+            Scenario(name="rt", duration_s=0.3),
+            PERIOD_S,
+            clocking,  # type: ignore[arg-type]
+            heartbeat_clock=SteppedClock(),
+        )

@@ -24,11 +24,12 @@ from sim_plant.scenario import Scenario
 BACKEND_NAMES = ("direct", "can")
 STATE_COL = TICK_COLUMNS.index("state")
 TARGET_COLS = [TICK_COLUMNS.index(f"T{i}_target_n") for i in (1, 2, 3)]
-#: the CAN master judges the drives' heartbeats on the wall clock even in a lockstep run; on a
-#: loaded 2-CPU machine one 527 ms stall lost a heartbeat (0.35 s limit) 2.5 s into a
-#: hoist-and-slew run (measured at load average 8). The closed-loop suite tests control through
-#: the bus, tests/hil/test_hil_faults.py tests heartbeat loss, so its CAN runs take the
-#: largest limit the config allows.
+#: a real-time CAN run judges the drives' heartbeats on the wall clock; on a loaded 2-CPU
+#: machine one 527 ms stall lost a heartbeat (0.35 s limit) 2.5 s into a hoist-and-slew run
+#: (measured at load average 8, when lockstep runs were judged on the wall clock too). The
+#: closed-loop suite tests control through the bus, tests/hil/test_hil_faults.py tests
+#: heartbeat loss, so its real-time CAN runs take the largest limit the config allows; lockstep
+#: runs judge heartbeats on simulated time and keep the rig's limit.
 CAN_HEARTBEAT_TIMEOUT_S = 2.0
 
 
@@ -84,7 +85,8 @@ def run_backend(
             can.write = recording_write
 
     t0 = time.perf_counter()
-    run = run_hil(can_rig(rig), scenario, law, clocking=clocking, on_tick=on_tick, keep=keep)
+    rig = rig if clocking == "sync" else can_rig(rig)
+    run = run_hil(rig, scenario, law, clocking=clocking, on_tick=on_tick, keep=keep)
     wall = time.perf_counter() - t0
     can = keep["backend"]
     assert len(torques) == len(run.ticks)
