@@ -6,7 +6,10 @@ of the payload's static weight m g (DNV-RP-H103's slack-sling criterion asks >= 
 lowest and highest true anti-swing tension, and the highest true vertical pull of the three
 anti-swing cables (sum of e_z,i * T_i with the cable directions from the true swing angles,
 hoist, crane joints and deck tilt) as a share of the allocation's configured vertical-pull
-limit ``lift_fraction`` * m g (<= 100 %: the limit holds for the true tensions).
+limit ``lift_fraction`` * m g (<= 100 %: the limit holds for the true tensions). And the tension
+loop's tracking error: true anti-swing tension minus the target the controller sent for it (the
+last tick before that physics step), per cable RMS and the worst |error|, over the same window's
+ACTIVE ticks.
 
 With ``--drive-loss K@T`` (cable K = 1..3 lost at T s) the run injects a drive fault on the
 direct backend (the drive's brake holds its drum) and reports, from T + 1 s on, the swing RMS
@@ -96,6 +99,7 @@ def measure(job: tuple[str, str, str, int, float, str, float, tuple[str, ...]]) 
     healthy = [i for i in range(3) if i != lost - 1]
     pull = true_vertical_pull(run.controller.cables, rec)
     tx, ty = rec[:, ix["theta_x_rad"]], rec[:, ix["theta_y_rad"]]
+    err = tracking_error(run.ticks, rec, State.ACTIVE)
     return {
         "scenario": scenario_name,
         "law": law,
@@ -107,9 +111,26 @@ def measure(job: tuple[str, str, str, int, float, str, float, tuple[str, ...]]) 
         "lost_max_n": float(np.max(tens[:, lost - 1])) if lost else math.nan,
         "pull_max_frac": float(np.max(pull) / (rig.controller.limits.lift_fraction * weight)),
         "swing_rms_deg": math.degrees(float(np.sqrt(np.mean(tx**2 + ty**2)))),
+        "track_rms_n": [float(v) for v in np.sqrt(np.mean(err**2, axis=0))] if err.size else [],
+        "track_worst_n": float(np.max(np.abs(err))) if err.size else math.nan,
         "final_state": State(int(states[-1])).name,
         "cause": run.controller.supervisor.cause,
     }
+
+
+def tracking_error(ticks: np.ndarray, rec: np.ndarray, state: int) -> np.ndarray:
+    """True minus target tension (N), one column per cable, at every row of the plant's truth
+    *rec* that follows a tick in *state*: a physics row at t ran under the command of the last
+    tick before t (the direct backend steps to the tick's time, then takes its command)."""
+    from ppcdm_ctrl.tools.offline import TICK_COLUMNS
+
+    ix = _truth_index()
+    k = np.searchsorted(ticks[:, 0], rec[:, ix["t_s"]] - 1e-9, side="right") - 1
+    keep = k >= 0
+    keep[keep] = ticks[k[keep], TICK_COLUMNS.index("state")].astype(int) == int(state)
+    cols = [TICK_COLUMNS.index(f"T{i}_target_n") for i in (1, 2, 3)]
+    targets = ticks[k[keep]][:, cols]
+    return rec[keep][:, [ix["T1_N"], ix["T2_N"], ix["T3_N"]]] - targets
 
 
 def true_vertical_pull(model, rec: np.ndarray) -> np.ndarray:
@@ -173,10 +194,10 @@ def main(argv: list[str] | None = None) -> int:
         rows = pool.map(measure, jobs)
     head = (
         "| scenario | law | mode | lift min / mg | pull max / lift limit | anti-swing min N | max N"
-        " | lost cable min..max N | swing RMS deg | end state |"
+        " | lost cable min..max N | swing RMS deg | tracking RMS N (1/2/3) | worst N | end state |"
     )
     print(head)
-    print("|" + "---|" * 10)
+    print("|" + "---|" * 12)
     for r in rows:
         lost_txt = (
             f"{r['lost_min_n']:.1f}..{r['lost_max_n']:.1f}" if lost else "-"
@@ -185,7 +206,8 @@ def main(argv: list[str] | None = None) -> int:
             f"| {r['scenario']} | {r['law']} | {r['mode']} | {100 * r['lift_min_frac']:.1f} % | "
             f"{100 * r['pull_max_frac']:.1f} % | "
             f"{r['cable_min_n']:.1f} | {r['cable_max_n']:.1f} | {lost_txt} | "
-            f"{r['swing_rms_deg']:.2f} | {r['final_state']} |"
+            f"{r['swing_rms_deg']:.2f} | {'/'.join(f'{v:.1f}' for v in r['track_rms_n'])} | "
+            f"{r['track_worst_n']:.1f} | {r['final_state']} |"
         )
     for r in rows:
         if r["final_state"] not in ("ACTIVE", "DEGRADED"):

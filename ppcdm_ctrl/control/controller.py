@@ -125,7 +125,7 @@ class Controller:
             c.limits, SensorRanges.from_rig(rig), c.supervisor.on_drive_loss
         )
         self.shaper = TargetShaper(c, self.law)
-        self.loop = TensionLoop(c, rig.winch)
+        self.loop = TensionLoop(c, rig.winch, rig.cable)
         self.assist = TensionAssist(c, rig.weight_n)
         self.guard = SlackGuard(c, rig.weight_n)
         self.outcome = Outcome()
@@ -242,7 +242,8 @@ class Controller:
         )
         out.finished = self.shaper.finished
         # in HOLD the swing estimate is not trusted: no kinematic feed-forward from it
-        self.loop.run(target, geo.length_rates_m_s, snap.tension_n, dt, cmd, state != State.HOLD)
+        trusted = state != State.HOLD
+        self.loop.run(target, geo.length_rates_m_s, snap.tension_n, dt, cmd, trusted, geo.lengths_m)
         if not _finite_command(cmd):
             self._refuse("non-finite drive command", "nonfinite")
         rec.theta_x_rad, rec.theta_y_rad = est.theta_x_rad, est.theta_y_rad

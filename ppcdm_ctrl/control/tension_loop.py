@@ -1,11 +1,14 @@
 """The tension loop: drive commands that make the cables carry their targets.
 
 ``torque`` mode (cyclic synchronous torque): the motor torque is the target tension times the
-drum radius, plus a PI correction on the load cells and inertia / friction feed-forward from the
-cable length rates. ``velocity`` mode (cyclic synchronous velocity): the length-rate
-feed-forward plus an admittance on the tension error, speed- and slew-limited. With
-``trusted`` False (HOLD: the swing estimate, hence the length rates, is not trusted) no
-kinematic feed-forward is used.
+drum radius, plus a PI correction on the load cells, inertia / friction feed-forward from the
+cable length rates and (``predictive``) the model-based correction of
+:mod:`~ppcdm_ctrl.control.tension_predictor` for the drum's and cable's own dynamics, which
+otherwise lag every target step by some 20 ms. ``velocity`` mode (cyclic synchronous velocity):
+the length-rate feed-forward plus an admittance on the tension error, speed- and slew-limited.
+With ``trusted`` False (HOLD: the swing estimate, hence the length rates, is not trusted) no
+kinematic feed-forward is used, and the predictor keeps the cable stiffness of the last trusted
+cable lengths.
 """
 
 from __future__ import annotations
@@ -14,15 +17,16 @@ import math
 
 from hal.types import DriveCommand, DriveMode
 from ppcdm_ctrl.control.derivative import Derivative
-from ppcdm_ctrl.model.params import Controller, Winch
+from ppcdm_ctrl.control.tension_predictor import TensionPredictor
+from ppcdm_ctrl.model.params import Cable, Controller, Winch
 
 ZERO3 = (0.0, 0.0, 0.0)
 
 
 class TensionLoop:
-    """Per-cable tension control; keeps its integrals and L'' filters between ticks."""
+    """Per-cable tension control; keeps its integrals, L'' filters and predictor between ticks."""
 
-    def __init__(self, cfg: Controller, winch: Winch) -> None:
+    def __init__(self, cfg: Controller, winch: Winch, cable: Cable) -> None:
         self.cfg = cfg
         r = winch.drum_radius_m
         self._r = r
@@ -31,21 +35,46 @@ class TensionLoop:
         self._coul = winch.coulomb_friction_n_m / r
         self._integral = [0.0, 0.0, 0.0]
         self._length_acc = [Derivative() for _ in range(3)]
+        self.predictor = TensionPredictor(winch, cable)
+        self._sent = [math.nan, math.nan, math.nan]  # the torques this loop wrote last
 
-    def run(self, target, length_rates, measured, dt: float, cmd: DriveCommand, trusted: bool):
-        """Fill *cmd* so the cables carry *target* while following the payload."""
+    def run(
+        self,
+        target,
+        length_rates,
+        measured,
+        dt: float,
+        cmd: DriveCommand,
+        trusted: bool,
+        lengths=None,
+    ):
+        """Fill *cmd* so the cables carry *target* while following the payload. *lengths* (m,
+        or None) give the predictor its cable stiffness, taken only when *trusted*."""
         tl = self.cfg.tension_loop
         if tl.mode == "velocity":
             self._velocity(target, length_rates if trusted else ZERO3, measured, dt, cmd)
         else:
-            self._torque(target, length_rates, measured, dt, cmd, tl.feedforward and trusted)
+            use_ff = tl.feedforward and trusted
+            self._torque(target, length_rates, measured, dt, cmd, use_ff, lengths, trusted)
 
-    def _torque(self, target, length_rates, measured, dt, cmd: DriveCommand, use_ff: bool):
+    def _torque(
+        self, target, length_rates, measured, dt, cmd: DriveCommand, use_ff, lengths, trusted
+    ):
         tl = self.cfg.tension_loop
         r, m_eq, visc, coul = self._r, self._m_eq, self._visc, self._coul
         i_lim = tl.integral_limit_n
         t_cap = self.cfg.limits.t_max_n
         torques, speeds = cmd.torque_n_m, cmd.cable_speed_m_s
+        pred, sent = self.predictor, self._sent
+        predictive = tl.predictive
+        if predictive and not (
+            cmd.enable
+            and cmd.mode == DriveMode.TORQUE
+            and torques[0] == sent[0]
+            and torques[1] == sent[1]
+            and torques[2] == sent[2]
+        ):
+            pred.reset()  # the drives ran on another command since: the model lost track
         for i in range(3):
             rate = length_rates[i] if use_ff else 0.0
             acc = self._length_acc[i].update(rate, dt) if use_ff else 0.0
@@ -54,13 +83,21 @@ class TensionLoop:
             integ = self._integral[i] + tl.integral_per_s * err * dt
             integ = min(max(integ, -i_lim), i_lim)
             self._integral[i] = integ
-            force = target[i] + tl.proportional * err + integ
-            if tl.inertia_feedforward:
-                force -= m_eq * acc
+            inertia = -m_eq * acc if tl.inertia_feedforward else 0.0
+            force = target[i] + tl.proportional * err
             if tl.friction_feedforward:
                 force -= visc * rate + coul * math.tanh(rate / (r * 0.05))
+            if predictive:
+                if trusted and lengths is not None:
+                    pred.set_length(i, lengths[i], dt)
+                pred.correct(i, t_meas, tl.observer_gain, tl.observer_rate_gain)
+                force += pred.correction(i, target[i], force, rate)
+            force += integ + inertia
             # a tension-controlled winch only ever pulls, and never beyond the tension limit
-            torques[i] = r * (0.0 if force < 0.0 else (t_cap if force > t_cap else force))
+            force = 0.0 if force < 0.0 else (t_cap if force > t_cap else force)
+            if predictive:  # the model knows the friction; the payload's L'' and the bias not
+                pred.advance(i, force - integ - inertia, rate)
+            torques[i] = sent[i] = r * force
             speeds[i] = rate
         cmd.enable = True
         cmd.mode = DriveMode.TORQUE

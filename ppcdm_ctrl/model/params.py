@@ -471,7 +471,9 @@ class TensionLoop(Section):
 
     ``torque`` (default): the drives run cyclic synchronous torque; the motor torque is the
     target tension times the drum radius, plus friction and inertia feed-forward from the cable
-    length rates of eqs. 27-32 (corrected), plus a PI correction on the load cells. ``velocity``:
+    length rates of eqs. 27-32 (corrected), plus a PI correction on the load cells, plus
+    (``predictive``) a model-based lead for the drum's inertia and friction and the cable's
+    stiffness and damping, observed from the load cells. ``velocity``:
     the drives run cyclic synchronous velocity; the speed is the length-rate feed-forward plus an
     admittance on the tension error (needs a soft cable, the rig's is stiff: docs/architecture.md).
     """
@@ -486,6 +488,22 @@ class TensionLoop(Section):
         1.5e-3, gt=0, le=1, description="velocity mode: extra pay-out speed per N of excess"
     )
     feedforward: bool = Field(True, description="use the cable length rates (both modes)")
+    predictive: bool = Field(
+        True,
+        description="torque mode: model-based correction for the drum inertia and the cable's "
+        "stiffness and damping (the torque that brings the tension to the target within the "
+        "tick; docs/control.md)",
+    )
+    observer_gain: float = Field(
+        0.2, ge=0, le=1, description="torque mode, predictive: load-cell correction per tick"
+    )
+    observer_rate_gain: float = Field(
+        0.05,
+        ge=0,
+        le=1,
+        description="torque mode, predictive: stretch-rate correction per tick, x innovation "
+        "/ cable damping",
+    )
 
 
 class Assist(Section):

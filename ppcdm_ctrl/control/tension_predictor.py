@@ -1,0 +1,159 @@
+"""A model of each anti-swing cable's tension under a torque-controlled drum, for the tension loop.
+
+Why: in torque mode the motor torque acts on the drum, not on the cable. The tension changes only
+as the drum turns and stretches the cable (T = k q + c q', q the stretch, k = EA / L), so a step
+of the commanded force reaches the cable through the drum's inertia and the cable's spring and
+damper: on the rig a 12-19 Hz mode, some 20 ms to settle, while the targets step every tick.
+That lag, and the drum's Coulomb friction, which flips with the drum's own speed (not with the
+cable's length rate the feed-forward sees), made most of the loop's tracking error.
+
+What: per cable an observer of the tension T and the stretch rate w = L' - l' (the drum's
+inertia m = J / r^2 between the model force u and the cable, the drum's friction f(l') at its
+speed l' = L' - w, as the plant's; the inertia feed-forward is assumed to cancel the payload's
+L'' and the integral the steady biases):
+
+    w' = (u - T + f(L' - w)) / m,        T' = k w + c w',
+
+stepped over the tick in semi-implicit Euler steps of at most ``MAX_SUBSTEP_S``, corrected at
+each tick from the load cell with small gains (the sample is a millisecond or more old; the
+robustness runs add 20 ms, and larger gains oscillate there). The loop asks
+:meth:`TensionPredictor.correction` for the extra force that brings the predicted tension over
+the coming tick closest to the target (least squares over the sub-steps, with the linear step
+response): more force just after a target step, less while the drum still moves toward it. The
+step response depends only on k, c, m and the tick, so it is recomputed only when the cable
+length or the tick changes by more than ``RECOMPUTE_FRACTION``. Floats only, no allocation per
+tick.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ppcdm_ctrl.model.params import Cable, Winch
+
+MAX_SUBSTEP_S = 0.001  # Euler steps of the prediction: at most this long (5 a tick at 200 Hz)
+MAX_SUBSTEPS = 100  # enough for a 0.1 s tick (the controller clamps its dt to 0.05 s)
+MIN_LENGTH_M = 0.05  # the stiffness uses at least this length (keeps the Euler steps stable)
+RECOMPUTE_FRACTION = 0.01  # the gains follow the stiffness and the tick past this change
+COULOMB_WIDTH_RAD_S = 0.05  # tanh width of the drum's Coulomb friction (as the feed-forward's)
+
+
+class TensionPredictor:
+    """Observer + one-tick predictive correction of the three cables' tensions (torque mode)."""
+
+    def __init__(self, winch: Winch, cable: Cable) -> None:
+        r = winch.drum_radius_m
+        self._m = winch.inertia_kg_m2 / (r * r)
+        self._c = cable.damping_n_s_m
+        self._ea = cable.axial_stiffness_n
+        self._visc = winch.viscous_friction_n_m_s / (r * r)
+        self._coul = winch.coulomb_friction_n_m / r
+        self._width = r * COULOMB_WIDTH_RAD_S
+        self._t = [math.nan, math.nan, math.nan]  # tension estimate, N (nan: not primed)
+        self._w = [0.0, 0.0, 0.0]  # stretch-rate estimate, m/s
+        self._k = [math.nan, math.nan, math.nan]  # stiffness the gains are for, N/m
+        self._dt = [math.nan, math.nan, math.nan]  # tick the gains are for, s
+        self._g = [[0.0] for _ in range(3)]  # per cable: 1 / sum of the squared step response
+        self._n = [1, 1, 1]  # sub-steps per tick
+        self._steps = [[0.0] * MAX_SUBSTEPS for _ in range(3)]  # the unit-step response
+
+    def reset(self) -> None:
+        """Forget the estimates (the drives ran on someone else's command): re-prime from the
+        next load-cell sample."""
+        for i in range(3):
+            self._t[i] = math.nan
+            self._w[i] = 0.0
+
+    def estimate_n(self, i: int) -> float:
+        """Cable *i*'s tension estimate (N; nan before the first sample)."""
+        return self._t[i]
+
+    def stiffness_n_m(self, i: int) -> float:
+        """The stiffness (N/m) cable *i*'s gains are for (nan before the first length)."""
+        return self._k[i]
+
+    def set_length(self, i: int, length_m: float, dt: float) -> None:
+        """Cable *i* is *length_m* long and the tick *dt*: recompute its gains if they moved."""
+        if not (math.isfinite(length_m) and dt > 0.0):
+            return
+        k = self._ea / max(length_m, MIN_LENGTH_M)
+        k_old, dt_old = self._k[i], self._dt[i]
+        if (
+            math.isfinite(k_old)
+            and abs(k - k_old) <= RECOMPUTE_FRACTION * k_old
+            and abs(dt - dt_old) <= RECOMPUTE_FRACTION * dt_old
+        ):
+            return
+        self._k[i], self._dt[i] = k, dt
+        self._step_response(i, k, dt)
+
+    def _step_response(self, i: int, k: float, dt: float) -> None:
+        """Cable *i*'s tension response g_j at each sub-step to a unit force step from rest
+        (linear, without friction), and 1 / sum g_j^2: the least-squares correction is
+        v = -sum (T_j - target) g_j / sum g_j^2, T_j the free response."""
+        n = min(MAX_SUBSTEPS, max(1, math.ceil(dt / MAX_SUBSTEP_S - 1e-9)))
+        self._n[i] = n
+        m, c, h = self._m, self._c, dt / n
+        e, w, sgg = -1.0, 0.0, 0.0  # e = T - u: the force is one newton above the tension
+        steps = self._steps[i]
+        for j in range(n):
+            wd = -e / m
+            w += h * wd
+            e += h * (k * w + c * wd)
+            steps[j] = e + 1.0
+            sgg += steps[j] * steps[j]
+        self._g[i][0] = 1.0 / sgg
+
+    def correct(self, i: int, measured_n: float, gain: float, rate_gain: float) -> None:
+        """Fold in cable *i*'s load-cell sample (a non-finite one is skipped); the first one
+        primes the estimate. *rate_gain* x the innovation / c corrects the stretch rate."""
+        if not math.isfinite(measured_n):
+            return
+        t = self._t[i]
+        if not math.isfinite(t):
+            self._t[i], self._w[i] = measured_n, 0.0
+            return
+        y = measured_n - t
+        self._t[i] = t + gain * y
+        self._w[i] += rate_gain * y / self._c
+
+    def correction(self, i: int, target_n: float, force_n: float, rate_m_s: float) -> float:
+        """Extra force (N) on top of *force_n* (the target plus its friction feed-forward) that
+        brings cable *i* closest to *target_n* over the coming tick, its length changing at
+        *rate_m_s*; 0 while its estimate or gains are unknown."""
+        t = self._t[i]
+        if not (math.isfinite(t) and math.isfinite(self._k[i])):
+            return 0.0
+        g = self._g[i]
+        w = self._w[i]
+        n = self._n[i]
+        k, m, c, h = self._k[i], self._m, self._c, self._dt[i] / n
+        visc, coul, width = self._visc, self._coul, self._width
+        s = 0.0
+        steps = self._steps[i]
+        for j in range(n):
+            x_dot = rate_m_s - w
+            wd = (force_n - t + visc * x_dot + coul * math.tanh(x_dot / width)) / m
+            w += h * wd
+            t += h * (k * w + c * wd)
+            s += (t - target_n) * steps[j]
+        return -s * g[0]
+
+    def advance(self, i: int, force_n: float, rate_m_s: float) -> None:
+        """Step cable *i*'s estimate over the tick under the model force *force_n* (the
+        command without its inertia feed-forward and integral parts), its length changing at
+        *rate_m_s*."""
+        t = self._t[i]
+        if not (math.isfinite(t) and math.isfinite(self._k[i])):
+            self._t[i] = math.nan  # re-prime from the next sample
+            return
+        w = self._w[i]
+        n = self._n[i]
+        k, m, c, h = self._k[i], self._m, self._c, self._dt[i] / n
+        visc, coul, width = self._visc, self._coul, self._width
+        for _ in range(n):
+            x_dot = rate_m_s - w
+            wd = (force_n - t + visc * x_dot + coul * math.tanh(x_dot / width)) / m
+            w += h * wd
+            t += h * (k * w + c * wd)
+        self._t[i], self._w[i] = t, w
