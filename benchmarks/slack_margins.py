@@ -206,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
             f"| {r['scenario']} | {r['law']} | {r['mode']} | {100 * r['lift_min_frac']:.1f} % | "
             f"{100 * r['pull_max_frac']:.1f} % | "
             f"{r['cable_min_n']:.1f} | {r['cable_max_n']:.1f} | {lost_txt} | "
-            f"{r['swing_rms_deg']:.2f} | {'/'.join(f'{v:.1f}' for v in r['track_rms_n'])} | "
+            f"{r['swing_rms_deg']:.2f} | {'/'.join(f'{v:.1f}' for v in r['track_rms_n']) or '-'} | "
             f"{r['track_worst_n']:.1f} | {r['final_state']} |"
         )
     for r in rows:

@@ -116,7 +116,7 @@ controller:
     floor_headroom_n: 4.0      # and above t_min + 4 N (tracking undershoot; docs/control.md)
     approach_s: 0.04           # acat: targets slow down near the floor and the lift limit
     arrival_rate_n_s: 400.0    # ... arriving at about this rate (tracking over/undershoot)
-    pull_margin_n: 8.0         # targets' vertical pull <= lift_fraction m g - 8 N (tracking excess)
+    pull_margin_n: 5.0         # targets' vertical pull <= lift_fraction m g - 5 N (tracking excess)
     lift_floor_fraction: 0.10  # lifting cable >= 10 % of m g (DNV-RP-H103's slack-sling criterion)
     lift_margin_fraction: 0.05 # the guard keeps the modelled lifting cable >= (0.10 + 0.05) m g
   tension_loop:
@@ -124,10 +124,13 @@ controller:
     proportional: 0.0
     integral_per_s: 5.0
     integral_limit_n: 30.0
-    inertia_feedforward: true
+    inertia_feedforward: false # L'' from the estimated geometry added error (docs/control.md)
     friction_feedforward: true
     gain_m_s_per_n: 0.0015
     feedforward: true
+    predictive: true           # torque mode: lead the drum's and cable's own dynamics (docs/control.md)
+    observer_gain: 0.2         # its load-cell correction per tick (0.3 and more oscillate with +20 ms delay)
+    observer_rate_gain: 0.05
   assist:
     enabled: true
     target_fraction: 0.98

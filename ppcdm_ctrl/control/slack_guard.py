@@ -1,8 +1,9 @@
 """Slack guard: the allocation's limits tightened by fixed and model-based margins.
 
 The allocation bounds the *targets*: every cable within [t_min, t_max], the three cables'
-vertical pull ez·T within lift_max. The tension loop follows the targets with an error (a tick
-of latency on every target step, the drums' inertia and friction), and the lifting cable
+vertical pull ez·T within lift_max. The tension loop follows the targets with an error (each
+tick's target step reaches the cable through the drum's inertia and friction and the cable's
+spring; the loop's predictor leads most of it, 1.2-2.5 N RMS are left), and the lifting cable
 carries what gravity puts along it minus what the cables pull along it, which is not the
 vertical pull once the payload swings; so true tensions broke the bounds the targets kept
 (docs/control.md, "Slack margins"). Three margins close that gap. None of them reads a load

@@ -409,7 +409,7 @@ class Limits(Section):
         4.0, ge=0, le=1e5, description="targets stay this far above t_min (tracking undershoot)"
     )
     pull_margin_n: float = Field(
-        8.0,
+        5.0,
         ge=0,
         le=1e5,
         description="the targets' vertical pull stays this far below lift_fraction x weight "
@@ -482,7 +482,11 @@ class TensionLoop(Section):
     proportional: float = Field(0.0, ge=0, le=10, description="torque mode: P on tension error")
     integral_per_s: float = Field(5.0, ge=0, le=1000, description="torque mode: I gain")
     integral_limit_n: float = Field(30.0, ge=0, le=1e4, description="torque mode: I clamp")
-    inertia_feedforward: bool = Field(True, description="torque mode: m_eq L'' feed-forward")
+    inertia_feedforward: bool = Field(
+        False,
+        description="torque mode: m_eq L'' feed-forward (off: L'' from the estimated geometry "
+        "added more error than it removed, with the predictor; docs/control.md)",
+    )
     friction_feedforward: bool = Field(True, description="torque mode: friction feed-forward")
     gain_m_s_per_n: float = Field(
         1.5e-3, gt=0, le=1, description="velocity mode: extra pay-out speed per N of excess"

@@ -78,6 +78,7 @@ CONTROLLER_MODULES = (
     "ppcdm_ctrl.control.swing_drive",
     "ppcdm_ctrl.control.target_shaping",
     "ppcdm_ctrl.control.tension_loop",
+    "ppcdm_ctrl.control.tension_predictor",
 )
 
 # the column sets, from the schema (lists, as the tools compare them with Arrow's column names)
