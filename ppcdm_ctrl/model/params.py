@@ -409,7 +409,7 @@ class Limits(Section):
         4.0, ge=0, le=1e5, description="targets stay this far above t_min (tracking undershoot)"
     )
     pull_margin_n: float = Field(
-        8.0,
+        5.0,
         ge=0,
         le=1e5,
         description="the targets' vertical pull stays this far below lift_fraction x weight "
@@ -471,7 +471,9 @@ class TensionLoop(Section):
 
     ``torque`` (default): the drives run cyclic synchronous torque; the motor torque is the
     target tension times the drum radius, plus friction and inertia feed-forward from the cable
-    length rates of eqs. 27-32 (corrected), plus a PI correction on the load cells. ``velocity``:
+    length rates of eqs. 27-32 (corrected), plus a PI correction on the load cells, plus
+    (``predictive``) a model-based lead for the drum's inertia and friction and the cable's
+    stiffness and damping, observed from the load cells. ``velocity``:
     the drives run cyclic synchronous velocity; the speed is the length-rate feed-forward plus an
     admittance on the tension error (needs a soft cable, the rig's is stiff: docs/architecture.md).
     """
@@ -480,12 +482,32 @@ class TensionLoop(Section):
     proportional: float = Field(0.0, ge=0, le=10, description="torque mode: P on tension error")
     integral_per_s: float = Field(5.0, ge=0, le=1000, description="torque mode: I gain")
     integral_limit_n: float = Field(30.0, ge=0, le=1e4, description="torque mode: I clamp")
-    inertia_feedforward: bool = Field(True, description="torque mode: m_eq L'' feed-forward")
+    inertia_feedforward: bool = Field(
+        False,
+        description="torque mode: m_eq L'' feed-forward (off: L'' from the estimated geometry "
+        "added more error than it removed, with the predictor; docs/control.md)",
+    )
     friction_feedforward: bool = Field(True, description="torque mode: friction feed-forward")
     gain_m_s_per_n: float = Field(
         1.5e-3, gt=0, le=1, description="velocity mode: extra pay-out speed per N of excess"
     )
     feedforward: bool = Field(True, description="use the cable length rates (both modes)")
+    predictive: bool = Field(
+        True,
+        description="torque mode: model-based correction for the drum inertia and the cable's "
+        "stiffness and damping (the torque that brings the tension to the target within the "
+        "tick; docs/control.md)",
+    )
+    observer_gain: float = Field(
+        0.2, ge=0, le=1, description="torque mode, predictive: load-cell correction per tick"
+    )
+    observer_rate_gain: float = Field(
+        0.05,
+        ge=0,
+        le=1,
+        description="torque mode, predictive: stretch-rate correction per tick, x innovation "
+        "/ cable damping",
+    )
 
 
 class Assist(Section):
