@@ -90,6 +90,7 @@ controller:
     terminal_factor: 5.0
     tension_margin_n: 5.0      # the plan and the allocation targets stay >= t_min + 5 N
     lift_margin: 0.0           # its vertical pull <= the lift limit (x (1 - this))
+    latency_s: 0.025           # the plan starts from the state predicted this far ahead
     deck_prediction: taylor    # or harmonic (frequencies online; no measured gain) or none
     harmonic_window_s: 20.0    # harmonic only: time constant of the frequency estimate
     harmonic_min_period_s: 3.0 # harmonic only: the estimated periods clipped into [3, 25] s

@@ -307,6 +307,14 @@ class Mpc(Section):
     lift_margin: float = Field(
         0.0, ge=0, lt=1, description="vertical pull stays below (1 - this) x the lift limit"
     )
+    latency_s: float = Field(
+        0.025,
+        ge=0,
+        le=0.2,
+        description="the loop's latency the plan starts after: the measured state is predicted "
+        "this far ahead (with the force in effect) before the QP (the swing estimate's lag "
+        "behind the payload plus the tension loop's behind its target, measured 12-15 + 10 ms)",
+    )
     deck_prediction: Literal["taylor", "harmonic", "none"] = Field(
         "taylor",
         description="roll/pitch over the horizon: taylor (from the measured angle, rate and "

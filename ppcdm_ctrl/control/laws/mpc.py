@@ -15,6 +15,14 @@ bought nothing measurable in sea-state-3, so it is not the default; a harmonic f
 earlier, without the Taylor start, faulted sea-state-2 with a slack cable). Air drag is left
 out of the model (the feedback takes it). The input (the tensions) is held over each step.
 
+The plan starts ``latency_s`` (25 ms) ahead: the measured state, some 12-15 ms old (the
+swing sensor and the estimate's lag), is run forward through the model tick by tick under the
+forces demanded in the last ticks (the tension loop realises a target some 10 ms late), and the
+deck's motion is predicted from that time on (``state_ahead``). Without it the loop's fast
+mode (about 3 Hz) had so little damping left that 20 ms more sensor delay, a hoist 10 % shorter
+than the encoder reads, or a payload 40 % lighter than the model's before the mass estimate
+converged made it grow (SAFE on a slack cable; a slack lifting cable).
+
 The grid is non-uniform: ``short_steps`` of ``step_s`` (50 ms: the reaction to a push), then
 ``long_step_s`` (100 ms) to a horizon of 1.7 s (the lift-limited episode of sea-state-3 wants
 the longer look: 0.6 s of uniform 50 ms steps gave theta_y 88 % there where 1.7 s gives 91 %).
@@ -97,6 +105,19 @@ class Prediction:
         w2 = g_m_s2 / hoist_m
         ac = np.array([[0.0, 1.0, 0.0], [-w2, 0.0, 1.0 / mass_kg], [0.0, 0.0, 0.0]])
         steps = {}  # (Phi, Gam) per distinct step length
+        # over the loop's latency the state moves on under the forces demanded in its last
+        # ticks: the plan starts from the state predicted that far ahead (``latency_s``), tick
+        # by tick with each tick's force (z_lat = Phi^N z0 + sum_j Phi^(N-1-j) Gam (F_j - W))
+        tick = 1.0 / cfg.rate_hz
+        self.n_lat = n_lat = round(p.latency_s / tick)
+        self.latency_s = lat = n_lat * tick
+        e = _expm(ac * tick)
+        phi1, gam1 = e[:2, :2], e[:2, 2]
+        self.phi_lat = np.linalg.matrix_power(phi1, n_lat)
+        self.g_lat = np.zeros((2, n_lat))  # column j: the force of the j-th tick, oldest first
+        for j in range(n_lat):
+            self.g_lat[:, j] = np.linalg.matrix_power(phi1, n_lat - 1 - j) @ gam1
+        self.g_lat_sum = self.g_lat.sum(axis=1)
         for dt in set(p.step_lengths_s):
             e = _expm(ac * dt)
             steps[dt] = (e[:2, :2], e[:2, 2])
@@ -138,7 +159,9 @@ class Prediction:
             for m in range(knots.size):
                 if m != j:
                     lag[:, j] *= (self.tau - tk[m]) / (tk[j] - tk[m])
-        self.knot_tau, self.lagrange = tk, lag
+        # the horizon starts latency_s ahead: its times, from now, shifted by it
+        self.knot_tau, self.lagrange = tk + lat, lag
+        self.tau += lat
         self.hoist_m = hoist_m
         self.mass_kg = mass_kg
         self.cfg = cfg
@@ -219,6 +242,8 @@ class MpcState:
         self.pred: Prediction | None = None
         self.lam: np.ndarray | None = None
         self.t_prev: np.ndarray | None = None
+        # the forces demanded in the last ticks (oldest first): in effect over the latency
+        self.f_hist = np.zeros((0, 2))
         self.last_tensions_n: np.ndarray | None = None  # the QP's whole plan (3 per step)
         self.last_status = "not run"
         self.last_solve_s = 0.0
@@ -226,6 +251,25 @@ class MpcState:
         self.force_failure = False  # tests: make the next solves fail
         self.roll_freq = Frequency()
         self.pitch_freq = Frequency()
+
+    def history(self, n: int) -> np.ndarray:
+        """The last *n* ticks' forces (n x 2, oldest first; zeros before the first)."""
+        h = self.f_hist
+        if h.shape[0] != n:
+            new = np.zeros((n, 2))
+            k = min(n, h.shape[0])
+            if k:
+                new[n - k :] = h[h.shape[0] - k :]
+            self.f_hist = h = new
+        return h
+
+    def push_force(self, fx: float, fy: float) -> None:
+        """Record this tick's force (the newest of the latency window)."""
+        h = self.f_hist
+        n = h.shape[0]
+        if n:
+            h[: n - 1] = h[1:]
+            h[n - 1, 0], h[n - 1, 1] = fx, fy
 
     def prediction(self, x: LawInputs) -> Prediction:
         """The prediction for this tick's hoist length, payload mass and tuning (rebuilt when
@@ -315,6 +359,21 @@ def predicted_vertical_pull(x: LawInputs, pred: Prediction, a2: np.ndarray) -> n
     return np.matmul(pred.zrow, d, out=pred.ez_steps)
 
 
+def state_ahead(pred: Prediction, st: MpcState, z0: np.ndarray, w0: np.ndarray) -> np.ndarray:
+    """The measured state *z0* (rows d, d'; columns x, y) ``latency_s`` ahead: the model run
+    tick by tick under the forces demanded in the last ticks and the deck force *w0*.
+
+    Without it the plan starts from a state some 25 ms old and its first step acts some 10 ms
+    late; the loop's fast mode (some 3 Hz) then lost its damping to 20 ms more sensor delay,
+    a 10 % shorter hoist or 40 % less mass than the model's (robustness on sea-state-2).
+    """
+    if pred.n_lat == 0:
+        return z0
+    z = pred.phi_lat @ z0 + pred.g_lat @ st.history(pred.n_lat)
+    z -= np.outer(pred.g_lat_sum, w0)
+    return z
+
+
 def solve(x: LawInputs, st: MpcState) -> np.ndarray | None:
     """The QP's tensions (3 per step, N x 3) for this tick, or None (counted) on failure."""
     geo = x.geometry
@@ -336,6 +395,7 @@ def solve(x: LawInputs, st: MpcState) -> np.ndarray | None:
     s, p0, v = geo.payload_m, geo.hold_point_m, geo.payload_rate_m_s
     z0 = np.array([[s[0] - p0[0], s[1] - p0[1]], [v[0], v[1]]])  # rows d, d'; columns x, y
     w = disturbance(x, st, pred)
+    z0 = state_ahead(pred, st, z0, w[0])
     t_prev = st.t_prev if st.t_prev is not None else tb
     # cost 0.5 T'HT + f'T; H = G (x) A'A + regularisation
     np.multiply(pred.g4, ata[None, :, None, :], out=pred.h4)
@@ -405,16 +465,18 @@ def force(x: LawInputs) -> Vec2:
         st.counts["fallback"] += 1
         st.fallback = True
         st.t_prev = None
-        return hold.force(x)
+        fh = hold.force(x)
+        st.push_force(fh[0], fh[1])
+        return fh
     st.fallback = False
     st.last_tensions_n = plan
     t0 = plan[0]
     st.t_prev = t0
     a = geo.a_matrix
-    return (
-        a[0][0] * t0[0] + a[0][1] * t0[1] + a[0][2] * t0[2],
-        a[1][0] * t0[0] + a[1][1] * t0[1] + a[1][2] * t0[2],
-    )
+    fx = a[0][0] * t0[0] + a[0][1] * t0[1] + a[0][2] * t0[2]
+    fy = a[1][0] * t0[0] + a[1][1] * t0[1] + a[1][2] * t0[2]
+    st.push_force(fx, fy)
+    return (fx, fy)
 
 
 def allocate(A: Any, ez: Any, F_d: Vec2, limits: AllocationLimits) -> AllocationResult:

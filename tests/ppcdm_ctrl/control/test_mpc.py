@@ -149,7 +149,8 @@ def test_a_long_step_predicts_what_two_short_ones_with_the_same_input_do() -> No
     fine_p = C.mpc.model_copy(update={"step_s": 0.05, "short_steps": 4, "horizon_steps": 4})
     mixed = mpc.Prediction(M, G, H0, C.model_copy(update={"mpc": mixed_p}))
     fine = mpc.Prediction(M, G, H0, C.model_copy(update={"mpc": fine_p}))
-    np.testing.assert_allclose(mixed.tau, [0.025, 0.075, 0.15])
+    # mid-step times from now: the horizon starts latency_s ahead
+    np.testing.assert_allclose(mixed.tau, np.array([0.025, 0.075, 0.15]) + mixed.latency_s)
     z0 = np.array([0.02, -0.1])
     u_mixed = np.array([3.0, -2.0, 5.0])
     u_fine = np.array([3.0, -2.0, 5.0, 5.0])
@@ -298,6 +299,63 @@ def test_the_controller_reports_the_law_counts() -> None:
     assert Ctl(RIG, "hold").law_counts == {}
 
 
+def test_the_plan_starts_from_the_state_latency_ahead() -> None:
+    """state_ahead runs the model tick by tick under the last ticks' forces minus the deck
+    force: it agrees with the motion integrated finely; without a latency it is the state."""
+    tick = 1.0 / C.rate_hz
+    cfg = C.model_copy(update={"mpc": C.mpc.model_copy(update={"latency_s": 5 * tick})})
+    pred = mpc.Prediction(M, G, H0, cfg)
+    assert pred.n_lat == 5 and pred.latency_s == pytest.approx(5 * tick)
+    st = _inputs(cfg=cfg).state
+    assert st is not None
+    forces = np.array([[30.0, -10.0], [25.0, -5.0], [10.0, 0.0], [-5.0, 8.0], [-20.0, 12.0]])
+    st.history(pred.n_lat)
+    for f in [(99.0, 99.0), *forces]:  # the oldest falls out of the window
+        st.push_force(*f)
+    z0 = np.array([[0.01, -0.004], [0.05, 0.02]])  # rows d, d'; columns x, y
+    w0 = np.array([4.0, -6.0])
+    z = mpc.state_ahead(pred, st, z0, w0)
+    for axis in (0, 1):
+        want = _simulate((tick,) * 5, z0[:, axis], forces[:, axis] - w0[axis])
+        np.testing.assert_allclose(z[:, axis], want, rtol=1e-6, atol=1e-9)
+    assert abs(z[1, 0] - z0[1, 0]) > 1e-3  # the forces did move it
+    none = C.model_copy(update={"mpc": C.mpc.model_copy(update={"latency_s": 0.0})})
+    assert mpc.state_ahead(mpc.Prediction(M, G, H0, none), st, z0, w0) is z0
+
+
+def test_the_force_history_keeps_the_newest_forces() -> None:
+    st = _inputs().state
+    assert st is not None
+    st.history(4)
+    for k in range(6):
+        st.push_force(float(k), -float(k))
+    np.testing.assert_array_equal(st.history(4)[:, 0], [2.0, 3.0, 4.0, 5.0])
+    np.testing.assert_array_equal(st.history(2)[:, 1], [-4.0, -5.0])  # a shorter window
+    np.testing.assert_array_equal(st.history(3)[:, 0], [0.0, 4.0, 5.0])  # a longer one
+
+
+def test_mpc_stays_active_with_20_ms_more_sensor_delay() -> None:
+    """Every sensor 20 ms later than the config says (robustness case delay+20ms): with the
+    plan started latency_s ahead the loop stays ACTIVE without a slack cable; without it
+    (latency_s 0) it went SAFE on a slack cable after 3.3 s of sea-state-2."""
+    from ppcdm_ctrl.tools.offline import run_closed_loop
+    from sim_plant.scenario import load_scenario
+
+    sc = load_scenario("sea-state-2").model_copy(update={"duration_s": 6.0})
+    doc = RIG.model_dump()
+    for name in ("swing_angle", "load_cell", "ship_motion", "crane_encoder"):
+        doc["sensors"][name]["delay_s"] += 0.020
+    plant = type(RIG).model_validate(doc)
+    rig = RIG.model_copy(update={"controller": C})
+    run = run_closed_loop(rig, sc, "mpc", plant_rig=plant)
+    assert not [t for t in run.transitions if t.source.name == "ACTIVE"]
+    ix = TRUTH_INDEX
+    active = run.record[run.record[:, ix["t_s"]] >= 0.5]
+    tens = active[:, [ix["T1_N"], ix["T2_N"], ix["T3_N"]]]
+    assert tens.min() > LIM.t_min_n - 5.0 and active[:, ix["T_lift_N"]].min() > 0.1 * RIG.weight_n
+    assert np.ptp(active[:, ix["theta_x_rad"]]) < np.radians(0.5)
+
+
 def test_the_config_section_is_validated() -> None:
     with pytest.raises(ValidationError, match="horizon_steps"):
         Mpc(horizon_steps=1)
@@ -311,6 +369,8 @@ def test_the_config_section_is_validated() -> None:
         Mpc(harmonic_min_period_s=10.0, harmonic_max_period_s=5.0)
     with pytest.raises(ValidationError, match="lift_margin"):
         Mpc(lift_margin=1.0)
+    with pytest.raises(ValidationError, match="latency_s"):
+        Mpc(latency_s=-0.01)
     assert Mpc.model_fields["step_s"].description
 
 
