@@ -180,6 +180,7 @@ class Prediction:
         self.sense = np.zeros(4 * n + 3 * ns, dtype=np.intc)
         self.sense[4 * n :] = _SOFT
         self.w = np.empty((n, 2))
+        self.w_lat = np.zeros(2)  # the deck force over the latency window (its middle)
         self.wk = np.empty((knots.size, 2))
         # the inertial vertical in ship axes (row 2 of Q) at the knots and at every step
         self.zk = np.empty((knots.size, 3))
@@ -296,7 +297,8 @@ def _fin(v: float) -> float:
 
 
 def disturbance(x: LawInputs, st: MpcState, pred: Prediction) -> np.ndarray:
-    """The deck-motion force W (N x 2, N) over the horizon, from the ship-motion sensor."""
+    """The deck-motion force W (N x 2, N) over the horizon, from the ship-motion sensor, and
+    (``pred.w_lat``) the one in the middle of the latency window, latency_s / 2 ago."""
     geo = x.geometry
     assert geo is not None
     r, rd = x.roll_rad, _fin(x.roll_rate_rad_s)
@@ -310,6 +312,7 @@ def disturbance(x: LawInputs, st: MpcState, pred: Prediction) -> np.ndarray:
             w[:] = hold.deck_feedforward(m, g, p0, r, rd, ra, p, pd, pa)
         else:
             w[:] = 0.0
+        pred.w_lat[:] = w[0]
         return w
     wk, zk = pred.wk, pred.zk
     ra, pa = x.roll_acc_rad_s2, x.pitch_acc_rad_s2
@@ -329,8 +332,14 @@ def disturbance(x: LawInputs, st: MpcState, pred: Prediction) -> np.ndarray:
     np.matmul(pred.lagrange, zk, out=pred.zrow)
     if not x.cfg.hold.feedforward:
         w[:] = 0.0
+        pred.w_lat[:] = 0.0
         return w
     np.matmul(pred.lagrange, wk, out=w)
+    if pred.n_lat > 0:
+        tau = -0.5 * pred.latency_s
+        rk, rdk, rak = _oscillate(r, rd, ra, wr, tau)
+        pk, pdk, pak = _oscillate(p, pd, pa, wp, tau)
+        pred.w_lat[:] = hold.deck_feedforward(m, g, p0, rk, rdk, rak, pk, pdk, pak)
     return w
 
 
@@ -395,7 +404,7 @@ def solve(x: LawInputs, st: MpcState) -> np.ndarray | None:
     s, p0, v = geo.payload_m, geo.hold_point_m, geo.payload_rate_m_s
     z0 = np.array([[s[0] - p0[0], s[1] - p0[1]], [v[0], v[1]]])  # rows d, d'; columns x, y
     w = disturbance(x, st, pred)
-    z0 = state_ahead(pred, st, z0, w[0])
+    z0 = state_ahead(pred, st, z0, pred.w_lat)
     t_prev = st.t_prev if st.t_prev is not None else tb
     # cost 0.5 T'HT + f'T; H = G (x) A'A + regularisation
     np.multiply(pred.g4, ata[None, :, None, :], out=pred.h4)

@@ -119,6 +119,11 @@ def test_the_deck_prediction_extrapolates_the_measured_motion() -> None:
                                    0.0, 0.0, 0.0)  # fmt: skip
         assert w[k] == pytest.approx(ff, rel=1e-3, abs=1e-3)
     assert abs(w[-1][1] - w[0][1]) > 0.1  # it does change over the horizon
+    # the deck force over the latency window: at its middle, latency_s / 2 ago
+    back = -0.5 * pred.latency_s
+    ff = hold.deck_feedforward(M, G, x.geometry.hold_point_m, 0.05 + 0.1 * back, 0.1, 0.0,
+                               0.0, 0.0, 0.0)  # fmt: skip
+    assert pred.latency_s > 0.0 and pred.w_lat == pytest.approx(ff, rel=1e-6)
     none = C.model_copy(update={"mpc": C.mpc.model_copy(update={"deck_prediction": "none"})})
     y = _inputs(roll=0.05, cfg=none)
     y.roll_rate_rad_s = 0.1
