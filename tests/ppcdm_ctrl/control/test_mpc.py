@@ -408,7 +408,8 @@ def test_mpc_reduces_the_swing_against_none_in_a_short_run() -> None:
                                              ("push", 0.93)])  # fmt: skip
 def test_mpc_meets_the_targets_in_a_whole_scenario(name: str, angle: float) -> None:
     """The whole scenario on the direct backend: the angle reduction (>= 95 %; the push, its y
-    swing: measured 95.6-95.7 %, hold 86.7 %, so 93 % here, as a tick that times out uses hold)
+    swing: measured 93.7-93.8 % with the plan started latency_s ahead, 95.6-95.7 % before,
+    hold 86.7 %, so 93 % here, as a tick that times out uses hold)
     and >= 99 % space against the crane without the cables; no slack, none over t_max."""
     from ppcdm_ctrl.tools.offline import run_closed_loop
     from sim_plant.metrics import add_reductions, compute_metrics
