@@ -313,7 +313,7 @@ class Mpc(Section):
         le=0.2,
         description="the loop's latency the plan starts after: the measured state is predicted "
         "this far ahead (with the force in effect) before the QP (the swing estimate's lag "
-        "behind the payload plus the tension loop's behind its target, measured 12-15 + 10 ms)",
+        "behind the payload, 12-20 ms, plus the tension loop's behind its target, 5-10 ms)",
     )
     deck_prediction: Literal["taylor", "harmonic", "none"] = Field(
         "taylor",

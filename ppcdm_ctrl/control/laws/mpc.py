@@ -15,9 +15,9 @@ bought nothing measurable in sea-state-3, so it is not the default; a harmonic f
 earlier, without the Taylor start, faulted sea-state-2 with a slack cable). Air drag is left
 out of the model (the feedback takes it). The input (the tensions) is held over each step.
 
-The plan starts ``latency_s`` (25 ms) ahead: the measured state, some 12-15 ms old (the
+The plan starts ``latency_s`` (25 ms) ahead: the measured state, some 12-20 ms old (the
 swing sensor and the estimate's lag), is run forward through the model tick by tick under the
-forces demanded in the last ticks (the tension loop realises a target some 10 ms late), and the
+forces demanded in the last ticks (the tension loop realises a target some 5-10 ms late), and the
 deck's motion is predicted from that time on (``state_ahead``). Without it the loop's fast
 mode (about 3 Hz) had so little damping left that 20 ms more sensor delay, a hoist 10 % shorter
 than the encoder reads, or a payload 40 % lighter than the model's before the mass estimate
