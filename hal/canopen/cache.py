@@ -125,8 +125,6 @@ class DriveSlot:
 
     __slots__ = (
         "emcy_code",
-        "heartbeat_state",
-        "heartbeat_wall_s",
         "position_rad",
         "position_sync",
         "status_sync",
@@ -142,8 +140,6 @@ class DriveSlot:
         self.status_sync = -1
         self.position_rad = 0.0
         self.position_sync = -1
-        self.heartbeat_wall_s = math.nan
-        self.heartbeat_state = -1
         self.emcy_code = 0
 
 
