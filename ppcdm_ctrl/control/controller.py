@@ -241,6 +241,8 @@ class Controller:
             now_s, state, res, snap.tension_n, geo.ez_inertial, limits.lift_max_n
         )
         out.finished = self.shaper.finished
+        if self._law.applied is not None and state in (State.ACTIVE, State.DEGRADED):
+            self._law.applied(self._law_in.state, geo.a_matrix, target)  # what is in flight
         # in HOLD the swing estimate is not trusted: no kinematic feed-forward from it
         trusted = state != State.HOLD
         self.loop.run(target, geo.length_rates_m_s, snap.tension_n, dt, cmd, trusted, geo.lengths_m)
@@ -343,9 +345,11 @@ class Controller:
             self._active_since = math.nan
             return (0.0, 0.0)
         law = self._degraded_law if state == State.DEGRADED else self._law
-        force = law.force(self._law_in)
         if math.isnan(self._active_since):
             self._active_since = now_s
+            if self._law.engage is not None:  # nothing of an earlier engagement is in flight
+                self._law.engage(self._law_in.state)
+        force = law.force(self._law_in)
         if self.cfg.engage_ramp_s > 0.0:
             w = min(1.0, (now_s - self._active_since) / self.cfg.engage_ramp_s)
             force = (w * force[0], w * force[1])

@@ -254,6 +254,9 @@ class Hold(Section):
     feedforward: bool = Field(True, description="cancel deck tilt and acceleration")
 
 
+LATENCY_TOL_TICKS = 1e-6  # controller.mpc.latency_s within this of a whole number of ticks
+
+
 class Mpc(Section):
     """The predictive law: a QP over a short horizon of the linearised swing, every tick.
 
@@ -313,7 +316,8 @@ class Mpc(Section):
         le=0.2,
         description="the loop's latency the plan starts after: the measured state is predicted "
         "this far ahead (with the force in effect) before the QP (the swing estimate's lag "
-        "behind the payload, 12-20 ms, plus the tension loop's behind its target, 5-10 ms)",
+        "behind the payload, 12-20 ms, plus the tension loop's behind its target, 5-10 ms); a "
+        "whole number of ticks (1 / controller.rate_hz), refused otherwise when the law is mpc",
     )
     deck_prediction: Literal["taylor", "harmonic", "none"] = Field(
         "taylor",
@@ -372,6 +376,22 @@ class Mpc(Section):
         """Every prediction step's length, in order (short ones first)."""
         n, k = self.horizon_steps, self.short_steps
         return (self.step_s,) * k + (self.long_step_s,) * (n - k)
+
+    def latency_ticks(self, rate_hz: float) -> int:
+        """``latency_s`` in control ticks at *rate_hz*: it must be a whole number of them (the
+        latency window is run tick by tick); refused, never rounded (2 ms at 200 Hz would
+        otherwise be no compensation at all without a word).
+
+        :raises ValueError: naming ``controller.mpc.latency_s``, its value and the tick.
+        """
+        n = self.latency_s * rate_hz
+        if abs(n - round(n)) > LATENCY_TOL_TICKS:
+            raise ValueError(
+                f"controller.mpc.latency_s {self.latency_s} must be a whole number of control "
+                f"ticks (1 / controller.rate_hz = {1.0 / rate_hz:g} s), e.g. "
+                f"{round(n) / rate_hz:g} or {(round(n) + 1) / rate_hz:g} s"
+            )
+        return round(n)
 
 
 class Limits(Section):
@@ -580,6 +600,8 @@ class Controller(Section):
                 f"allocation floor within the pretension), got {lim.t_min_n} + "
                 f"{self.mpc.tension_margin_n} > {lim.t_pre_n}"
             )
+        if self.law == "mpc":  # another law at another rate need not match mpc's default
+            self.mpc.latency_ticks(self.rate_hz)
         return self
 
 

@@ -47,6 +47,9 @@ class Law(NamedTuple):
     ``new_state`` (optional) builds the law's own state for one controller (e.g. a solver
     workspace kept for warm starts); the controller puts it in ``LawInputs.state``.
     ``floor_margin_n`` (optional) raises the allocation's t_min by the law's own margin.
+    ``engage`` (optional) is called with the state on entering ACTIVE or DEGRADED (clear what
+    an earlier engagement left); ``applied`` with the state, A and each tick's targets there
+    (the tensions actually commanded, after the engage ramp, the allocation and the shaping).
     """
 
     force: Callable[[LawInputs], Vec2]
@@ -55,6 +58,8 @@ class Law(NamedTuple):
     # the law's own margin above t_min for the allocation's targets (N, from the tuning), or
     # None: the predictive law keeps its targets where its plan keeps the tensions
     floor_margin_n: Callable[[Controller], float] | None = None
+    engage: Callable[[Any], None] | None = None
+    applied: Callable[[Any, Any, Any], None] | None = None
 
 
 def finite2(v: Vec2) -> bool:

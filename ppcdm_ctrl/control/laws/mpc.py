@@ -15,15 +15,19 @@ bought nothing measurable in sea-state-3, so it is not the default; a harmonic f
 earlier, without the Taylor start, faulted sea-state-2 with a slack cable). Air drag is left
 out of the model (the feedback takes it). The input (the tensions) is held over each step.
 
-The plan starts ``latency_s`` (25 ms) ahead: the measured state, some 12-20 ms old (the
-swing sensor and the estimate's lag), is run forward through the model tick by tick under the
-forces demanded in the last ticks (the tension loop realises a target some 5-10 ms late), and the
-deck's motion is predicted from that time on (``state_ahead``). Without it the loop's fast
-mode (about 3 Hz) had so little damping left that 20 ms more sensor delay, a hoist 10 % shorter
-than the encoder reads, or a payload 40 % lighter than the model's before the mass estimate
-converged made it grow (SAFE on a slack cable; a slack lifting cable). The cost: a push the
-model cannot know is met a little later (the push's θy 93.8 % against 95.6 %); a disturbance
-estimate that gave it back undid the compensation under an unknown delay (docs/control.md).
+The plan starts ``latency_s`` (25 ms, a whole number of ticks) ahead: the measured state,
+some 12-20 ms old (the swing sensor and the estimate's lag), is run forward through the model
+tick by tick under the forces already applied in the last ticks (the targets' net force, after
+the engage ramp and the allocation: the tension loop realises a target some 5-10 ms late, so
+they act over [now, now + latency_s]), the deck force taken at that window's middle, and the
+deck's motion is predicted from now + latency_s on (``state_ahead``). The controller records
+those forces (``applied``) and clears them with the warm start on entering ACTIVE (``engage``).
+Without it the loop's fast mode (about 3 Hz) had so little damping left that 20 ms more sensor
+delay, a hoist 10 % shorter than the encoder reads, or a payload 40 % lighter than the model's
+before the mass estimate converged made it grow (SAFE on a slack cable; a slack lifting cable).
+The cost: a push the model cannot know is met a little later (the push's θy PUSHFIG); a
+disturbance estimate that gave it back undid the compensation under an unknown delay
+(docs/control.md).
 
 The grid is non-uniform: ``short_steps`` of ``step_s`` (50 ms: the reaction to a push), then
 ``long_step_s`` (100 ms) to a horizon of 1.7 s (the lift-limited episode of sea-state-3 wants
@@ -111,7 +115,7 @@ class Prediction:
         # ticks: the plan starts from the state predicted that far ahead (``latency_s``), tick
         # by tick with each tick's force (z_lat = Phi^N z0 + sum_j Phi^(N-1-j) Gam (F_j - W))
         tick = 1.0 / cfg.rate_hz
-        self.n_lat = n_lat = round(p.latency_s / tick)
+        self.n_lat = n_lat = latency_ticks(cfg)
         self.latency_s = lat = n_lat * tick
         e = _expm(ac * tick)
         phi1, gam1 = e[:2, :2], e[:2, 2]
@@ -183,6 +187,8 @@ class Prediction:
         self.sense[4 * n :] = _SOFT
         self.w = np.empty((n, 2))
         self.w_lat = np.zeros(2)  # the deck force over the latency window (its middle)
+        self.z_lat = np.empty((2, 2))  # state_ahead's result and scratch (rows d, d')
+        self.z_tmp = np.empty((2, 2))
         self.wk = np.empty((knots.size, 2))
         # the inertial vertical in ship axes (row 2 of Q) at the knots and at every step
         self.zk = np.empty((knots.size, 3))
@@ -240,12 +246,13 @@ class MpcState:
     """One controller's predictive-law state: the prediction, warm start, counters."""
 
     def __init__(self, x: LawInputs) -> None:
+        latency_ticks(x.cfg)  # refuse a latency that is not whole ticks when the law is built
         self.counts = {"solved": 0, "fallback": 0, "solver_failed": 0, "timeout": 0}
         self.warm_start = True
         self.pred: Prediction | None = None
         self.lam: np.ndarray | None = None
         self.t_prev: np.ndarray | None = None
-        # the forces demanded in the last ticks (oldest first): in effect over the latency
+        # the net forces applied in the last ticks (oldest first): in effect over the latency
         self.f_hist = np.zeros((0, 2))
         self.last_tensions_n: np.ndarray | None = None  # the QP's whole plan (3 per step)
         self.last_status = "not run"
@@ -267,12 +274,19 @@ class MpcState:
         return h
 
     def push_force(self, fx: float, fy: float) -> None:
-        """Record this tick's force (the newest of the latency window)."""
+        """Record this tick's applied net force (the newest of the latency window)."""
         h = self.f_hist
         n = h.shape[0]
         if n:
             h[: n - 1] = h[1:]
             h[n - 1, 0], h[n - 1, 1] = fx, fy
+
+    def engage(self) -> None:
+        """Entering ACTIVE (or DEGRADED): forget the forces and the warm start of an earlier
+        engagement (HOLD, a stop, a re-arm): none of them is in flight now."""
+        self.f_hist[:] = 0.0
+        self.t_prev = None
+        self.lam = None
 
     def prediction(self, x: LawInputs) -> Prediction:
         """The prediction for this tick's hoist length, payload mass and tuning (rebuilt when
@@ -300,7 +314,8 @@ def _fin(v: float) -> float:
 
 def disturbance(x: LawInputs, st: MpcState, pred: Prediction) -> np.ndarray:
     """The deck-motion force W (N x 2, N) over the horizon, from the ship-motion sensor, and
-    (``pred.w_lat``) the one in the middle of the latency window, latency_s / 2 ago."""
+    (``pred.w_lat``) the one in the middle of the latency window [now, now + latency_s], the
+    time the forces already applied act over before the plan's first step."""
     geo = x.geometry
     assert geo is not None
     r, rd = x.roll_rad, _fin(x.roll_rate_rad_s)
@@ -338,7 +353,7 @@ def disturbance(x: LawInputs, st: MpcState, pred: Prediction) -> np.ndarray:
         return w
     np.matmul(pred.lagrange, wk, out=w)
     if pred.n_lat > 0:
-        tau = -0.5 * pred.latency_s
+        tau = 0.5 * pred.latency_s
         rk, rdk, rak = _oscillate(r, rd, ra, wr, tau)
         pk, pdk, pak = _oscillate(p, pd, pa, wp, tau)
         pred.w_lat[:] = hold.deck_feedforward(m, g, p0, rk, rdk, rak, pk, pdk, pak)
@@ -372,7 +387,8 @@ def predicted_vertical_pull(x: LawInputs, pred: Prediction, a2: np.ndarray) -> n
 
 def state_ahead(pred: Prediction, st: MpcState, z0: np.ndarray, w0: np.ndarray) -> np.ndarray:
     """The measured state *z0* (rows d, d'; columns x, y) ``latency_s`` ahead: the model run
-    tick by tick under the forces demanded in the last ticks and the deck force *w0*.
+    tick by tick under the forces applied in the last ticks and the deck force *w0*. In
+    ``pred``'s buffer (no allocation in the tick): valid until the next call.
 
     Without it the plan starts from a state some 25 ms old and its first step acts some 10 ms
     late; the loop's fast mode (some 3 Hz) then lost its damping to 20 ms more sensor delay,
@@ -380,8 +396,12 @@ def state_ahead(pred: Prediction, st: MpcState, z0: np.ndarray, w0: np.ndarray) 
     """
     if pred.n_lat == 0:
         return z0
-    z = pred.phi_lat @ z0 + pred.g_lat @ st.history(pred.n_lat)
-    z -= np.outer(pred.g_lat_sum, w0)
+    z, tmp = pred.z_lat, pred.z_tmp
+    np.matmul(pred.phi_lat, z0, out=z)
+    np.matmul(pred.g_lat, st.history(pred.n_lat), out=tmp)
+    z += tmp
+    np.multiply.outer(pred.g_lat_sum, w0, out=tmp)
+    z -= tmp
     return z
 
 
@@ -476,9 +496,7 @@ def force(x: LawInputs) -> Vec2:
         st.counts["fallback"] += 1
         st.fallback = True
         st.t_prev = None
-        fh = hold.force(x)
-        st.push_force(fh[0], fh[1])
-        return fh
+        return hold.force(x)
     st.fallback = False
     st.last_tensions_n = plan
     t0 = plan[0]
@@ -486,7 +504,6 @@ def force(x: LawInputs) -> Vec2:
     a = geo.a_matrix
     fx = a[0][0] * t0[0] + a[0][1] * t0[1] + a[0][2] * t0[2]
     fy = a[1][0] * t0[0] + a[1][1] * t0[1] + a[1][2] * t0[2]
-    st.push_force(fx, fy)
     return (fx, fy)
 
 
@@ -505,6 +522,28 @@ def allocate(A: Any, ez: Any, F_d: Vec2, limits: AllocationLimits) -> Allocation
     return allocate_min_norm(A, ez, (fx, fy), limits)
 
 
+def engage(state: MpcState) -> None:
+    """The controller enters ACTIVE or DEGRADED: clear the state of an earlier engagement."""
+    state.engage()
+
+
+def applied(state: MpcState, a: Any, tensions_n: Any) -> None:
+    """The controller's targets of this tick (after the engage ramp, the allocation's scaling
+    and the shaping): their net horizontal force A T is the force the latency window holds."""
+    fx = a[0][0] * tensions_n[0] + a[0][1] * tensions_n[1] + a[0][2] * tensions_n[2]
+    fy = a[1][0] * tensions_n[0] + a[1][1] * tensions_n[1] + a[1][2] * tensions_n[2]
+    state.push_force(fx, fy)
+
+
+def latency_ticks(cfg: Controller) -> int:
+    """``controller.mpc.latency_s`` in ticks (``Mpc.latency_ticks``: a value that is not a
+    whole number of ticks is refused, never rounded; the window is run tick by tick).
+
+    :raises ValueError: naming the key, its value and the tick.
+    """
+    return cfg.mpc.latency_ticks(cfg.rate_hz)
+
+
 def floor_margin_n(cfg: Controller) -> float:
     """The allocation's targets stay as far above t_min as the plan does (``tension_margin_n``):
     with the plain t_min the min-norm allocation put a cable at 10 N where the plan had 15 N,
@@ -512,4 +551,11 @@ def floor_margin_n(cfg: Controller) -> float:
     return cfg.mpc.tension_margin_n
 
 
-LAW = Law(force=force, allocate=allocate, new_state=MpcState, floor_margin_n=floor_margin_n)
+LAW = Law(
+    force=force,
+    allocate=allocate,
+    new_state=MpcState,
+    floor_margin_n=floor_margin_n,
+    engage=engage,
+    applied=applied,
+)
