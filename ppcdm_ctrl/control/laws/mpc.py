@@ -25,9 +25,10 @@ those forces (``applied``) and clears them with the warm start on entering ACTIV
 Without it the loop's fast mode (about 3 Hz) had so little damping left that 20 ms more sensor
 delay, a hoist 10 % shorter than the encoder reads, or a payload 40 % lighter than the model's
 before the mass estimate converged made it grow (SAFE on a slack cable; a slack lifting cable).
-The cost: a push the model cannot know is met a little later (the push's θy PUSHFIG); a
-disturbance estimate that gave it back undid the compensation under an unknown delay
-(docs/control.md).
+The cost: a push the model cannot know is met a little later (the push's θy 93.9 %
+against 95.7 % with latency_s 0, through the bus: benchmarks/control_quality.py, the command in
+docs/control.md); a disturbance estimate that gave it back undid the compensation under an
+unknown delay (docs/control.md).
 
 The grid is non-uniform: ``short_steps`` of ``step_s`` (50 ms: the reaction to a push), then
 ``long_step_s`` (100 ms) to a horizon of 1.7 s (the lift-limited episode of sea-state-3 wants

@@ -13,6 +13,7 @@ from pydantic import ValidationError
 from ppcdm_ctrl.control.cable_geometry import CableModel
 from ppcdm_ctrl.control.laws import hold, mpc
 from ppcdm_ctrl.control.laws.base import LawInputs
+from ppcdm_ctrl.control.laws.table import law_by_name as _law_by_name
 from ppcdm_ctrl.model.geometry import ArmGeometry
 from ppcdm_ctrl.model.params import Controller, Mpc, load_rig
 from sim_plant.observe import TRUTH_INDEX
@@ -119,11 +120,19 @@ def test_the_deck_prediction_extrapolates_the_measured_motion() -> None:
                                    0.0, 0.0, 0.0)  # fmt: skip
         assert w[k] == pytest.approx(ff, rel=1e-3, abs=1e-3)
     assert abs(w[-1][1] - w[0][1]) > 0.1  # it does change over the horizon
-    # the deck force over the latency window: at its middle, latency_s / 2 ago
-    back = -0.5 * pred.latency_s
-    ff = hold.deck_feedforward(M, G, x.geometry.hold_point_m, 0.05 + 0.1 * back, 0.1, 0.0,
-                               0.0, 0.0, 0.0)  # fmt: skip
-    assert pred.latency_s > 0.0 and pred.w_lat == pytest.approx(ff, rel=1e-6)
+    # one time base: the plan's first step starts latency_s from now, and the forces already
+    # applied act over the window before it, [now, plan start]: its deck force is the one at
+    # the window's middle, in the future, not latency_s / 2 ago
+    start = pred.tau[0] - 0.5 * C.mpc.step_lengths_s[0]
+    assert start == pytest.approx(C.mpc.latency_s) and start > 0.0
+    ff = hold.deck_feedforward(M, G, x.geometry.hold_point_m, 0.05 + 0.1 * 0.5 * start, 0.1,
+                               0.0, 0.0, 0.0, 0.0)  # fmt: skip
+    assert pred.w_lat == pytest.approx(ff, rel=1e-6)
+    now = hold.deck_feedforward(M, G, x.geometry.hold_point_m, 0.05, 0.1, 0.0, 0.0, 0.0, 0.0)
+    # the roll grows: the window's force lies between now's and the first step's
+    for axis in (0, 1):
+        lo, hi = sorted((now[axis], w[0][axis]))
+        assert lo - 1e-9 <= pred.w_lat[axis] <= hi + 1e-9
     none = C.model_copy(update={"mpc": C.mpc.model_copy(update={"deck_prediction": "none"})})
     y = _inputs(roll=0.05, cfg=none)
     y.roll_rate_rad_s = 0.1
@@ -339,6 +348,77 @@ def test_the_force_history_keeps_the_newest_forces() -> None:
     np.testing.assert_array_equal(st.history(3)[:, 0], [0.0, 4.0, 5.0])  # a longer one
 
 
+def test_engaging_clears_the_force_history_and_the_warm_start() -> None:
+    """The controller builds the law's state once; entering ACTIVE again (after HOLD, a stop,
+    a re-arm) must not start from the forces and warm start of the earlier engagement."""
+    from ppcdm_ctrl.control.controller import Controller as Ctl
+    from ppcdm_ctrl.control.supervisor import State
+
+    ctl = Ctl(RIG.model_copy(update={"controller": C}), "mpc")
+    ctl._law = ctl._law._replace(force=lambda x: (0.0, 0.0))  # the solve is not the subject
+    st = ctl._law_in.state
+    st.history(5)
+
+    def leftovers() -> None:
+        for k in range(5):
+            st.push_force(100.0 + k, -50.0)
+        st.t_prev, st.lam = np.full(3, 80.0), np.ones(4)
+
+    leftovers()
+    ctl._demand(1.0, State.ACTIVE, None)  # type: ignore[arg-type]
+    assert not st.f_hist.any() and st.t_prev is None and st.lam is None
+    leftovers()
+    ctl._demand(1.005, State.ACTIVE, None)  # type: ignore[arg-type]
+    assert st.f_hist.any() and st.t_prev is not None  # within an engagement: kept
+    ctl._demand(1.01, State.HOLD, None)  # type: ignore[arg-type]
+    ctl._demand(1.015, State.ACTIVE, None)  # type: ignore[arg-type]
+    assert not st.f_hist.any() and st.t_prev is None and st.lam is None
+
+
+def test_the_force_history_holds_the_targets_net_force_not_the_demand(monkeypatch) -> None:
+    """The latency window's forces are the ones commanded: A times the shaped targets, after
+    the 0.1 s engage ramp; the law's own demand at the first ACTIVE ticks is far larger."""
+    from ppcdm_ctrl.control.controller import Controller as Ctl
+    from ppcdm_ctrl.tools.offline import run_closed_loop
+    from sim_plant.scenario import load_scenario
+
+    seen: list[tuple[float, float, float, float]] = []  # recorded x, y; A T (targets) x, y
+    real_applied = mpc.applied
+
+    def spy(state, a, targets) -> None:
+        real_applied(state, a, targets)
+        t = np.array(targets)
+        fa = np.array(a) @ t
+        seen.append((state.f_hist[-1, 0], state.f_hist[-1, 1], fa[0], fa[1]))
+
+    demands: list[np.ndarray] = []
+    real_force = mpc.force
+
+    def force_spy(x):
+        f = real_force(x)
+        demands.append(np.array(f))
+        return f
+
+    monkeypatch.setattr(mpc, "LAW", mpc.LAW._replace(applied=spy, force=force_spy))
+    monkeypatch.setattr(
+        "ppcdm_ctrl.control.controller.law_by_name",
+        lambda name: mpc.LAW if name == "mpc" else _law_by_name(name),
+    )
+    sc = load_scenario("table4-5deg").model_copy(update={"duration_s": 2.0})
+    run = run_closed_loop(RIG.model_copy(update={"controller": C}), sc, "mpc")
+    assert isinstance(run.controller, Ctl)
+    assert [t for t in run.transitions if t.target.name == "ACTIVE"]
+    rec = np.array(seen)
+    assert rec.shape[0] == len(demands) > 100
+    np.testing.assert_allclose(rec[:, :2], rec[:, 2:], rtol=1e-12, atol=1e-9)
+    # the first ACTIVE tick: ramp weight 0, the targets pull no net force; the demand does
+    first = np.hypot(*demands[0])
+    assert first > 5.0 and np.hypot(*rec[0, :2]) < 0.05 * first
+    # over the first half of the ramp (weights 0-0.5) the targets pull well under the demand
+    dem = np.hypot(*np.array(demands[:10]).T)
+    assert np.hypot(*rec[:10, :2].T).sum() < 0.5 * dem.sum()
+
+
 def test_mpc_stays_active_with_20_ms_more_sensor_delay() -> None:
     """Every sensor 20 ms later than the config says (robustness case delay+20ms): with the
     plan started latency_s ahead the loop stays ACTIVE without a slack cable; without it
@@ -353,11 +433,14 @@ def test_mpc_stays_active_with_20_ms_more_sensor_delay() -> None:
     plant = type(RIG).model_validate(doc)
     rig = RIG.model_copy(update={"controller": C})
     run = run_closed_loop(rig, sc, "mpc", plant_rig=plant)
+    entered = [t.t_s for t in run.transitions if t.target.name == "ACTIVE"]
+    assert entered and entered[0] < 1.0  # it did engage, early in the run
     assert not [t for t in run.transitions if t.source.name == "ACTIVE"]
+    assert run.controller.supervisor.state.name == "ACTIVE"  # and is still engaged at the end
     ix = TRUTH_INDEX
-    active = run.record[run.record[:, ix["t_s"]] >= 0.5]
+    active = run.record[run.record[:, ix["t_s"]] >= entered[0]]
     tens = active[:, [ix["T1_N"], ix["T2_N"], ix["T3_N"]]]
-    assert tens.min() > LIM.t_min_n - 5.0 and active[:, ix["T_lift_N"]].min() > 0.1 * RIG.weight_n
+    assert tens.min() > LIM.t_min_n and active[:, ix["T_lift_N"]].min() > 0.1 * RIG.weight_n
     assert np.ptp(active[:, ix["theta_x_rad"]]) < np.radians(0.5)
 
 
@@ -376,6 +459,20 @@ def test_the_config_section_is_validated() -> None:
         Mpc(lift_margin=1.0)
     with pytest.raises(ValidationError, match="latency_s"):
         Mpc(latency_s=-0.01)
+    # the latency window is whole ticks: 2 ms at 200 Hz is refused, not rounded to none
+    with pytest.raises(ValidationError, match=r"controller\.mpc\.latency_s 0\.002 must be a whole"):
+        Controller(law="mpc", rate_hz=200.0, mpc=Mpc(latency_s=0.002))
+    with pytest.raises(ValidationError, match=r"controller\.mpc\.latency_s 0\.025"):
+        Controller(law="mpc", rate_hz=100.0)
+    assert Controller(law="hold", rate_hz=100.0).mpc.latency_s == 0.025  # mpc not in use
+    assert (
+        Controller(law="mpc", rate_hz=1000.0, mpc=Mpc(latency_s=0.007)).mpc.latency_ticks(1000.0)
+        == 7
+    )
+    # a run that picks mpc over a rig file's other law: refused when the law is built
+    hold_100 = Controller(law="hold", rate_hz=100.0)
+    with pytest.raises(ValueError, match=r"controller\.mpc\.latency_s"):
+        mpc.MpcState(LawInputs(M, G, hold_100))
     assert Mpc.model_fields["step_s"].description
 
 
@@ -408,9 +505,10 @@ def test_mpc_reduces_the_swing_against_none_in_a_short_run() -> None:
                                              ("push", 0.93)])  # fmt: skip
 def test_mpc_meets_the_targets_in_a_whole_scenario(name: str, angle: float) -> None:
     """The whole scenario on the direct backend: the angle reduction (>= 95 %; the push, its y
-    swing: measured 93.7-93.8 % with the plan started latency_s ahead, 95.6-95.7 % before,
-    hold 86.7 %, so 93 % here, as a tick that times out uses hold)
-    and >= 99 % space against the crane without the cables; no slack, none over t_max."""
+    swing: 93.9 % through the bus with the plan started latency_s ahead, 95.7 % with latency_s
+    0 (docs/control.md, the predictive law), hold 86.7 %, so 93 % here, as a tick that times
+    out uses hold) and >= 99 % space against the crane without the cables; no slack, none over
+    t_max; it engages and stays ACTIVE."""
     from ppcdm_ctrl.tools.offline import run_closed_loop
     from sim_plant.metrics import add_reductions, compute_metrics
     from sim_plant.run import run_scenario
@@ -426,4 +524,6 @@ def test_mpc_meets_the_targets_in_a_whole_scenario(name: str, angle: float) -> N
         assert m["eta_theta_x"] >= angle and m["eta_space"] >= 0.99
     assert m["slack_events"] == 0
     assert m["cable_tension_max_n"] < LIM.t_max_n
+    assert [t for t in run.transitions if t.target.name == "ACTIVE"]  # it did engage
     assert not [t for t in run.transitions if t.source.name == "ACTIVE"]
+    assert run.controller.supervisor.state.name == "ACTIVE"
