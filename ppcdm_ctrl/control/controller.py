@@ -161,8 +161,14 @@ class Controller:
         """Swap in new controller tuning (a validated ``params.Controller``) between two ticks.
 
         Gains, estimator noise, limits and loop settings take effect at the next tick; the
-        state (estimate, integrals, supervisor state) carries on.
+        state (estimate, integrals, supervisor state) carries on, except the tension
+        predictor's, which restarts from the load cells when ``tension_loop`` changes (its
+        estimate is of the last command it saw). Tuning whose cable model the predictor cannot
+        step stably is refused (ValueError) before anything changes.
         """
+        self.loop.check(cfg)
+        if cfg.tension_loop != self.cfg.tension_loop:
+            self.loop.reset_predictor()
         self.estimator.set_noise(*_estimator_noise(cfg))
         self.mass.cfg = cfg.estimator.mass
         w = self._mass_used_kg * self.rig.gravity_m_s2
@@ -390,6 +396,7 @@ class Controller:
         """Drive command in IDLE (disabled) and FAULT/SAFE (constant pretension torque)."""
         speeds = cmd.cable_speed_m_s
         speeds[0] = speeds[1] = speeds[2] = 0.0
+        self.loop.reset_predictor()  # the drives run on this, not on the tension loop's command
         if state == State.IDLE:
             cmd.enable = False
             cmd.mode = DriveMode.VELOCITY

@@ -8,7 +8,8 @@ otherwise lag every target step by some 20 ms. ``velocity`` mode (cyclic synchro
 the length-rate feed-forward plus an admittance on the tension error, speed- and slew-limited.
 With ``trusted`` False (HOLD: the swing estimate, hence the length rates, is not trusted) no
 kinematic feed-forward is used, and the predictor keeps the cable stiffness of the last trusted
-cable lengths.
+cable lengths. The predictor restarts from the load cells whenever the drives ran on a command it
+did not predict (another command, predictive off, a passive tick: :meth:`reset_predictor`).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import math
 
 from hal.types import DriveCommand, DriveMode
 from ppcdm_ctrl.control.derivative import Derivative
-from ppcdm_ctrl.control.tension_predictor import TensionPredictor
+from ppcdm_ctrl.control.tension_predictor import TensionPredictor, check_steppable
 from ppcdm_ctrl.model.params import Cable, Controller, Winch
 
 ZERO3 = (0.0, 0.0, 0.0)
@@ -35,8 +36,22 @@ class TensionLoop:
         self._coul = winch.coulomb_friction_n_m / r
         self._integral = [0.0, 0.0, 0.0]
         self._length_acc = [Derivative() for _ in range(3)]
+        self._winch, self._cable = winch, cable
+        check_config(cfg, winch, cable)
         self.predictor = TensionPredictor(winch, cable)
         self._sent = [math.nan, math.nan, math.nan]  # the torques this loop wrote last
+        self._predicted = False  # the predictor ran on the last command this loop wrote
+
+    def check(self, cfg: Controller) -> None:
+        """Refuse (ValueError naming the keys) tuning this loop's predictor cannot run."""
+        check_config(cfg, self._winch, self._cable)
+
+    def reset_predictor(self) -> None:
+        """Forget the predictor's estimates and what this loop wrote (a new tuning, or a tick
+        on which the drives ran on someone else's command): it re-primes from the load cells."""
+        self.predictor.reset()
+        self._sent[0] = self._sent[1] = self._sent[2] = math.nan
+        self._predicted = False
 
     def run(
         self,
@@ -68,13 +83,15 @@ class TensionLoop:
         pred, sent = self.predictor, self._sent
         predictive = tl.predictive
         if predictive and not (
-            cmd.enable
+            self._predicted
+            and cmd.enable
             and cmd.mode == DriveMode.TORQUE
             and torques[0] == sent[0]
             and torques[1] == sent[1]
             and torques[2] == sent[2]
         ):
             pred.reset()  # the drives ran on another command since: the model lost track
+        period = 1.0 / self.cfg.rate_hz  # the drive holds this command until the next tick
         for i in range(3):
             rate = length_rates[i] if use_ff else 0.0
             acc = self._length_acc[i].update(rate, dt) if use_ff else 0.0
@@ -89,16 +106,17 @@ class TensionLoop:
                 force -= visc * rate + coul * math.tanh(rate / (r * 0.05))
             if predictive:
                 if trusted and lengths is not None:
-                    pred.set_length(i, lengths[i], dt)
+                    pred.set_length(i, lengths[i], period)
                 pred.correct(i, t_meas, tl.observer_gain, tl.observer_rate_gain)
                 force += pred.correction(i, target[i], force, rate)
             force += integ + inertia
             # a tension-controlled winch only ever pulls, and never beyond the tension limit
             force = 0.0 if force < 0.0 else (t_cap if force > t_cap else force)
             if predictive:  # the model knows the friction; the payload's L'' and the bias not
-                pred.advance(i, force - integ - inertia, rate)
+                pred.advance(i, force - integ - inertia, rate, dt, t_cap)
             torques[i] = sent[i] = r * force
             speeds[i] = rate
+        self._predicted = predictive
         cmd.enable = True
         cmd.mode = DriveMode.TORQUE
 
@@ -115,5 +133,14 @@ class TensionLoop:
             prev = speeds[i]
             v = min(max(v, prev - dv), prev + dv)
             speeds[i] = min(max(v, -vmax), vmax)
+        self._predicted = False
         cmd.enable = True
         cmd.mode = DriveMode.VELOCITY
+
+
+def check_config(cfg: Controller, winch: Winch, cable: Cable) -> None:
+    """Refuse (ValueError naming the keys) a predictive torque loop whose cable model the
+    predictor cannot step stably (:func:`~ppcdm_ctrl.control.tension_predictor.check_steppable`)."""
+    tl = cfg.tension_loop
+    if tl.mode == "torque" and tl.predictive:
+        check_steppable(winch, cable, cfg.rate_hz)

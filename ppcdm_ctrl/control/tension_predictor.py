@@ -14,15 +14,19 @@ L'' and the integral the steady biases):
 
     w' = (u - T + f(L' - w)) / m,        T' = k w + c w',
 
-stepped over the tick in semi-implicit Euler steps of at most ``MAX_SUBSTEP_S``, corrected at
-each tick from the load cell with small gains (the sample is a millisecond or more old; the
-robustness runs add 20 ms, and larger gains oscillate there). The loop asks
-:meth:`TensionPredictor.correction` for the extra force that brings the predicted tension over
-the coming tick closest to the target (least squares over the sub-steps, with the linear step
-response): more force just after a target step, less while the drum still moves toward it. The
-step response depends only on k, c, m and the tick, so it is recomputed only when the cable
-length or the tick changes by more than ``RECOMPUTE_FRACTION``. Floats only, no allocation per
-tick.
+stepped over the time that really elapsed in semi-implicit Euler steps of at most
+``MAX_SUBSTEP_S`` and short enough for the model's own time scales (sqrt(m / k), m / c:
+:func:`stable_substep_s`; a rig that would need more than ``MAX_SUBSTEPS`` a control period is
+refused by :func:`check_steppable`), corrected at each tick from the load cell with small gains
+(the sample is a millisecond or more old; the robustness runs add 20 ms, and larger gains
+oscillate there). An estimate that leaves [-t_max, 2 t_max] is dropped and re-primed from the
+load cells. The loop asks :meth:`TensionPredictor.correction` for the extra force (at most
+``CORRECTION_LIMIT_N``) that brings the predicted tension over the coming control period (the
+nominal one, 1 / rate_hz: the drive holds the command that long, however short this tick was)
+closest to the target (least squares over the sub-steps, with the linear step response): more
+force just after a target step, less while the drum still moves toward it. The step response
+depends only on k, c, m and the period, so it is recomputed only when the cable length or the
+period changes by more than ``RECOMPUTE_FRACTION``. Floats only, no allocation per tick.
 """
 
 from __future__ import annotations
@@ -33,18 +37,63 @@ from ppcdm_ctrl.model.params import Cable, Winch
 
 MAX_SUBSTEP_S = 0.001  # Euler steps of the prediction: at most this long (5 a tick at 200 Hz)
 MAX_SUBSTEPS = 100  # enough for a 0.1 s tick (the controller clamps its dt to 0.05 s)
-MIN_LENGTH_M = 0.05  # the stiffness uses at least this length (keeps the Euler steps stable)
+MIN_LENGTH_M = 0.05  # the stiffness uses at least this length (the stiffest the model gets)
 RECOMPUTE_FRACTION = 0.01  # the gains follow the stiffness and the tick past this change
 COULOMB_WIDTH_RAD_S = 0.05  # tanh width of the drum's Coulomb friction (as the feed-forward's)
+# the sub-step keeps 2 h (c + d) / m + h^2 k / m at most this (the step is stable below 4)
+STABILITY_MARGIN = 2.0
+CORRECTION_LIMIT_N = 50.0  # |correction()| at most this: a lead, never the whole command
+PLAUSIBLE_LOW_FACTOR = -1.0  # an estimate outside [this, PLAUSIBLE_HIGH_FACTOR] x t_max ...
+PLAUSIBLE_HIGH_FACTOR = 2.0  # ... is dropped and re-primed from the next load-cell sample
+
+
+def stable_substep_s(winch: Winch, cable: Cable, length_m: float) -> float:
+    """The longest Euler sub-step (s, at most ``MAX_SUBSTEP_S``) that steps the model of a
+    cable *length_m* long stably, with margin.
+
+    The linearised step (m the drum's inertia at the cable, k = EA / L, c the cable's damping,
+    d the drum's viscous friction plus the Coulomb tanh's steepest slope) has determinant
+    1 - h (c + d) / m and trace 2 - h (c + d) / m - h^2 k / m: stable while
+    2 h (c + d) / m + h^2 k / m < 4. The sub-step solves it equal to ``STABILITY_MARGIN``:
+    the time scales sqrt(m / k) and m / (c + d) in one formula.
+    """
+    r = winch.drum_radius_m
+    m = winch.inertia_kg_m2 / (r * r)
+    d = winch.viscous_friction_n_m_s / (r * r) + (winch.coulomb_friction_n_m / r) / (
+        r * COULOMB_WIDTH_RAD_S
+    )
+    s = (cable.damping_n_s_m + d) / m
+    kk = cable.axial_stiffness_n / max(length_m, MIN_LENGTH_M) / m
+    h = STABILITY_MARGIN / (s + math.sqrt(s * s + STABILITY_MARGIN * kk))
+    return min(MAX_SUBSTEP_S, h)
+
+
+def check_steppable(winch: Winch, cable: Cable, rate_hz: float) -> None:
+    """Refuse (ValueError naming the keys) a rig whose stiffest cable the predictor cannot step
+    stably over one control period within ``MAX_SUBSTEPS`` sub-steps."""
+    h = stable_substep_s(winch, cable, MIN_LENGTH_M)
+    period = 1.0 / rate_hz
+    if math.ceil(period / h - 1e-9) > MAX_SUBSTEPS:
+        raise ValueError(
+            f"controller.tension_loop.predictive: the tension model of cable.axial_stiffness_n "
+            f"{cable.axial_stiffness_n:g}, cable.damping_n_s_m {cable.damping_n_s_m:g} and "
+            f"winch.inertia_kg_m2 {winch.inertia_kg_m2:g} (with the drum's friction) needs "
+            f"sub-steps of {h:.3g} s, more than {MAX_SUBSTEPS} a control period of "
+            f"{period:g} s (controller.rate_hz {rate_hz:g}); use a softer or less damped cable "
+            f"model, a larger inertia, a higher rate, or set predictive: false"
+        )
 
 
 class TensionPredictor:
     """Observer + one-tick predictive correction of the three cables' tensions (torque mode)."""
 
     def __init__(self, winch: Winch, cable: Cable) -> None:
+        self._winch, self._cable = winch, cable
         r = winch.drum_radius_m
         self._m = winch.inertia_kg_m2 / (r * r)
         self._c = cable.damping_n_s_m
+        # the stretch-rate correction is scaled by 1 / c; an undamped cable model gets none
+        self._inv_c = 1.0 / self._c if self._c > 0.0 else 0.0
         self._ea = cable.axial_stiffness_n
         self._visc = winch.viscous_friction_n_m_s / (r * r)
         self._coul = winch.coulomb_friction_n_m / r
@@ -52,10 +101,12 @@ class TensionPredictor:
         self._t = [math.nan, math.nan, math.nan]  # tension estimate, N (nan: not primed)
         self._w = [0.0, 0.0, 0.0]  # stretch-rate estimate, m/s
         self._k = [math.nan, math.nan, math.nan]  # stiffness the gains are for, N/m
-        self._dt = [math.nan, math.nan, math.nan]  # tick the gains are for, s
+        self._dt = [math.nan, math.nan, math.nan]  # nominal period the gains are for, s
+        self._h = [MAX_SUBSTEP_S] * 3  # the stable sub-step at that stiffness, s
         self._g = [[0.0] for _ in range(3)]  # per cable: 1 / sum of the squared step response
-        self._n = [1, 1, 1]  # sub-steps per tick
+        self._n = [1, 1, 1]  # sub-steps per nominal period
         self._steps = [[0.0] * MAX_SUBSTEPS for _ in range(3)]  # the unit-step response
+        self.reprimes = 0  # estimates dropped as implausible or too long to step
 
     def reset(self) -> None:
         """Forget the estimates (the drives ran on someone else's command): re-prime from the
@@ -72,26 +123,33 @@ class TensionPredictor:
         """The stiffness (N/m) cable *i*'s gains are for (nan before the first length)."""
         return self._k[i]
 
-    def set_length(self, i: int, length_m: float, dt: float) -> None:
-        """Cable *i* is *length_m* long and the tick *dt*: recompute its gains if they moved."""
-        if not (math.isfinite(length_m) and dt > 0.0):
+    def substeps(self, i: int) -> int:
+        """Sub-steps of cable *i*'s prediction over the nominal period."""
+        return self._n[i]
+
+    def set_length(self, i: int, length_m: float, period_s: float) -> None:
+        """Cable *i* is *length_m* long and the control period (nominal, 1 / rate_hz)
+        *period_s*: recompute its gains if they moved."""
+        if not (math.isfinite(length_m) and period_s > 0.0):
             return
         k = self._ea / max(length_m, MIN_LENGTH_M)
         k_old, dt_old = self._k[i], self._dt[i]
         if (
             math.isfinite(k_old)
             and abs(k - k_old) <= RECOMPUTE_FRACTION * k_old
-            and abs(dt - dt_old) <= RECOMPUTE_FRACTION * dt_old
+            and abs(period_s - dt_old) <= RECOMPUTE_FRACTION * dt_old
         ):
             return
-        self._k[i], self._dt[i] = k, dt
-        self._step_response(i, k, dt)
+        self._k[i], self._dt[i] = k, period_s
+        self._h[i] = stable_substep_s(self._winch, self._cable, length_m)
+        self._step_response(i, k, period_s)
 
     def _step_response(self, i: int, k: float, dt: float) -> None:
         """Cable *i*'s tension response g_j at each sub-step to a unit force step from rest
         (linear, without friction), and 1 / sum g_j^2: the least-squares correction is
         v = -sum (T_j - target) g_j / sum g_j^2, T_j the free response."""
-        n = min(MAX_SUBSTEPS, max(1, math.ceil(dt / MAX_SUBSTEP_S - 1e-9)))
+        # check_steppable() at construction keeps this within MAX_SUBSTEPS for the period
+        n = min(MAX_SUBSTEPS, max(1, math.ceil(dt / self._h[i] - 1e-9)))
         self._n[i] = n
         m, c, h = self._m, self._c, dt / n
         e, w, sgg = -1.0, 0.0, 0.0  # e = T - u: the force is one newton above the tension
@@ -106,7 +164,8 @@ class TensionPredictor:
 
     def correct(self, i: int, measured_n: float, gain: float, rate_gain: float) -> None:
         """Fold in cable *i*'s load-cell sample (a non-finite one is skipped); the first one
-        primes the estimate. *rate_gain* x the innovation / c corrects the stretch rate."""
+        primes the estimate. *rate_gain* x the innovation / c corrects the stretch rate (none
+        for an undamped cable model, c = 0)."""
         if not math.isfinite(measured_n):
             return
         t = self._t[i]
@@ -115,12 +174,13 @@ class TensionPredictor:
             return
         y = measured_n - t
         self._t[i] = t + gain * y
-        self._w[i] += rate_gain * y / self._c
+        self._w[i] += rate_gain * y * self._inv_c
 
     def correction(self, i: int, target_n: float, force_n: float, rate_m_s: float) -> float:
-        """Extra force (N) on top of *force_n* (the target plus its friction feed-forward) that
-        brings cable *i* closest to *target_n* over the coming tick, its length changing at
-        *rate_m_s*; 0 while its estimate or gains are unknown."""
+        """Extra force (N, within +-``CORRECTION_LIMIT_N``) on top of *force_n* (the target plus
+        its friction feed-forward) that brings cable *i* closest to *target_n* over the coming
+        nominal period (the drive holds the command that long, whatever this tick's dt), its
+        length changing at *rate_m_s*; 0 while its estimate or gains are unknown."""
         t = self._t[i]
         if not (math.isfinite(t) and math.isfinite(self._k[i])):
             return 0.0
@@ -137,23 +197,41 @@ class TensionPredictor:
             w += h * wd
             t += h * (k * w + c * wd)
             s += (t - target_n) * steps[j]
-        return -s * g[0]
+        v = -s * g[0]
+        if not math.isfinite(v):
+            return 0.0
+        return CORRECTION_LIMIT_N if v > CORRECTION_LIMIT_N else max(v, -CORRECTION_LIMIT_N)
 
-    def advance(self, i: int, force_n: float, rate_m_s: float) -> None:
-        """Step cable *i*'s estimate over the tick under the model force *force_n* (the
-        command without its inertia feed-forward and integral parts), its length changing at
-        *rate_m_s*."""
+    def advance(self, i: int, force_n: float, rate_m_s: float, dt: float, t_max_n: float) -> None:
+        """Step cable *i*'s estimate over the *dt* (s) that really elapsed under the model force
+        *force_n* (the command without its inertia feed-forward and integral parts), its length
+        changing at *rate_m_s*. An estimate that leaves the plausible range (around the tension
+        cap *t_max_n*), or a *dt* too long to step within ``MAX_SUBSTEPS``, is dropped and
+        re-primed from the next load-cell sample (counted in ``reprimes``)."""
         t = self._t[i]
         if not (math.isfinite(t) and math.isfinite(self._k[i])):
             self._t[i] = math.nan  # re-prime from the next sample
             return
+        if not dt > 0.0:
+            return
+        n = math.ceil(dt / self._h[i] - 1e-9)
+        if n > MAX_SUBSTEPS:
+            self._t[i], self._w[i] = math.nan, 0.0
+            self.reprimes += 1
+            return
+        n = max(1, n)
         w = self._w[i]
-        n = self._n[i]
-        k, m, c, h = self._k[i], self._m, self._c, self._dt[i] / n
+        k, m, c, h = self._k[i], self._m, self._c, dt / n
         visc, coul, width = self._visc, self._coul, self._width
         for _ in range(n):
             x_dot = rate_m_s - w
             wd = (force_n - t + visc * x_dot + coul * math.tanh(x_dot / width)) / m
             w += h * wd
             t += h * (k * w + c * wd)
-        self._t[i], self._w[i] = t, w
+        if PLAUSIBLE_LOW_FACTOR * t_max_n <= t <= PLAUSIBLE_HIGH_FACTOR * t_max_n and math.isfinite(
+            w
+        ):
+            self._t[i], self._w[i] = t, w
+        else:
+            self._t[i], self._w[i] = math.nan, 0.0
+            self.reprimes += 1

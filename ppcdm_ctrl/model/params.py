@@ -504,7 +504,8 @@ class TensionLoop(Section):
         True,
         description="torque mode: model-based correction for the drum inertia and the cable's "
         "stiffness and damping (the torque that brings the tension to the target within the "
-        "tick; docs/control.md)",
+        "tick; docs/control.md); a cable model too stiff or damped to step within a period "
+        "(cable.axial_stiffness_n, cable.damping_n_s_m, winch.inertia_kg_m2) is refused",
     )
     observer_gain: float = Field(
         0.2, ge=0, le=1, description="torque mode, predictive: load-cell correction per tick"
@@ -514,7 +515,7 @@ class TensionLoop(Section):
         ge=0,
         le=1,
         description="torque mode, predictive: stretch-rate correction per tick, x innovation "
-        "/ cable damping",
+        "/ cable damping (none when cable.damping_n_s_m is 0)",
     )
 
 
