@@ -17,71 +17,35 @@ L'' and the integral the steady biases):
 stepped over the time that really elapsed in semi-implicit Euler steps of at most
 ``MAX_SUBSTEP_S`` and short enough for the model's own time scales (sqrt(m / k), m / c:
 :func:`stable_substep_s`; a rig that would need more than ``MAX_SUBSTEPS`` a control period is
-refused by :func:`check_steppable`), corrected at each tick from the load cell with small gains
-(the sample is a millisecond or more old; the robustness runs add 20 ms, and larger gains
-oscillate there). An estimate that leaves [-t_max, 2 t_max] is dropped and re-primed from the
-load cells. The loop asks :meth:`TensionPredictor.correction` for the extra force (at most
-``CORRECTION_LIMIT_N``) that brings the predicted tension over the coming control period (the
-nominal one, 1 / rate_hz: the drive holds the command that long, however short this tick was)
-closest to the target (least squares over the sub-steps, with the linear step response): more
-force just after a target step, less while the drum still moves toward it. The step response
-depends only on k, c, m and the period, so it is recomputed only when the cable length or the
-period changes by more than ``RECOMPUTE_FRACTION``. Floats only, no allocation per tick.
-"""
+refused by the schema: :func:`~ppcdm_ctrl.model.tension_steps.steppable_problem`), corrected at
+each tick from the load cell with small gains (the sample is a millisecond or more old; the
+robustness runs add 20 ms, and larger gains oscillate there). An estimate that leaves [-t_max, 2
+t_max] is dropped and re-primed from the load cells. The loop asks
+:meth:`TensionPredictor.correction` for the extra force (at most ``CORRECTION_LIMIT_N``) that
+brings the predicted tension over the coming control period (the nominal one, 1 / rate_hz: the
+drive holds the command that long, however short this tick was) closest to the target (least
+squares over the sub-steps, with the linear step response): more force just after a target step,
+less while the drum still moves toward it. The step response depends only on k, c, m and the
+period, so it is recomputed only when the cable length or the period changes by more than
+``RECOMPUTE_FRACTION``. Floats only, no allocation per tick."""
 
 from __future__ import annotations
 
 import math
 
 from ppcdm_ctrl.model.params import Cable, Winch
+from ppcdm_ctrl.model.tension_steps import (
+    COULOMB_WIDTH_RAD_S,
+    MAX_SUBSTEP_S,
+    MAX_SUBSTEPS,
+    MIN_LENGTH_M,
+    stable_substep_s,
+)
 
-MAX_SUBSTEP_S = 0.001  # Euler steps of the prediction: at most this long (5 a tick at 200 Hz)
-MAX_SUBSTEPS = 100  # enough for a 0.1 s tick (the controller clamps its dt to 0.05 s)
-MIN_LENGTH_M = 0.05  # the stiffness uses at least this length (the stiffest the model gets)
 RECOMPUTE_FRACTION = 0.01  # the gains follow the stiffness and the tick past this change
-COULOMB_WIDTH_RAD_S = 0.05  # tanh width of the drum's Coulomb friction (as the feed-forward's)
-# the sub-step keeps 2 h (c + d) / m + h^2 k / m at most this (the step is stable below 4)
-STABILITY_MARGIN = 2.0
 CORRECTION_LIMIT_N = 50.0  # |correction()| at most this: a lead, never the whole command
 PLAUSIBLE_LOW_FACTOR = -1.0  # an estimate outside [this, PLAUSIBLE_HIGH_FACTOR] x t_max ...
 PLAUSIBLE_HIGH_FACTOR = 2.0  # ... is dropped and re-primed from the next load-cell sample
-
-
-def stable_substep_s(winch: Winch, cable: Cable, length_m: float) -> float:
-    """The longest Euler sub-step (s, at most ``MAX_SUBSTEP_S``) that steps the model of a
-    cable *length_m* long stably, with margin.
-
-    The linearised step (m the drum's inertia at the cable, k = EA / L, c the cable's damping,
-    d the drum's viscous friction plus the Coulomb tanh's steepest slope) has determinant
-    1 - h (c + d) / m and trace 2 - h (c + d) / m - h^2 k / m: stable while
-    2 h (c + d) / m + h^2 k / m < 4. The sub-step solves it equal to ``STABILITY_MARGIN``:
-    the time scales sqrt(m / k) and m / (c + d) in one formula.
-    """
-    r = winch.drum_radius_m
-    m = winch.inertia_kg_m2 / (r * r)
-    d = winch.viscous_friction_n_m_s / (r * r) + (winch.coulomb_friction_n_m / r) / (
-        r * COULOMB_WIDTH_RAD_S
-    )
-    s = (cable.damping_n_s_m + d) / m
-    kk = cable.axial_stiffness_n / max(length_m, MIN_LENGTH_M) / m
-    h = STABILITY_MARGIN / (s + math.sqrt(s * s + STABILITY_MARGIN * kk))
-    return min(MAX_SUBSTEP_S, h)
-
-
-def check_steppable(winch: Winch, cable: Cable, rate_hz: float) -> None:
-    """Refuse (ValueError naming the keys) a rig whose stiffest cable the predictor cannot step
-    stably over one control period within ``MAX_SUBSTEPS`` sub-steps."""
-    h = stable_substep_s(winch, cable, MIN_LENGTH_M)
-    period = 1.0 / rate_hz
-    if math.ceil(period / h - 1e-9) > MAX_SUBSTEPS:
-        raise ValueError(
-            f"controller.tension_loop.predictive: the tension model of cable.axial_stiffness_n "
-            f"{cable.axial_stiffness_n:g}, cable.damping_n_s_m {cable.damping_n_s_m:g} and "
-            f"winch.inertia_kg_m2 {winch.inertia_kg_m2:g} (with the drum's friction) needs "
-            f"sub-steps of {h:.3g} s, more than {MAX_SUBSTEPS} a control period of "
-            f"{period:g} s (controller.rate_hz {rate_hz:g}); use a softer or less damped cable "
-            f"model, a larger inertia, a higher rate, or set predictive: false"
-        )
 
 
 class TensionPredictor:
@@ -148,7 +112,7 @@ class TensionPredictor:
         """Cable *i*'s tension response g_j at each sub-step to a unit force step from rest
         (linear, without friction), and 1 / sum g_j^2: the least-squares correction is
         v = -sum (T_j - target) g_j / sum g_j^2, T_j the free response."""
-        # check_steppable() at construction keeps this within MAX_SUBSTEPS for the period
+        # the schema (steppable_problem) keeps this within MAX_SUBSTEPS for the period
         n = min(MAX_SUBSTEPS, max(1, math.ceil(dt / self._h[i] - 1e-9)))
         self._n[i] = n
         m, c, h = self._m, self._c, dt / n

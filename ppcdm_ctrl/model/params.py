@@ -23,6 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from ppcdm_ctrl.model.config_loader import ConfigError, load_model, read_yaml
 from ppcdm_ctrl.model.safe_yaml import short
+from ppcdm_ctrl.model.tension_steps import steppable_problem
 
 NO_NUL = r"^[^\x00]+$"  # a path or name handed to the OS: a NUL in it would raise there
 
@@ -881,6 +882,15 @@ class Rig(Section):
         (a simulation installs the rig where its scenario puts the crane)."""
         ship = self.ship.model_copy(update={"base_above_sway_axis_m": base_above_sway_axis_m})
         return self.model_copy(update={"ship": ShipMount.model_validate(ship.model_dump())})
+
+    @model_validator(mode="after")
+    def _tension_model_steppable(self) -> Rig:
+        tl = self.controller.tension_loop
+        if tl.mode == "torque" and tl.predictive:
+            problem = steppable_problem(self.winch, self.cable, self.controller.rate_hz)
+            if problem:
+                raise ValueError(problem)
+        return self
 
     @model_validator(mode="after")
     def _load_cells_cover_the_limits(self) -> Rig:

@@ -16,7 +16,6 @@ import threading
 from collections.abc import Callable
 from pathlib import Path
 
-from ppcdm_ctrl.control.tension_loop import check_config
 from ppcdm_ctrl.model.config_loader import ConfigError
 from ppcdm_ctrl.model.isolated_load import load_rig_isolated
 from ppcdm_ctrl.model.params import Rig
@@ -71,10 +70,6 @@ class Reloader:
             problem = reload_problem(self.current(), new)
             if problem:
                 raise ConfigError(self.config_path, [problem])
-            try:  # what apply_tuning would refuse in the tick, refused here, off the loop
-                check_config(new.controller, new.winch, new.cable)
-            except ValueError as exc:
-                raise ConfigError(self.config_path, [str(exc)]) from exc
             pending = (new, rig_metadata(new))  # the metadata built here, not in the tick
         except ConfigError as exc:
             return self._refuse(str(exc))

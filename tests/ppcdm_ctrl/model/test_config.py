@@ -581,3 +581,20 @@ def test_metrics_window_error_names_the_key(tmp_path: Path) -> None:
     msg = str(_config_error("scenario", _write(tmp_path, "window", text)))
     assert f"{tmp_path / 'window.yaml'}: metrics_from_s: value 5" in msg
     assert "'kind': 'scenario'" not in msg
+
+
+def test_a_cable_model_the_tension_predictor_cannot_step_is_refused_by_check_config(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """The schema, not the controller's constructor, refuses it: check-config exits 2 naming
+    the keys, and with the predictor off the same cable model is accepted."""
+    data = yaml.safe_load(RIG_FILE.read_text())
+    data["cable"]["axial_stiffness_n"] = 1.0e9
+    path = tmp_path / "stiff.yaml"
+    path.write_text(yaml.safe_dump(data))
+    assert main(["check-config", str(path)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr()
+    assert "cable.axial_stiffness_n" in err.out + err.err
+    data["controller"]["tension_loop"]["predictive"] = False
+    path.write_text(yaml.safe_dump(data))
+    assert main(["check-config", str(path)]) == EXIT_OK
