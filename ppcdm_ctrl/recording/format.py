@@ -73,6 +73,7 @@ CONTROLLER_MODULES = (
     "ppcdm_ctrl.model.params",
     "ppcdm_ctrl.model.rotation",
     "ppcdm_ctrl.model.safe_yaml",
+    "ppcdm_ctrl.model.tension_steps",
     "ppcdm_ctrl.control.slack_guard",
     "ppcdm_ctrl.control.supervisor",
     "ppcdm_ctrl.control.swing_drive",
