@@ -502,10 +502,15 @@ def force(x: LawInputs) -> Vec2:
     st.last_tensions_n = plan
     t0 = plan[0]
     st.t_prev = t0
-    a = geo.a_matrix
-    fx = a[0][0] * t0[0] + a[0][1] * t0[1] + a[0][2] * t0[2]
-    fy = a[1][0] * t0[0] + a[1][1] * t0[1] + a[1][2] * t0[2]
-    return (fx, fy)
+    return net_force(geo.a_matrix, t0)
+
+
+def net_force(a: Any, tensions_n: Any) -> Vec2:
+    """The net horizontal force A T (N, ship frame) of three tensions."""
+    return (
+        a[0][0] * tensions_n[0] + a[0][1] * tensions_n[1] + a[0][2] * tensions_n[2],
+        a[1][0] * tensions_n[0] + a[1][1] * tensions_n[1] + a[1][2] * tensions_n[2],
+    )
 
 
 def allocate(A: Any, ez: Any, F_d: Vec2, limits: AllocationLimits) -> AllocationResult:
@@ -517,10 +522,8 @@ def allocate(A: Any, ez: Any, F_d: Vec2, limits: AllocationLimits) -> Allocation
     fb = pretension_tensions(A, ez, limits)
     if fb.invalid_input:
         return allocate_min_norm(A, ez, F_d, limits)
-    t = fb.tensions_n
-    fx = F_d[0] - (A[0][0] * t[0] + A[0][1] * t[1] + A[0][2] * t[2])
-    fy = F_d[1] - (A[1][0] * t[0] + A[1][1] * t[1] + A[1][2] * t[2])
-    return allocate_min_norm(A, ez, (fx, fy), limits)
+    fbx, fby = net_force(A, fb.tensions_n)
+    return allocate_min_norm(A, ez, (F_d[0] - fbx, F_d[1] - fby), limits)
 
 
 def engage(state: MpcState) -> None:
@@ -531,9 +534,7 @@ def engage(state: MpcState) -> None:
 def applied(state: MpcState, a: Any, tensions_n: Any) -> None:
     """The controller's targets of this tick (after the engage ramp, the allocation's scaling
     and the shaping): their net horizontal force A T is the force the latency window holds."""
-    fx = a[0][0] * tensions_n[0] + a[0][1] * tensions_n[1] + a[0][2] * tensions_n[2]
-    fy = a[1][0] * tensions_n[0] + a[1][1] * tensions_n[1] + a[1][2] * tensions_n[2]
-    state.push_force(fx, fy)
+    state.push_force(*net_force(a, tensions_n))
 
 
 def latency_ticks(cfg: Controller) -> int:
