@@ -20,7 +20,7 @@ from hal.types import DriveCommand, DriveMode
 from ppcdm_ctrl.control.derivative import Derivative
 from ppcdm_ctrl.control.tension_predictor import TensionPredictor
 from ppcdm_ctrl.model.params import Cable, Controller, Winch
-from ppcdm_ctrl.model.tension_steps import steppable_problem
+from ppcdm_ctrl.model.tension_steps import predictor_problem
 
 ZERO3 = (0.0, 0.0, 0.0)
 
@@ -141,9 +141,8 @@ class TensionLoop:
 
 def check_config(cfg: Controller, winch: Winch, cable: Cable) -> None:
     """Refuse (ValueError naming the keys) a predictive torque loop whose cable model the
-    predictor cannot step stably (:func:`~ppcdm_ctrl.model.tension_steps.steppable_problem`).
+    predictor cannot step stably (:func:`~ppcdm_ctrl.model.tension_steps.predictor_problem`).
     The schema refuses such a rig file; this covers configs built in memory."""
-    tl = cfg.tension_loop
-    problem = steppable_problem(winch, cable, cfg.rate_hz) if tl.predictive else ""
-    if tl.mode == "torque" and problem:
+    problem = predictor_problem(cfg, winch, cable)
+    if problem:
         raise ValueError(problem)

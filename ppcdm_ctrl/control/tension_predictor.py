@@ -67,7 +67,7 @@ class TensionPredictor:
         self._k = [math.nan, math.nan, math.nan]  # stiffness the gains are for, N/m
         self._dt = [math.nan, math.nan, math.nan]  # nominal period the gains are for, s
         self._h = [MAX_SUBSTEP_S] * 3  # the stable sub-step at that stiffness, s
-        self._g = [[0.0] for _ in range(3)]  # per cable: 1 / sum of the squared step response
+        self._inv_sgg = [0.0, 0.0, 0.0]  # per cable: 1 / sum of the squared step response
         self._n = [1, 1, 1]  # sub-steps per nominal period
         self._steps = [[0.0] * MAX_SUBSTEPS for _ in range(3)]  # the unit-step response
         self.reprimes = 0  # estimates dropped as implausible or too long to step
@@ -124,7 +124,7 @@ class TensionPredictor:
             e += h * (k * w + c * wd)
             steps[j] = e + 1.0
             sgg += steps[j] * steps[j]
-        self._g[i][0] = 1.0 / sgg
+        self._inv_sgg[i] = 1.0 / sgg
 
     def correct(self, i: int, measured_n: float, gain: float, rate_gain: float) -> None:
         """Fold in cable *i*'s load-cell sample (a non-finite one is skipped); the first one
@@ -148,7 +148,6 @@ class TensionPredictor:
         t = self._t[i]
         if not (math.isfinite(t) and math.isfinite(self._k[i])):
             return 0.0
-        g = self._g[i]
         w = self._w[i]
         n = self._n[i]
         k, m, c, h = self._k[i], self._m, self._c, self._dt[i] / n
@@ -161,7 +160,7 @@ class TensionPredictor:
             w += h * wd
             t += h * (k * w + c * wd)
             s += (t - target_n) * steps[j]
-        v = -s * g[0]
+        v = -s * self._inv_sgg[i]
         if not math.isfinite(v):
             return 0.0
         return CORRECTION_LIMIT_N if v > CORRECTION_LIMIT_N else max(v, -CORRECTION_LIMIT_N)

@@ -23,7 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from ppcdm_ctrl.model.config_loader import ConfigError, load_model, read_yaml
 from ppcdm_ctrl.model.safe_yaml import short
-from ppcdm_ctrl.model.tension_steps import steppable_problem
+from ppcdm_ctrl.model.tension_steps import predictor_problem
 
 NO_NUL = r"^[^\x00]+$"  # a path or name handed to the OS: a NUL in it would raise there
 
@@ -885,11 +885,9 @@ class Rig(Section):
 
     @model_validator(mode="after")
     def _tension_model_steppable(self) -> Rig:
-        tl = self.controller.tension_loop
-        if tl.mode == "torque" and tl.predictive:
-            problem = steppable_problem(self.winch, self.cable, self.controller.rate_hz)
-            if problem:
-                raise ValueError(problem)
+        problem = predictor_problem(self.controller, self.winch, self.cable)
+        if problem:
+            raise ValueError(problem)
         return self
 
     @model_validator(mode="after")

@@ -9,7 +9,7 @@ import math
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from ppcdm_ctrl.model.params import Cable, Winch
+    from ppcdm_ctrl.model.params import Cable, Controller, Winch
 
 MAX_SUBSTEP_S = 0.001  # Euler steps of the prediction: at most this long (5 a tick at 200 Hz)
 MAX_SUBSTEPS = 100  # enough for a 0.1 s tick (the controller clamps its dt to 0.05 s)
@@ -55,3 +55,12 @@ def steppable_problem(winch: Winch, cable: Cable, rate_hz: float) -> str:
         f"{period:g} s (controller.rate_hz {rate_hz:g}); use a softer or less damped cable "
         f"model, a larger inertia, a higher rate, or set predictive: false"
     )
+
+
+def predictor_problem(cfg: Controller, winch: Winch, cable: Cable) -> str:
+    """:func:`steppable_problem` where the predictor runs (torque mode, ``predictive`` on),
+    else '': the one condition the schema and the tension loop both refuse on."""
+    tl = cfg.tension_loop
+    if tl.mode != "torque" or not tl.predictive:
+        return ""
+    return steppable_problem(winch, cable, cfg.rate_hz)
