@@ -11,8 +11,11 @@ daemon without a plant used before the key existed) while the scenario's ship ha
 the ship surging, swaying and heaving, the lifting cable an elastic rope that can go slack.
 Each case runs the scenario without PP-PCDM (cables
 detached, the same simulated rig) and in the offline closed loop with every law, and prints
-per law η θx / η θy / η space, the anti-swing cables' min/max tension, the lifting cable's
-minimum (and as % of the static weight), slack events and the supervisor's state at the end.
+per law η θx / η θy / η space, the anti-swing cables' min/max tension (over the metrics window,
+which includes the pretension and engage ramps), their minimum while ACTIVE (from 0.2 s after
+the first ACTIVE tick on: the tension the law and the slack guard answer for), the lifting
+cable's minimum (and as % of the static weight), slack events and the supervisor's state at the
+end.
 
 Target (issue 14): >= 90 % angle reduction in every case for the best law, no slack or
 over-limit cable; the last column says per case which law is best and whether it meets that.
@@ -189,6 +192,29 @@ def _world(
     return config, plant_rig, sc
 
 
+ENGAGE_SETTLE_S = 0.2  # the ACTIVE minimum counts from this long after the first ACTIVE tick
+
+
+def active_tension_min(run: Any) -> float:
+    """The anti-swing cables' smallest true tension (N) from ENGAGE_SETTLE_S after *run*'s first
+    ACTIVE tick on (NaN if it never reached ACTIVE)."""
+    import numpy as np
+
+    from ppcdm_ctrl.control.supervisor import State
+    from ppcdm_ctrl.tools.offline import TICK_COLUMNS
+    from sim_plant.observe import TRUTH_INDEX
+
+    states = run.ticks[:, TICK_COLUMNS.index("state")].astype(int)
+    active = np.nonzero(states == int(State.ACTIVE))[0]
+    if not active.size:
+        return math.nan
+    ix = TRUTH_INDEX
+    t_from = float(run.ticks[active[0], 0]) + ENGAGE_SETTLE_S
+    rec = run.record[run.record[:, ix["t_s"]] >= t_from]
+    cols = [ix["T1_N"], ix["T2_N"], ix["T3_N"]]
+    return float(np.min(rec[:, cols])) if rec.size else math.nan
+
+
 def run_job(job: tuple[str, str, str, float | None, list]) -> dict:
     """One case x law (or 'none': cables detached) on one scenario; plain, picklable data."""
     from sim_plant.metrics import compute_metrics
@@ -207,6 +233,7 @@ def run_job(job: tuple[str, str, str, float | None, list]) -> dict:
         run = run_closed_loop(config, sc, law, plant_rig=plant_rig, base_z_m=lever)
         metrics = dict(compute_metrics(run.record, plant_rig.weight_n, True, sc.metrics_from_s))
         out["state_end"] = run.controller.supervisor.state.name
+        out["active_t_min_n"] = active_tension_min(run)
         mass = run.controller.mass
         out["mass_kg"] = {
             "config": config.payload.mass_kg,
@@ -238,10 +265,10 @@ def table(results: list[dict], laws: list[str]) -> tuple[str, list[str]]:
     by = {(r["case"], r["law"]): r for r in results}
     cases = [c[0] for c in CASES if any(r["case"] == c[0] for r in results)]
     head = (
-        "| case | law | η θx % | η θy % | η space % | T min / max N | lift min N (% mg) "
-        "| slack (cables / lift) | end state |"
+        "| case | law | η θx % | η θy % | η space % | T min / max N | T min ACTIVE N "
+        "| lift min N (% mg) | slack (cables / lift) | end state |"
     )
-    lines = [head, "|" + "---|" * 9]
+    lines = [head, "|" + "---|" * 10]
     verdicts = []
     for case in cases:
         base = by.get((case, "none"))
@@ -268,6 +295,7 @@ def table(results: list[dict], laws: list[str]) -> tuple[str, list[str]]:
                 f"| {case} | {law} | {100 * ex:.1f} | {100 * ey:.1f} | {100 * es:.2f} "
                 f"| {m['cable_tension_min_n']:.1f} / {m['cable_tension_max_n']:.1f}"
                 f"{' OVER' if over else ''} "
+                f"| {r['active_t_min_n']:.1f} "
                 f"| {lift_min:.1f} ({100 * lift_min / r['weight_n']:.0f} %) "
                 f"| {m.get('slack_events', 0)} / {m['lift_slack_events']} | {state} |"
             )
