@@ -14,7 +14,10 @@ can be set side by side.
 
 Runs are spread over ``--workers`` processes (default 2); the whole run's wall time is printed.
 
+``--config FILE`` runs on another rig file or overlay instead (e.g. ``config/mpc.yaml``).
+
 Run: .venv/bin/python benchmarks/control_quality.py [--scenarios a,b] [--out results.json]
+     [--config config/mpc.yaml]
 """
 
 from __future__ import annotations
@@ -115,6 +118,12 @@ def _settle_time(t: np.ndarray, tx: np.ndarray, ty: np.ndarray, t_from: float) -
     if last >= t.size - 1:
         return None
     return float(t[last + 1] - t_from)
+
+
+def _use_rig_file(path: str) -> None:
+    """The rig file (or overlay) of this process' runs (``--config``; a pool's initializer)."""
+    global RIG_FILE
+    RIG_FILE = path
 
 
 def run_job(job: tuple[str, str, str]) -> dict:
@@ -292,7 +301,9 @@ def main() -> None:
         help=f"comma-separated laws (default {','.join(CONTROLLERS)}; none is always run)",
     )
     ap.add_argument("--bus-only", action="store_true", help="skip the direct runs of the laws")
+    ap.add_argument("--config", default=RIG_FILE, help="rig file or overlay (default rig.yaml)")
     args = ap.parse_args()
+    _use_rig_file(os.path.abspath(args.config))
     wall0 = time.perf_counter()
     names = [n for n in args.scenarios.split(",") if n]
     rig = load_rig(RIG_FILE)
@@ -323,7 +334,7 @@ def main() -> None:
     order = sorted(jobs, key=_cost, reverse=True)
     results: dict[tuple[str, str, str], dict] = {}
     ctx = mp.get_context("spawn")
-    with ctx.Pool(args.workers) as pool:
+    with ctx.Pool(args.workers, initializer=_use_rig_file, initargs=(RIG_FILE,)) as pool:
         for r in pool.imap_unordered(run_job, order):
             key = (r["scenario"], r["controller"], r["transport"])
             results[key] = r

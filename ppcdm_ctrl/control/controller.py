@@ -90,10 +90,14 @@ def _alloc_limits(cfg: ControllerParams, weight_n: float, law: Law) -> Allocatio
     )
 
 
-def _estimator_noise(cfg: ControllerParams) -> tuple[float, float, float]:
+def _estimator_noise(cfg: ControllerParams) -> tuple[float, float, float, float]:
+    """(sigma_meas rad, q rad²/s³, gate, disturbance q rad²/s⁵) of the swing filter."""
     e = cfg.estimator
-    q = e.pendulum_q_accel_deg2_s3 if e.model == "deck_pendulum" else e.q_accel_deg2_s3
-    return math.radians(e.sigma_meas_deg), q * (math.pi / 180) ** 2, e.gate_sigma
+    pendulum = e.model == "deck_pendulum"
+    q = e.pendulum_q_accel_deg2_s3 if pendulum else e.q_accel_deg2_s3
+    q_d = e.pendulum_disturbance_q_deg2_s5 if pendulum else 0.0
+    deg2 = (math.pi / 180) ** 2
+    return math.radians(e.sigma_meas_deg), q * deg2, e.gate_sigma, q_d * deg2
 
 
 class Controller:
@@ -112,10 +116,14 @@ class Controller:
         self._degraded_law = law_by_name(DEGRADED_LAW)
         self.cfg = c
         self.alloc_limits = _alloc_limits(c, rig.weight_n, self._law)
-        sigma, q, gate = _estimator_noise(c)
+        sigma, q, gate, q_d = _estimator_noise(c)
         self.estimator = SwingEstimator(
             EstimatorConfig(
-                sigma_meas_rad=sigma, q_accel_rad2_s3=q, gate_sigma=gate, max_dt_s=MAX_DT_S
+                sigma_meas_rad=sigma,
+                q_accel_rad2_s3=q,
+                gate_sigma=gate,
+                max_dt_s=MAX_DT_S,
+                disturbance_q_rad2_s5=q_d,
             )
         )
         if base_z_m is None:

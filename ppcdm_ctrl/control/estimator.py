@@ -29,6 +29,14 @@ constant drive over dt (c = cos ω dt, s = sin ω dt, ω = √w2):
 with the same white-noise-acceleration Q. A zero drive is the constant-velocity model (to
 1e-12); no drive (None) runs the constant-velocity code itself.
 
+**Disturbance state** (``disturbance_q_rad2_s5`` > 0, scalar backend only): a third state per
+axis, an angular acceleration a the drive does not know (a push on the payload, a model error),
+a random walk of spectral density q_d (rad²/s⁵), added to the drive: θ'' = -w2 θ + b + a. The
+deck-driven model alone trusts its drive; when the cables pull against a push it predicts the
+payload turning back while it is not, so it follows the push late (docs/control.md). With no
+drive the same third state makes the prediction constant-acceleration. 0 (the default) keeps
+the 2-state filter.
+
 The shell validates and clamps ``dt``, treats ``None`` or non-finite samples as missing (predict
 only), gates each sample on its normalised innovation and counts what it did.
 """
@@ -54,6 +62,8 @@ Backend = Literal["scalar", "filterpy"]
 
 _MIN_DT_S = 1e-6  # lower clamp of dt: a zero or negative step still advances a little
 _RATE0_STD_RAD_S = 0.5  # initial rate standard deviation after an initialisation at a sample
+# the disturbance state's initial variance: what its random walk gains over this time
+_DIST0_TIME_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -68,6 +78,8 @@ class EstimatorConfig:
     :param relock_after_rejects: after this many consecutive rejected samples on one axis, the
         axis re-initialises its angle at the next sample (so a real jump cannot lock the gate
         shut forever); 0 disables. Counted in ``SwingEstimator.relocks``.
+    :param disturbance_q_rad2_s5: spectral density of the disturbance state's random walk
+        (rad²/s⁵, module docstring); 0: no disturbance state.
     :raises ValueError: on a non-finite or out-of-range value.
     """
 
@@ -76,9 +88,11 @@ class EstimatorConfig:
     gate_sigma: float = 5.0
     max_dt_s: float = 0.05
     relock_after_rejects: int = 20
+    disturbance_q_rad2_s5: float = 0.0
 
     def __post_init__(self) -> None:
         _check_noise(self.sigma_meas_rad, self.q_accel_rad2_s3)
+        _check_disturbance(self.disturbance_q_rad2_s5)
         if not (self.gate_sigma > 0.0):  # +inf allowed: no gate
             raise ValueError(f"gate_sigma must be > 0, got {self.gate_sigma!r}")
         if not (math.isfinite(self.max_dt_s) and self.max_dt_s > _MIN_DT_S):
@@ -92,6 +106,11 @@ def _check_noise(sigma_meas_rad: float, q_accel_rad2_s3: float) -> None:
         raise ValueError(f"sigma_meas_rad must be finite and > 0, got {sigma_meas_rad!r}")
     if not (math.isfinite(q_accel_rad2_s3) and q_accel_rad2_s3 > 0.0):
         raise ValueError(f"q_accel_rad2_s3 must be finite and > 0, got {q_accel_rad2_s3!r}")
+
+
+def _check_disturbance(q_d: float) -> None:
+    if not (math.isfinite(q_d) and q_d >= 0.0):
+        raise ValueError(f"disturbance_q_rad2_s5 must be finite and >= 0, got {q_d!r}")
 
 
 class EstimateView(NamedTuple):
@@ -252,7 +271,92 @@ class _FilterpyAxis:
         return float(x[0, 0]), float(x[1, 0]), float(P[0, 0]), float(P[0, 1]), float(P[1, 1])
 
 
-def _make_axis(backend: Backend) -> _AxisFilter:
+class _ScalarAxis3:
+    """The 2-state filter plus the disturbance state a (module docstring), on Python floats; P
+    stored as its six distinct entries. H = [1, 0, 0]."""
+
+    __slots__ = ("p00", "p01", "p02", "p11", "p12", "p22", "q_d", "x0", "x1", "x2")
+
+    def __init__(self, q_d: float) -> None:
+        self.q_d = q_d
+        self.x0 = self.x1 = self.x2 = 0.0
+        self.p00 = self.p11 = 1.0
+        self.p01 = self.p02 = self.p12 = 0.0
+        self.p22 = q_d * _DIST0_TIME_S
+
+    def reset(self, angle_rad: float, rate_rad_s: float, p00: float, p11: float) -> None:
+        self.x0, self.x1, self.x2 = angle_rad, rate_rad_s, 0.0
+        self.p00, self.p11, self.p22 = p00, p11, self.q_d * _DIST0_TIME_S
+        self.p01 = self.p02 = self.p12 = 0.0
+
+    def predict(self, dt_s: float, q: float) -> None:
+        self.predict_driven(dt_s, q, 0.0, 0.0)
+
+    def predict_driven(self, dt_s: float, q: float, w2: float, b: float) -> None:
+        f00, f01, f10, g0, g1 = pendulum_transition(dt_s, w2)
+        x0, x1, u = self.x0, self.x1, self.x2 + b
+        self.x0 = f00 * x0 + f01 * x1 + g0 * u
+        self.x1 = f10 * x0 + f00 * x1 + g1 * u
+        p00, p01, p02, p11, p12, p22 = self.p00, self.p01, self.p02, self.p11, self.p12, self.p22
+        q00, q01, q11 = process_noise(dt_s, q)
+        # F P F' + Q with F = [[f00, f01, g0], [f10, f00, g1], [0, 0, 1]]; M = F P (rows 0, 1)
+        m00 = f00 * p00 + f01 * p01 + g0 * p02
+        m01 = f00 * p01 + f01 * p11 + g0 * p12
+        m02 = f00 * p02 + f01 * p12 + g0 * p22
+        m10 = f10 * p00 + f00 * p01 + g1 * p02
+        m11 = f10 * p01 + f00 * p11 + g1 * p12
+        m12 = f10 * p02 + f00 * p12 + g1 * p22
+        self.p00 = m00 * f00 + m01 * f01 + m02 * g0 + q00
+        self.p01 = m00 * f10 + m01 * f00 + m02 * g1 + q01
+        self.p11 = m10 * f10 + m11 * f00 + m12 * g1 + q11
+        self.p02, self.p12 = m02, m12
+        self.p22 = p22 + self.q_d * dt_s
+
+    def innovation(self, z_rad: float, r: float) -> tuple[float, float]:
+        return z_rad - self.x0, self.p00 + r
+
+    def update(self, z_rad: float, r: float) -> None:
+        # Joseph form P = (I-KH) P (I-KH)' + K r K' for H = [1, 0, 0]
+        p00, p01, p02, p11, p12, p22 = self.p00, self.p01, self.p02, self.p11, self.p12, self.p22
+        s = p00 + r
+        k0, k1, k2 = p00 / s, p01 / s, p02 / s
+        y = z_rad - self.x0
+        self.x0 += k0 * y
+        self.x1 += k1 * y
+        self.x2 += k2 * y
+        a = 1.0 - k0
+        self.p00 = a * a * p00 + r * k0 * k0
+        self.p01 = a * (p01 - k1 * p00) + r * k0 * k1
+        self.p02 = a * (p02 - k2 * p00) + r * k0 * k2
+        self.p11 = p11 - 2.0 * k1 * p01 + k1 * k1 * p00 + r * k1 * k1
+        self.p12 = p12 - k1 * p02 - k2 * p01 + k1 * k2 * p00 + r * k1 * k2
+        self.p22 = p22 - 2.0 * k2 * p02 + k2 * k2 * p00 + r * k2 * k2
+
+    def values(self) -> tuple[float, float, float, float, float]:
+        return self.x0, self.x1, self.p00, self.p01, self.p11
+
+    @property
+    def disturbance(self) -> float:
+        """The disturbance state a (rad/s²)."""
+        return self.x2
+
+
+def _carried(old: _AxisFilter, new: _AxisFilter) -> _AxisFilter:
+    """*new* (a scalar axis) holding *old*'s angle, rate and their covariance."""
+    x0, x1, p00, p01, p11 = old.values()
+    new.reset(x0, x1, p00, p11)
+    new.p01 = p01  # type: ignore[attr-defined]  # both scalar axes store p01
+    return new
+
+
+def _make_axis(backend: Backend, q_d: float = 0.0) -> _AxisFilter:
+    if q_d > 0.0:
+        if backend != "scalar":
+            raise ValueError(
+                f"the disturbance state (disturbance_q_rad2_s5 {q_d!r}) needs the 'scalar' "
+                f"backend, got {backend!r}"
+            )
+        return _ScalarAxis3(q_d)
     if backend == "scalar":
         return _ScalarAxis()
     if backend == "filterpy":
@@ -274,8 +378,8 @@ class SwingEstimator:
         self._r = cfg.sigma_meas_rad * cfg.sigma_meas_rad
         self._q = cfg.q_accel_rad2_s3
         self._gate2 = cfg.gate_sigma * cfg.gate_sigma
-        self._ax = _make_axis(backend)
-        self._ay = _make_axis(backend)
+        self._ax = _make_axis(backend, cfg.disturbance_q_rad2_s5)
+        self._ay = _make_axis(backend, cfg.disturbance_q_rad2_s5)
         self._init = [False, False]
         self._consecutive_rejects = [0, 0]
         self.rejected = 0  # samples rejected by the innovation gate
@@ -310,17 +414,37 @@ class SwingEstimator:
         self._consecutive_rejects[0] = self._consecutive_rejects[1] = 0
         self._refresh()
 
-    def set_noise(self, sigma_meas: float, q: float, gate_sigma: float | None = None) -> None:
-        """Retune r = sigma_meas² (rad²), q (rad²/s³) and the gate between ticks; all or nothing.
+    def set_noise(
+        self,
+        sigma_meas: float,
+        q: float,
+        gate_sigma: float | None = None,
+        disturbance_q: float | None = None,
+    ) -> None:
+        """Retune r = sigma_meas² (rad²), q (rad²/s³), the gate and the disturbance state's
+        q_d (rad²/s⁵; None: unchanged) between ticks; all or nothing. Turning the disturbance
+        state on or off keeps the angle, the rate and their covariance (a starts at 0).
 
-        :raises ValueError: if a value is non-finite or not > 0 (nothing changes).
+        :raises ValueError: if a value is non-finite or out of range (nothing changes).
         """
         _check_noise(sigma_meas, q)
         gate = self._cfg.gate_sigma if gate_sigma is None else gate_sigma
         if not gate > 0.0:
             raise ValueError(f"gate_sigma must be > 0, got {gate!r}")
+        q_d = self._cfg.disturbance_q_rad2_s5 if disturbance_q is None else disturbance_q
+        _check_disturbance(q_d)
+        if q_d != self._cfg.disturbance_q_rad2_s5:
+            if (q_d > 0.0) != (self._cfg.disturbance_q_rad2_s5 > 0.0):
+                self._ax = _carried(self._ax, _make_axis(self.backend, q_d))
+                self._ay = _carried(self._ay, _make_axis(self.backend, q_d))
+            elif isinstance(self._ax, _ScalarAxis3) and isinstance(self._ay, _ScalarAxis3):
+                self._ax.q_d = self._ay.q_d = q_d
         self._cfg = replace(
-            self._cfg, sigma_meas_rad=sigma_meas, q_accel_rad2_s3=q, gate_sigma=gate
+            self._cfg,
+            sigma_meas_rad=sigma_meas,
+            q_accel_rad2_s3=q,
+            gate_sigma=gate,
+            disturbance_q_rad2_s5=q_d,
         )
         self._r = sigma_meas * sigma_meas
         self._q = q
@@ -395,6 +519,14 @@ class SwingEstimator:
     def estimate(self) -> EstimateView:
         """θx, θ̇x, θy, θ̇y and the two rate variances, as of the last step."""
         return self._view
+
+    @property
+    def disturbance(self) -> tuple[float, float]:
+        """The disturbance states of x and y (rad/s²); 0, 0 without them."""
+        ax, ay = self._ax, self._ay
+        if isinstance(ax, _ScalarAxis3) and isinstance(ay, _ScalarAxis3):
+            return ax.x2, ay.x2
+        return 0.0, 0.0
 
     @property
     def initialised(self) -> tuple[bool, bool]:

@@ -237,7 +237,23 @@ class Estimator(Section):
     pendulum_q_accel_deg2_s3: float = Field(
         2.0, gt=0, le=1e8, description="process noise spectral density with model deck_pendulum"
     )
+    pendulum_disturbance_q_deg2_s5: float = Field(
+        0.0,
+        ge=0,
+        le=1e12,
+        description="deck_pendulum only: spectral density of a third filter state, an unknown "
+        "angular acceleration (a push); 0: no such state",
+    )
     mass: MassEstimator = Field(default_factory=MassEstimator)
+
+    @model_validator(mode="after")
+    def _disturbance_needs_pendulum(self) -> Estimator:
+        if self.pendulum_disturbance_q_deg2_s5 > 0 and self.model != "deck_pendulum":
+            raise ValueError(
+                f"pendulum_disturbance_q_deg2_s5 {self.pendulum_disturbance_q_deg2_s5} needs "
+                f"model deck_pendulum (got model {self.model}); set it to 0 otherwise"
+            )
+        return self
 
 
 class Acat(Section):

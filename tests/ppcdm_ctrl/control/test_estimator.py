@@ -389,3 +389,101 @@ def test_driven_scalar_agrees_with_filterpy() -> None:
         assert va == pytest.approx(vb, abs=1e-12)
     for pa, pb in zip(a.covariance(), b.covariance(), strict=True):
         assert pa == pytest.approx(pb, abs=1e-12)
+
+
+# --- the disturbance state (estimator.pendulum_disturbance_q_deg2_s5) ---------------------------
+Q_D = 50.0  # rad²/s⁵
+
+
+def _reference_step(x, p, dt, q, q_d, w2, b, z, r):
+    """numpy F P F' + Q and the Joseph update of the 3-state model, written out as matrices."""
+    f00, f01, f10, g0, g1 = pendulum_transition(dt, w2)
+    f = np.array([[f00, f01, g0], [f10, f00, g1], [0.0, 0.0, 1.0]])
+    q00, q01, q11 = process_noise(dt, q)
+    qm = np.array([[q00, q01, 0.0], [q01, q11, 0.0], [0.0, 0.0, q_d * dt]])
+    x = f @ x + np.array([g0, g1, 0.0]) * b
+    p = f @ p @ f.T + qm
+    if z is not None:
+        h = np.array([[1.0, 0.0, 0.0]])
+        k = p @ h.T / (p[0, 0] + r)
+        x = x + k[:, 0] * (z - x[0])
+        ikh = np.eye(3) - k @ h
+        p = ikh @ p @ ikh.T + r * (k @ k.T)
+    return x, p
+
+
+def test_disturbance_filter_agrees_with_the_matrix_equations() -> None:
+    theta, _ = pendulum(duration_s=3.0)
+    zx = noisy(theta, SIGMA_RAD, 11)
+    est = make(disturbance_q_rad2_s5=Q_D, gate_sigma=math.inf)
+    r = SIGMA_RAD * SIGMA_RAD
+    est.step(DT_S, zx[0], zx[0])  # initialises both axes at the sample
+    x = np.array([zx[0], 0.0, 0.0])
+    p = np.diag([r, 0.25, Q_D * 0.05])
+    for k in range(1, len(zx)):
+        w2, b = 4.0 + 0.001 * k, 0.2 * math.sin(0.01 * k)
+        z = None if k % 5 == 2 else zx[k]
+        est.set_drive((w2, b, w2, b))
+        v = est.step(DT_S, z, z)
+        x, p = _reference_step(x, p, DT_S, Q_RAD2_S3, Q_D, w2, b, z, r)
+        assert (v.theta_x_rad, v.rate_x_rad_s) == pytest.approx((x[0], x[1]), abs=1e-12)
+        assert est.disturbance[0] == pytest.approx(x[2], rel=1e-9, abs=1e-12)
+    p00, p01, p11 = est.covariance()[0]
+    assert (p00, p01, p11) == pytest.approx((p[0, 0], p[0, 1], p[1, 1]), rel=1e-9)
+
+
+def test_disturbance_state_follows_an_unmodelled_acceleration() -> None:
+    """A pendulum the drive knows, pushed by a constant 2 rad/s² it does not: the 2-state
+    filter's rate lags the push; the disturbance state estimates it and the rate error drops."""
+    w2, a, n = 9.81, 2.0, 400  # 2 s; push from 0.5 s on
+    push_from = 100
+    th, rate = 0.0, 0.0
+    truth = []
+    for k in range(n):
+        acc = -w2 * th + (a if k >= push_from else 0.0)
+        f00, f01, f10, g0, g1 = pendulum_transition(DT_S, w2)
+        b = a if k >= push_from else 0.0
+        th, rate = f00 * th + f01 * rate + g0 * b, f10 * th + f00 * rate + g1 * b
+        truth.append((th, rate, acc))
+    z = noisy(np.array([t[0] for t in truth]), SIGMA_RAD, 12)
+    plain, dist = make(), make(disturbance_q_rad2_s5=Q_D)
+    errs: dict[str, list[float]] = {"plain": [], "dist": []}
+    a_late = []  # the disturbance estimate over the last second
+    for k in range(n):
+        for name, est in (("plain", plain), ("dist", dist)):
+            est.set_drive((w2, 0.0, w2, 0.0))
+            v = est.step(DT_S, z[k], z[k])
+            if k >= push_from:
+                errs[name].append(v.rate_x_rad_s - truth[k][1])
+        if k >= n - 200:
+            a_late.append(dist.disturbance[0])
+    assert rms(np.array(errs["dist"])) < 0.5 * rms(np.array(errs["plain"]))
+    assert float(np.mean(a_late)) == pytest.approx(a, rel=0.2)
+    assert plain.disturbance == (0.0, 0.0)
+
+
+def test_set_noise_turns_the_disturbance_state_on_and_off_keeping_the_estimate() -> None:
+    theta, _ = pendulum(duration_s=1.0)
+    est = make()
+    run(est, noisy(theta, SIGMA_RAD, 13), noisy(theta, SIGMA_RAD, 14))
+    before, cov = est.estimate, est.covariance()
+    est.set_noise(SIGMA_RAD, Q_RAD2_S3, disturbance_q=Q_D)
+    assert est.config.disturbance_q_rad2_s5 == Q_D
+    assert est.estimate == before and est.covariance() == cov
+    est.step(DT_S, None, None)
+    est.set_noise(SIGMA_RAD, Q_RAD2_S3, disturbance_q=2.0 * Q_D)
+    assert est.config.disturbance_q_rad2_s5 == 2.0 * Q_D
+    mid = est.estimate
+    est.set_noise(SIGMA_RAD, Q_RAD2_S3, disturbance_q=0.0)
+    assert est.estimate == mid and est.disturbance == (0.0, 0.0)
+    with pytest.raises(ValueError, match="disturbance_q_rad2_s5"):
+        est.set_noise(SIGMA_RAD, Q_RAD2_S3, disturbance_q=-1.0)
+    assert est.config.disturbance_q_rad2_s5 == 0.0
+
+
+def test_disturbance_state_needs_the_scalar_backend_and_a_valid_q() -> None:
+    with pytest.raises(ValueError, match="scalar"):
+        make("filterpy", disturbance_q_rad2_s5=Q_D)
+    for bad in (-1.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match="disturbance_q_rad2_s5"):
+            make(disturbance_q_rad2_s5=bad)

@@ -115,3 +115,46 @@ def test_apply_tuning_switches_the_model_and_the_mass() -> None:
     )
     assert ctl._law_in.mass_kg == RIG.payload.mass_kg  # off: back to the config's mass
     assert ctl.assist.weight_n == RIG.weight_n
+
+
+def test_the_disturbance_state_is_the_configs_in_rad_and_follows_a_retune() -> None:
+    doc = RIG.model_dump()
+    doc["controller"]["estimator"]["model"] = "deck_pendulum"
+    doc["controller"]["estimator"]["pendulum_disturbance_q_deg2_s5"] = 3.0e5
+    rig = load_model(Rig, "disturbance", doc)
+    ctl = Controller(rig, "mpc")
+    deg2 = (math.pi / 180) ** 2
+    assert ctl.estimator.config.disturbance_q_rad2_s5 == pytest.approx(3.0e5 * deg2)
+    doc["controller"]["estimator"]["model"] = "constant_velocity"
+    doc["controller"]["estimator"]["pendulum_disturbance_q_deg2_s5"] = 0.0
+    ctl.apply_tuning(load_model(Rig, "off", doc).controller)
+    assert ctl.estimator.config.disturbance_q_rad2_s5 == 0.0
+
+
+def test_a_disturbance_state_without_the_pendulum_model_is_refused() -> None:
+    from ppcdm_ctrl.model.config_loader import ConfigError
+
+    doc = RIG.model_dump()
+    doc["controller"]["estimator"]["model"] = "constant_velocity"
+    doc["controller"]["estimator"]["pendulum_disturbance_q_deg2_s5"] = 1.0
+    with pytest.raises(ConfigError, match=r"pendulum_disturbance_q_deg2_s5.*deck_pendulum"):
+        load_model(Rig, "bad", doc)
+
+
+def test_the_shipped_mpc_overlay_is_the_validated_setting() -> None:
+    """config/mpc.yaml: rig.yaml with mpc, the deck-driven estimator with its disturbance
+    state and no latency compensation (docs/control.md); nothing else differs."""
+    from ppcdm_ctrl.model.reload_rules import changed_keys
+
+    path = Path(__file__).resolve().parents[3] / "config" / "mpc.yaml"
+    mpc = load_rig(path)
+    assert mpc.controller.law == "mpc"
+    e = mpc.controller.estimator
+    assert (e.model, e.pendulum_disturbance_q_deg2_s5) == ("deck_pendulum", 3.0e5)
+    assert mpc.controller.mpc.latency_s == 0.0
+    assert sorted(changed_keys(RIG.model_dump(), mpc.model_dump())) == [
+        "controller.estimator.model",
+        "controller.estimator.pendulum_disturbance_q_deg2_s5",
+        "controller.law",
+        "controller.mpc.latency_s",
+    ]
