@@ -63,6 +63,7 @@ controller:
     gate_sigma: 5.0
     model: constant_velocity   # or deck_pendulum: the pendulum driven by the deck and cables (docs/control.md)
     pendulum_q_accel_deg2_s3: 2.0   # process noise of deck_pendulum
+    pendulum_disturbance_q_deg2_s5: 0.0   # deck_pendulum: a disturbance state (config/mpc.yaml: 3e5)
     mass:                      # online payload mass from the load cells' vertical balance
       enabled: true            # used by the laws, the lift limit, the assist and the slack guard
       time_constant_s: 2.0
@@ -90,7 +91,7 @@ controller:
     terminal_factor: 5.0
     tension_margin_n: 5.0      # the plan and the allocation targets stay >= t_min + 5 N
     lift_margin: 0.0           # its vertical pull <= the lift limit (x (1 - this))
-    latency_s: 0.025           # the plan starts from the state predicted this far ahead
+    latency_s: 0.025           # the plan starts from the state predicted this far ahead (0 in config/mpc.yaml)
     deck_prediction: taylor    # or harmonic (frequencies online; no measured gain) or none
     harmonic_window_s: 20.0    # harmonic only: time constant of the frequency estimate
     harmonic_min_period_s: 3.0 # harmonic only: the estimated periods clipped into [3, 25] s
