@@ -527,3 +527,39 @@ def test_mpc_meets_the_targets_in_a_whole_scenario(name: str, angle: float) -> N
     assert [t for t in run.transitions if t.target.name == "ACTIVE"]  # it did engage
     assert not [t for t in run.transitions if t.source.name == "ACTIVE"]
     assert run.controller.supervisor.state.name == "ACTIVE"
+
+
+@pytest.mark.slow
+def test_the_mpc_overlay_meets_the_push_and_keeps_20_ms_more_delay_active() -> None:
+    """config/mpc.yaml (the deck-driven estimate with its disturbance state, latency_s 0;
+    docs/control.md, the loop's latency): the push's y swing reduced by >= 94.5 % (95.5 %
+    measured; a tick that times out uses hold), and with every sensor 20 ms later than the
+    config knows sea-state-2 (30 s) stays ACTIVE, without slack, >= 95 % (rig.yaml's
+    constant-velocity estimate with latency_s 0 ends there in SAFE at -488 % in θx)."""
+    from ppcdm_ctrl.model.config_loader import load_model
+    from ppcdm_ctrl.model.params import Rig
+    from ppcdm_ctrl.tools.offline import run_closed_loop
+    from sim_plant.metrics import add_reductions, compute_metrics
+    from sim_plant.run import run_scenario
+    from sim_plant.scenario import load_scenario
+
+    rig = load_rig(Path(__file__).resolve().parents[3] / "config" / "mpc.yaml")
+    sc = load_scenario("push")
+    base = run_scenario(rig, sc).metrics
+    run = run_closed_loop(rig, sc, "mpc")
+    m = dict(compute_metrics(run.record, rig.weight_n, True, t_from_s=sc.metrics_from_s))
+    add_reductions(base, m)
+    assert m["eta_theta_y"] >= 0.945
+    assert run.controller.estimator.rejected == 0  # the gate lets the push's samples in
+    doc = rig.model_dump()
+    for name in ("swing_angle", "load_cell", "ship_motion", "crane_encoder"):
+        doc["sensors"][name]["delay_s"] += 0.020
+    plant = load_model(Rig, "mpc.yaml, sensors 20 ms later", doc)
+    sc2 = load_scenario("sea-state-2").model_copy(update={"duration_s": 30.0})
+    late = run_closed_loop(rig, sc2, "mpc", plant_rig=plant)
+    m2 = dict(compute_metrics(late.record, plant.weight_n, True, t_from_s=0.0))
+    add_reductions(run_scenario(plant, sc2).metrics, m2)
+    assert m2["eta_theta_x"] >= 0.95 and m2["eta_theta_y"] >= 0.95  # 97.6 / 98.0 % measured
+    assert late.controller.supervisor.state.name == "ACTIVE"
+    assert not [t for t in late.transitions if t.source.name == "ACTIVE"]
+    assert m2["slack_events"] == 0 and m2["lift_slack_events"] == 0
