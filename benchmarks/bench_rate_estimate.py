@@ -198,14 +198,21 @@ def report(rig: Rig, s: Samples, q_scales: list[float], cutoffs: list[float], se
         )
 
 
-MODELS = ("constant_velocity", "deck_pendulum")
+# "deck_pendulum+dist": the deck-driven model with config/mpc.yaml's disturbance state
+MODELS = ("constant_velocity", "deck_pendulum", "deck_pendulum+dist")
+MPC_FILE = os.path.join(os.path.dirname(RIG_FILE), "mpc.yaml")
 MAX_LAG_S = 0.15
 
 
 def with_model(rig: Rig, model: str, mass: bool) -> Rig:
-    """*rig* with ``controller.estimator.model`` and ``.mass.enabled`` set."""
+    """*rig* with ``controller.estimator.model`` (and, for ``+dist``, the disturbance state of
+    config/mpc.yaml) and ``.mass.enabled`` set."""
     doc = rig.model_dump()
-    doc["controller"]["estimator"]["model"] = model
+    name, _, dist = model.partition("+")
+    doc["controller"]["estimator"]["model"] = name
+    if dist:
+        q_d = load_rig(MPC_FILE).controller.estimator.pendulum_disturbance_q_deg2_s5
+        doc["controller"]["estimator"]["pendulum_disturbance_q_deg2_s5"] = q_d
     doc["controller"]["estimator"]["mass"]["enabled"] = mass
     return load_model(Rig, f"{RIG_FILE} (estimator.model {model})", doc)
 
