@@ -19,6 +19,7 @@ knows it, for comparison. Runs are spread over ``--workers`` processes (default 
 
 Run: nice -n 10 .venv/bin/python benchmarks/control_bound.py [--scenarios a,b] [--out x.json]
 [--no-laws] [--duration S] [--metrics-from S] [--settings JSON]
+[--margins [headroom,floor,pull,lift]] (bare: all of them; a list: only those, the others ideal)
 """
 
 from __future__ import annotations
@@ -181,6 +182,20 @@ def format_tables(results: dict[tuple[str, str], dict], names: list[str], laws) 
     return "\n".join(lines)
 
 
+def _margins(text: str) -> list[str]:
+    """The margin names of ``--margins`` (every one for 'all', none for ''), in
+    :data:`MARGINS` order; an unknown name exits naming it and the allowed ones."""
+    from ppcdm_ctrl.tools.bound.world import MARGINS, margin_set
+
+    if text == "all":
+        return list(MARGINS)
+    try:
+        chosen = margin_set(n for n in text.split(",") if n)
+    except ValueError as exc:
+        raise SystemExit(f"--margins {text}: {exc}") from None
+    return [n for n in MARGINS if n in chosen]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenarios", default=",".join(SCENARIOS), help="comma-separated names")
@@ -204,11 +219,16 @@ def main() -> None:
     )
     ap.add_argument(
         "--margins",
-        action="store_true",
+        nargs="?",
+        const="all",
+        default="",
+        metavar="NAMES",
         help="the bound within the margins the controller's targets keep (headroom below "
-        "t_max; with the slack guard: floor headroom, pull margin, lifting-cable budget)",
+        "t_max; with the slack guard: floor headroom, pull margin, lifting-cable budget); "
+        "NAMES, comma-separated from headroom,floor,pull,lift: only those (the others ideal)",
     )
     args = ap.parse_args()
+    margin_names = _margins(args.margins)
     wall0 = time.perf_counter()
     names = [n for n in args.scenarios.split(",") if n]
     laws = () if args.no_laws else LAWS
@@ -217,8 +237,10 @@ def main() -> None:
     from ppcdm_ctrl.tools.bound.world import BoundLimits
 
     weights = [float(w) for w in args.rate_weights.split(",") if w]
-    lim, ps = BoundLimits.from_rig(rig, args.margins), PreviewSettings(**args.settings)
-    margins = "the targets' margins" if args.margins else "no headroom: ideal actuators"
+    lim, ps = BoundLimits.from_rig(rig, margin_names), PreviewSettings(**args.settings)
+    margins = "no headroom: ideal actuators"
+    if margin_names:
+        margins = f"the targets' margins: {','.join(margin_names)}"
     print(
         f"rig {RIG_FILE}: T in [{lim.t_min_n:g}, {lim.t_max_n:g}] N ({margins}), cables' "
         f"vertical pull <= {lim.lift_max_n:.1f} N, lifting cable >= "
@@ -236,7 +258,7 @@ def main() -> None:
         "duration_s": args.duration,
         "metrics_from_s": args.metrics_from,
         "settings": args.settings,
-        "margins": args.margins,
+        "margins": margin_names,
     }
     bounds = [f"bound/{w:g}" for w in weights]
     jobs: list[Job] = [(n, k, opts) for n in names for k in ("none", "feasibility", *bounds, *laws)]

@@ -18,6 +18,7 @@ its x_S, y_S rows the demand ``force_n`` and its z_S row the lifting cable's sha
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import cast
 
@@ -35,6 +36,11 @@ from sim_plant.ship_factory import build_ship
 # DNV-RP-H103's slack-sling criterion: the lifting cable keeps at least this share of the
 # payload's static weight (issue 14, item 3).
 SLACK_SLING_FRACTION = 0.10
+# the margins the controller's targets keep, by name: ``headroom`` (limits.headroom_n below
+# t_max), and the slack guard's ``floor`` (floor_headroom_n above t_min), ``pull``
+# (pull_margin_n below the vertical-pull limit) and ``lift`` (lift_margin_fraction on the
+# lifting cable's floor)
+MARGINS = ("headroom", "floor", "pull", "lift")
 
 
 @dataclass(frozen=True)
@@ -76,25 +82,54 @@ class BoundLimits:
             )
 
     @classmethod
-    def from_rig(cls, rig: Rig, margins: bool = False) -> BoundLimits:
+    def from_rig(cls, rig: Rig, margins: bool | Iterable[str] = False) -> BoundLimits:
         """The limits of *rig*'s config (``controller.limits``, ``winch``); with *margins*, as
         the controller's targets keep them (its headroom, and the slack guard's margins when
-        ``limits.slack_guard`` is on)."""
+        ``limits.slack_guard`` is on). *margins* True applies all of :data:`MARGINS`, a
+        collection of their names only those (the others at the ideal limits), so each
+        margin's cost can be measured alone.
+
+        :raises ValueError: a name not in :data:`MARGINS`.
+        """
         lim, w = rig.controller.limits, rig.winch
-        guard = margins and lim.slack_guard
+        on = margin_set(margins)
+        guard = lim.slack_guard
         lift_floor = SLACK_SLING_FRACTION
-        if guard:
+        if guard and "lift" in on:
             lift_floor = lim.lift_floor_fraction + lim.lift_margin_fraction
         return cls(
-            t_min_n=lim.t_min_n + (lim.floor_headroom_n if guard else 0.0),
-            t_max_n=lim.t_max_n - (lim.headroom_n if margins else 0.0),
-            lift_max_n=lim.lift_fraction * rig.weight_n - (lim.pull_margin_n if guard else 0.0),
+            t_min_n=lim.t_min_n + (lim.floor_headroom_n if guard and "floor" in on else 0.0),
+            t_max_n=lim.t_max_n - (lim.headroom_n if "headroom" in on else 0.0),
+            lift_max_n=lim.lift_fraction * rig.weight_n
+            - (lim.pull_margin_n if guard and "pull" in on else 0.0),
             lift_floor_n=lift_floor * rig.weight_n,
             t_pre_n=lim.t_pre_n,
             cable_speed_m_s=min(lim.max_cable_speed_m_s, w.speed_limit_rad_s * w.drum_radius_m),
             cable_force_n=w.torque_limit_n_m / w.drum_radius_m,
             winch_mass_kg=w.inertia_kg_m2 / w.drum_radius_m**2,
         )
+
+
+def margin_set(margins: bool | Iterable[str]) -> frozenset[str]:
+    """The margin names *margins* selects: all of :data:`MARGINS` for True, none for False.
+
+    :raises ValueError: a name not in :data:`MARGINS` (a bare string is refused too: it would
+        read as its letters).
+    """
+    if isinstance(margins, bool):
+        return frozenset(MARGINS) if margins else frozenset()
+    if isinstance(margins, str):
+        raise ValueError(
+            f"bound margins: give a collection of names, not the string {margins!r}; "
+            f"allowed: {', '.join(MARGINS)}"
+        )
+    names = frozenset(margins)
+    unknown = sorted(names - set(MARGINS))
+    if unknown:
+        raise ValueError(
+            f"bound margins: unknown margin {unknown[0]!r}; allowed: {', '.join(MARGINS)}"
+        )
+    return names
 
 
 @dataclass(frozen=True)
@@ -165,7 +200,7 @@ class World:
         does not model; the message names the scenario and the key.
     """
 
-    def __init__(self, rig: Rig, scenario: Scenario, margins: bool = False) -> None:
+    def __init__(self, rig: Rig, scenario: Scenario, margins: bool | Iterable[str] = False) -> None:
         cm = scenario.crane_motion
         moving = [k for k in ("hoist", "slew", "luff") if getattr(cm, k)]
         if moving:

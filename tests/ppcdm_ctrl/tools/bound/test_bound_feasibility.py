@@ -144,3 +144,27 @@ def test_margins_tighten_every_limit_by_the_configured_amounts(rig):
     unguarded = BoundLimits.from_rig(off, margins=True)  # only the headroom below t_max
     assert (unguarded.t_min_n, unguarded.lift_max_n) == (ideal.t_min_n, ideal.lift_max_n)
     assert unguarded.t_max_n == kept.t_max_n
+
+
+@pytest.mark.parametrize("name", ["headroom", "floor", "pull", "lift"])
+def test_one_margin_alone_moves_only_its_own_limit(rig, name):
+    ideal = BoundLimits.from_rig(rig)
+    kept = BoundLimits.from_rig(rig, margins=True)
+    alone = BoundLimits.from_rig(rig, margins=[name])
+    field = {
+        "headroom": "t_max_n",
+        "floor": "t_min_n",
+        "pull": "lift_max_n",
+        "lift": "lift_floor_n",
+    }[name]
+    for f in ("t_min_n", "t_max_n", "lift_max_n", "lift_floor_n"):
+        want = getattr(kept if f == field else ideal, f)
+        assert getattr(alone, f) == pytest.approx(want), f
+    assert getattr(alone, field) != getattr(ideal, field)
+    assert BoundLimits.from_rig(rig, margins=["headroom", "floor", "pull", "lift"]) == kept
+
+
+@pytest.mark.parametrize("bad", [["slack"], "pull"])
+def test_an_unknown_margin_or_a_bare_string_is_refused_naming_the_allowed(rig, bad):
+    with pytest.raises(ValueError, match="allowed: headroom, floor, pull, lift"):
+        BoundLimits.from_rig(rig, margins=bad)
