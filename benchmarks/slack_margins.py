@@ -6,7 +6,9 @@ of the payload's static weight m g (DNV-RP-H103's slack-sling criterion asks >= 
 lowest and highest true anti-swing tension, and the highest true vertical pull of the three
 anti-swing cables (sum of e_z,i * T_i with the cable directions from the true swing angles,
 hoist, crane joints and deck tilt) as a share of the allocation's configured vertical-pull
-limit ``lift_fraction`` * m g (<= 100 %: the limit holds for the true tensions). And the tension
+limit ``lift_fraction`` * m g (<= 100 %: the limit holds for the true tensions), and η (the
+swing reduction against the crane without the cables, as ``control_bound.py`` gives it for the
+laws), so a margin's safety and its cost come from one run. And the tension
 loop's tracking error: true anti-swing tension minus the target the controller sent for it (the
 last tick before that physics step), per cable RMS and the worst |error|, over the same window's
 ACTIVE ticks.
@@ -100,6 +102,7 @@ def measure(job: tuple[str, str, str, int, float, str, float, tuple[str, ...]]) 
     pull = true_vertical_pull(run.controller.cables, rec)
     tx, ty = rec[:, ix["theta_x_rad"]], rec[:, ix["theta_y_rad"]]
     err = tracking_error(run.ticks, rec, State.ACTIVE)
+    eta = swing_reduction(rig, scenario, run.record)
     return {
         "scenario": scenario_name,
         "law": law,
@@ -111,11 +114,30 @@ def measure(job: tuple[str, str, str, int, float, str, float, tuple[str, ...]]) 
         "lost_max_n": float(np.max(tens[:, lost - 1])) if lost else math.nan,
         "pull_max_frac": float(np.max(pull) / (rig.controller.limits.lift_fraction * weight)),
         "swing_rms_deg": math.degrees(float(np.sqrt(np.mean(tx**2 + ty**2)))),
+        "eta": [eta.get(k, math.nan) for k in ("eta_theta_x", "eta_theta_y", "eta_space")],
         "track_rms_n": [float(v) for v in np.sqrt(np.mean(err**2, axis=0))] if err.size else [],
         "track_worst_n": float(np.max(np.abs(err))) if err.size else math.nan,
         "final_state": State(int(states[-1])).name,
         "cause": run.controller.supervisor.cause,
     }
+
+
+def swing_reduction(rig: Rig, scenario, record: np.ndarray) -> dict:
+    """η of the run's plant truth *record* against the crane without the cables (the same
+    scenario, ``sim_plant.metrics`` from the scenario's ``metrics_from_s``), as
+    ``control_bound.py`` computes it for the laws: what a margin change costs the swing."""
+    from sim_plant.metrics import add_reductions, compute_metrics
+    from sim_plant.run import run_scenario
+
+    none = dict(run_scenario(rig, scenario).metrics)
+    m = dict(compute_metrics(record, rig.weight_n, True, t_from_s=scenario.metrics_from_s))
+    add_reductions(none, m)
+    return m
+
+
+def _pct(v: float) -> str:
+    """*v* in % with one decimal; '-' where undefined (the push has no x swing)."""
+    return f"{100 * v:.1f}" if math.isfinite(v) else "-"
 
 
 def tracking_error(ticks: np.ndarray, rec: np.ndarray, state: int) -> np.ndarray:
@@ -194,10 +216,11 @@ def main(argv: list[str] | None = None) -> int:
         rows = pool.map(measure, jobs)
     head = (
         "| scenario | law | mode | lift min / mg | pull max / lift limit | anti-swing min N | max N"
-        " | lost cable min..max N | swing RMS deg | tracking RMS N (1/2/3) | worst N | end state |"
+        " | lost cable min..max N | swing RMS deg | η θx/θy/S % | tracking RMS N (1/2/3) | worst N"
+        " | end state |"
     )
     print(head)
-    print("|" + "---|" * 12)
+    print("|" + "---|" * 13)
     for r in rows:
         lost_txt = (
             f"{r['lost_min_n']:.1f}..{r['lost_max_n']:.1f}" if lost else "-"
@@ -206,7 +229,8 @@ def main(argv: list[str] | None = None) -> int:
             f"| {r['scenario']} | {r['law']} | {r['mode']} | {100 * r['lift_min_frac']:.1f} % | "
             f"{100 * r['pull_max_frac']:.1f} % | "
             f"{r['cable_min_n']:.1f} | {r['cable_max_n']:.1f} | {lost_txt} | "
-            f"{r['swing_rms_deg']:.2f} | {'/'.join(f'{v:.1f}' for v in r['track_rms_n']) or '-'} | "
+            f"{r['swing_rms_deg']:.2f} | {'/'.join(_pct(v) for v in r['eta'])} | "
+            f"{'/'.join(f'{v:.1f}' for v in r['track_rms_n']) or '-'} | "
             f"{r['track_worst_n']:.1f} | {r['final_state']} |"
         )
     for r in rows:

@@ -120,6 +120,8 @@ controller:
     pull_margin_n: 5.0         # targets' vertical pull <= lift_fraction m g - 5 N (tracking excess)
     lift_floor_fraction: 0.10  # lifting cable >= 10 % of m g (DNV-RP-H103's slack-sling criterion)
     lift_margin_fraction: 0.05 # the guard keeps the modelled lifting cable >= (0.10 + 0.05) m g
+    lift_margin_small_fraction: 0.03  # ... (0.10 + 0.03) m g while the swing estimate is < 5 deg
+    lift_margin_small_swing_deg: 5.0
   tension_loop:
     mode: torque
     proportional: 0.0

@@ -386,6 +386,7 @@ class Controller:
             x.roll_rad,
             x.pitch_rad,
             state == State.DEGRADED,
+            swing_trusted=state == State.ACTIVE,
         )
 
     def _refuse(self, cause: str, count: str) -> DriveCommand:

@@ -14,12 +14,13 @@ the same limits from the same estimate (the measured-feedback guard this replace
   lift_fraction·m g, so the true pull (targets plus the loop's tracking excess) stays within
   the allocation's vertical-pull limit;
 * the **lifting-cable budget**: the cables' pull *along the lifting cable* must leave it
-  (lift_floor_fraction + lift_margin_fraction)·m g of the static weight gravity puts along
-  it (m g cos of the swing angle from the inertial vertical). With the law's horizontal
-  demand F (ship frame) known before the allocation, that is a bound on the vertical pull:
-  ez·T <= (budget - max(0, h·F)) · q_zz / cos, h the along-cable share of a horizontal
-  force (derived in :func:`rod_lift_limit`); max(0, ·) because the allocator realises
-  gamma·F with gamma in [0, 1];
+  (lift_floor_fraction + margin)·m g of the static weight gravity puts along it (m g cos of
+  the swing angle from the inertial vertical), the margin ``lift_margin_small_fraction``
+  below a swing of ``lift_margin_small_swing_deg``, else ``lift_margin_fraction``
+  (:func:`lift_margin`). With the law's horizontal demand F (ship frame) known before the
+  allocation, that is a bound on the vertical pull: ez·T <= (budget - max(0, h·F)) · q_zz /
+  cos, h the along-cable share of a horizontal force (derived in :func:`rod_lift_limit`);
+  max(0, ·) because the allocator realises gamma·F with gamma in [0, 1];
 * the **floor headroom** ``floor_headroom_n``: the anti-swing targets never go below
   t_min + floor_headroom_n (as ``headroom_n`` keeps them below t_max), so the tracking
   undershoot leaves the true tensions above t_min.
@@ -33,7 +34,7 @@ from __future__ import annotations
 import math
 
 from ppcdm_ctrl.control.allocation import AllocationLimits
-from ppcdm_ctrl.model.params import Controller
+from ppcdm_ctrl.model.params import Controller, Limits
 
 Vec2 = tuple[float, float]
 # lift_max is never cut below this share of the weight (the pretension's own vertical pull must
@@ -84,6 +85,20 @@ def down_share(theta_x: float, theta_y: float, roll: float, pitch: float) -> flo
     return sp * sx - cp * sr * cx * sy + cp * cr * cx * cy
 
 
+def lift_margin(lim: Limits, theta_x: float, theta_y: float) -> float:
+    """The lifting-cable margin (x weight) at the swing estimate (rad): the small one while the
+    swing's magnitude is below ``lift_margin_small_swing_deg``, else ``lift_margin_fraction``.
+
+    Why two: the budget's model is static (the weight's share along the cable), and its error
+    grows with the swing: ACAT on sea-state-3, swung to 14.8 deg, took its true vertical pull past
+    the limit with 0.04, while hold and mpc (below 5 deg) kept >= 16 % of m g on the lifting
+    cable and the pull within 99.1 % with 0.03 (docs/control.md). A NaN swing takes the large
+    margin."""
+    if math.hypot(theta_x, theta_y) < math.radians(lim.lift_margin_small_swing_deg):
+        return lim.lift_margin_small_fraction
+    return lim.lift_margin_fraction
+
+
 class SlackGuard:
     """The guarded allocation limits; holds no state (every margin is fixed or from the model)."""
 
@@ -101,13 +116,20 @@ class SlackGuard:
         roll: float,
         pitch: float,
         degraded: bool = False,
+        swing_trusted: bool = True,
     ) -> AllocationLimits:
         """*base* tightened by the pull margin, the lifting-cable budget and the floor headroom
-        (plus :data:`DEGRADED_RAISE_N` when *degraded*), for the law's horizontal demand
-        *force_n* and the swing estimate / deck tilt (rad)."""
+        (when *degraded*: the floor plus :data:`DEGRADED_RAISE_N`), for the law's horizontal
+        demand *force_n* and the swing estimate / deck tilt (rad). The small lifting-cable margin
+        (:func:`lift_margin`) only when *swing_trusted* (ACTIVE) and not *degraded*: it is
+        chosen on the swing estimate, and was measured only there."""
         lim = self.cfg.limits
         w = self.weight_n
-        keep = lim.lift_floor_fraction + lim.lift_margin_fraction
+        # the full margin in HOLD (the swing estimate is not trusted) and DEGRADED (a braked
+        # cable: not the swing the small margin was measured on)
+        small = swing_trusted and not degraded
+        margin = lift_margin(lim, theta_x, theta_y) if small else lim.lift_margin_fraction
+        keep = lim.lift_floor_fraction + margin
         budget = w * (down_share(theta_x, theta_y, roll, pitch) - keep)
         rod = rod_lift_limit(budget, force_n, theta_x, theta_y, roll, pitch)
         # a non-finite model (never reached: the controller refuses a non-finite demand

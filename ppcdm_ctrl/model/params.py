@@ -469,7 +469,23 @@ class Limits(Section):
         ge=0,
         le=1,
         description="the slack guard keeps the modelled lifting-cable tension at floor + this, "
-        "x weight (tracking error, unmodelled dynamics)",
+        "x weight (tracking error, unmodelled dynamics), at a swing estimate of "
+        "lift_margin_small_swing_deg or more",
+    )
+    lift_margin_small_fraction: float = Field(
+        0.03,
+        ge=0,
+        le=1,
+        description="... and floor + this below that swing, in ACTIVE only (HOLD, DEGRADED: "
+        "the full margin), where the static model of the lifting cable errs less "
+        "(sea-state-3: 0.03 keeps hold and mpc >= 16 % of weight; docs/control.md)",
+    )
+    lift_margin_small_swing_deg: float = Field(
+        5.0,
+        ge=0,
+        le=80,
+        description="swing estimate (magnitude, from the deck normal) below which "
+        "lift_margin_small_fraction applies; 0: never",
     )
 
     @model_validator(mode="after")
@@ -485,6 +501,12 @@ class Limits(Section):
                 f"limits: need t_min_n + floor_headroom_n <= t_pre_n, got t_min_n "
                 f"{self.t_min_n} + floor_headroom_n {self.floor_headroom_n} > t_pre_n "
                 f"{self.t_pre_n}"
+            )
+        if not self.lift_margin_small_fraction <= self.lift_margin_fraction:
+            raise ValueError(
+                f"limits: need lift_margin_small_fraction <= lift_margin_fraction (the small-swing "
+                f"margin is the smaller one), got {self.lift_margin_small_fraction} > "
+                f"{self.lift_margin_fraction}"
             )
         if not self.lift_floor_fraction + self.lift_margin_fraction < 1.0:
             raise ValueError(

@@ -24,6 +24,7 @@ from typing import cast
 
 import numpy as np
 
+from ppcdm_ctrl.control.slack_guard import lift_margin
 from ppcdm_ctrl.model import rotation
 from ppcdm_ctrl.model.geometry import ArmGeometry, crane_points
 from ppcdm_ctrl.model.params import Rig
@@ -38,8 +39,8 @@ from sim_plant.ship_factory import build_ship
 SLACK_SLING_FRACTION = 0.10
 # the margins the controller's targets keep, by name: ``headroom`` (limits.headroom_n below
 # t_max), and the slack guard's ``floor`` (floor_headroom_n above t_min), ``pull``
-# (pull_margin_n below the vertical-pull limit) and ``lift`` (lift_margin_fraction on the
-# lifting cable's floor)
+# (pull_margin_n below the vertical-pull limit) and ``lift`` (the guard's lifting-cable margin,
+# at zero swing lift_margin_small_fraction, on the lifting cable's floor)
 MARGINS = ("headroom", "floor", "pull", "lift")
 
 
@@ -50,9 +51,9 @@ class BoundLimits:
     ``t_max_n`` is the rig's own tension limit; a controller keeps its targets ``headroom_n``
     below it for tracking overshoot, and with the slack guard ``floor_headroom_n`` above
     t_min, ``pull_margin_n`` below the vertical-pull limit and a lifting cable of
-    (lift_floor_fraction + lift_margin_fraction) m g. :meth:`from_rig` applies those margins
-    only when asked, since an ideal tension actuator needs none: with them, the bound is the
-    best a controller can do whose targets keep today's margins. ``lift_max_n`` is the
+    (lift_floor_fraction + the guard's margin at zero swing) m g. :meth:`from_rig` applies
+    those margins only when asked, since an ideal tension actuator needs none: with them, the
+    bound is the best a controller can do whose targets keep today's margins. ``lift_max_n`` is the
     allocation's limit on the cables' (inertial) vertical pull, ``lift_floor_n`` the lowest
     lifting-cable tension allowed.
     ``cable_speed_m_s`` and ``cable_force_n`` (the drive's torque limit at the drum radius) and
@@ -96,7 +97,8 @@ class BoundLimits:
         guard = lim.slack_guard
         lift_floor = SLACK_SLING_FRACTION
         if guard and "lift" in on:
-            lift_floor = lim.lift_floor_fraction + lim.lift_margin_fraction
+            # perfect hold does not swing: the guard's small-swing margin
+            lift_floor = lim.lift_floor_fraction + lift_margin(lim, 0.0, 0.0)
         return cls(
             t_min_n=lim.t_min_n + (lim.floor_headroom_n if guard and "floor" in on else 0.0),
             t_max_n=lim.t_max_n - (lim.headroom_n if "headroom" in on else 0.0),

@@ -18,6 +18,7 @@ from ppcdm_ctrl.control.slack_guard import (
     MIN_LIFT_FRACTION,
     SlackGuard,
     down_share,
+    lift_margin,
     rod_lift_limit,
 )
 from ppcdm_ctrl.control.supervisor import State
@@ -108,6 +109,44 @@ def test_guard_cuts_the_lift_limit_when_the_demand_pulls_along_the_lifting_cable
     assert back == pytest.approx((budget - 150.0 * math.sin(tx)) / math.cos(tx))
     assert back < rest
     assert out == pytest.approx(min(rest, budget / math.cos(tx)))
+
+
+@pytest.mark.parametrize(
+    ("tx_deg", "ty_deg", "small"),
+    [(0.0, 0.0, True), (3.0, 3.9, True), (5.0, 0.0, False), (3.0, 4.1, False), (0.0, -12.0, False)],
+)
+def test_the_lifting_cable_margin_is_the_small_one_only_below_the_swing_threshold(
+    tx_deg: float, ty_deg: float, small: bool
+) -> None:
+    """Below lift_margin_small_swing_deg (5 deg, the magnitude of both angles: 3/3.9 is 4.92,
+    3/4.1 is 5.08) the budget keeps the small margin, at or above it the full one; the cut
+    follows the budget it keeps."""
+    cfg = _cfg(lift_margin_small_fraction=0.02, lift_margin_fraction=0.06)
+    lim = cfg.limits
+    tx, ty = math.radians(tx_deg), math.radians(ty_deg)
+    want = 0.02 if small else 0.06
+    assert lift_margin(lim, tx, ty) == want
+    g = SlackGuard(cfg, WEIGHT_N)
+    f = (-100.0, 0.0)  # pulls along the lifting cable: the budget binds
+    got = g.limits(BASE, f, tx, ty, 0.0, 0.0).lift_max_n
+    budget = WEIGHT_N * (down_share(tx, ty, 0.0, 0.0) - lim.lift_floor_fraction - want)
+    rest = BASE.lift_max_n - lim.pull_margin_n
+    expect = min(rest, rod_lift_limit(budget, f, tx, ty, 0.0, 0.0))
+    assert got == pytest.approx(max(expect, MIN_LIFT_FRACTION * WEIGHT_N))
+
+
+def test_a_nan_swing_takes_the_full_lifting_cable_margin_and_a_zero_threshold_never_the_small():
+    lim = _cfg(lift_margin_small_fraction=0.01).limits
+    assert lift_margin(lim, math.nan, 0.0) == lim.lift_margin_fraction
+    never = _cfg(lift_margin_small_fraction=0.01, lift_margin_small_swing_deg=0.0).limits
+    assert lift_margin(never, 0.0, 0.0) == never.lift_margin_fraction
+
+
+def test_a_small_swing_margin_above_the_full_one_is_refused_naming_both() -> None:
+    c = Controller().model_dump()
+    c["limits"].update(lift_margin_small_fraction=0.06, lift_margin_fraction=0.05)
+    with pytest.raises(ValueError, match="lift_margin_small_fraction <= lift_margin_fraction"):
+        Controller.model_validate(c)
 
 
 def test_guard_never_cuts_below_the_pretension_share_nor_raises_the_limit() -> None:
@@ -203,3 +242,27 @@ def test_in_degraded_a_rising_vertical_pull_slows_down_near_the_lift_limit_for_a
     step = cfg.limits.arrival_rate_n_s / cfg.rate_hz
     assert pulls[State.DEGRADED] == pytest.approx(75.0 + 5.0 * share + step)
     assert pulls[State.DEGRADED] < lift_max
+
+
+def test_degraded_keeps_the_full_lifting_cable_margin_at_a_small_swing() -> None:
+    cfg = _cfg(lift_margin_small_fraction=0.0, lift_margin_fraction=0.08)
+    g = SlackGuard(cfg, WEIGHT_N)
+    tx = math.radians(2.0)  # below the 5 deg threshold: the small margin when not degraded
+    f = (-100.0, 0.0)  # pulls along the lifting cable: the budget binds
+    healthy = g.limits(BASE, f, tx, 0.0, 0.0, 0.0).lift_max_n
+    braked = g.limits(BASE, f, tx, 0.0, 0.0, 0.0, degraded=True).lift_max_n
+    budget = WEIGHT_N * (math.cos(tx) - cfg.limits.lift_floor_fraction - 0.08)
+    assert braked == pytest.approx(rod_lift_limit(budget, f, tx, 0.0, 0.0, 0.0))
+    assert braked < healthy
+
+
+def test_an_untrusted_swing_estimate_keeps_the_full_lifting_cable_margin() -> None:
+    """HOLD (the controller passes swing_trusted=False) does not pick the small margin from a
+    swing estimate it does not trust."""
+    cfg = _cfg(lift_margin_small_fraction=0.0, lift_margin_fraction=0.08)
+    g = SlackGuard(cfg, WEIGHT_N)
+    tx, f = math.radians(2.0), (-100.0, 0.0)
+    full = g.limits(BASE, f, tx, 0.0, 0.0, 0.0, degraded=True).lift_max_n
+    hold = g.limits(BASE, f, tx, 0.0, 0.0, 0.0, swing_trusted=False).lift_max_n
+    assert hold == pytest.approx(full)
+    assert hold < g.limits(BASE, f, tx, 0.0, 0.0, 0.0).lift_max_n

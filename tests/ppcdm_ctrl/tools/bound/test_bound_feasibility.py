@@ -131,7 +131,9 @@ def test_margins_tighten_every_limit_by_the_configured_amounts(rig):
     assert kept.t_min_n == pytest.approx(ideal.t_min_n + lim.floor_headroom_n)
     assert kept.t_max_n == pytest.approx(ideal.t_max_n - lim.headroom_n)
     assert kept.lift_max_n == pytest.approx(ideal.lift_max_n - lim.pull_margin_n)
-    share = lim.lift_floor_fraction + lim.lift_margin_fraction
+    # perfect hold does not swing: the guard's small-swing lifting-cable margin
+    share = lim.lift_floor_fraction + lim.lift_margin_small_fraction
+    assert lim.lift_margin_small_fraction < lim.lift_margin_fraction
     assert kept.lift_floor_n == pytest.approx(share * rig.weight_n)
     assert kept.lift_floor_n > ideal.lift_floor_n
     off = rig.model_copy(
