@@ -130,6 +130,7 @@ controller:
     integral_limit_n: 30.0
     inertia_feedforward: false # L'' from the estimated geometry added error (docs/control.md)
     friction_feedforward: true
+    friction_speed_width_m_s: 0.05 # its Coulomb tanh width: the estimated L' is too noisy for the drum's (docs/control.md)
     gain_m_s_per_n: 0.0015
     feedforward: true
     predictive: true           # torque mode: lead the drum's and cable's own dynamics (docs/control.md)

@@ -4,7 +4,12 @@
 drum radius, plus a PI correction on the load cells, inertia / friction feed-forward from the
 cable length rates and (``predictive``) the model-based correction of
 :mod:`~ppcdm_ctrl.control.tension_predictor` for the drum's and cable's own dynamics, which
-otherwise lag every target step by some 20 ms. ``velocity`` mode (cyclic synchronous velocity):
+otherwise lag every target step by some 20 ms. The friction feed-forward and the predictor's
+drum model turn the Coulomb friction over ``tension_loop.friction_speed_width_m_s`` of cable speed
+(tanh), not over the drum's own much narrower width: the speed they have is the estimated length
+rate, whose noise (some 0.01 m/s) flipped a sign taken at the drum's width on a quarter of the
+ticks near the tension floor and made the loop add the friction where it should subtract it
+(dips of 4 N; docs/control.md). ``velocity`` mode (cyclic synchronous velocity):
 the length-rate feed-forward plus an admittance on the tension error, speed- and slew-limited.
 With ``trusted`` False (HOLD: the swing estimate, hence the length rates, is not trusted) no
 kinematic feed-forward is used, and the predictor keeps the cable stiffness of the last trusted
@@ -78,11 +83,13 @@ class TensionLoop:
     ):
         tl = self.cfg.tension_loop
         r, m_eq, visc, coul = self._r, self._m_eq, self._visc, self._coul
+        width = tl.friction_speed_width_m_s
         i_lim = tl.integral_limit_n
         t_cap = self.cfg.limits.t_max_n
         torques, speeds = cmd.torque_n_m, cmd.cable_speed_m_s
         pred, sent = self.predictor, self._sent
         predictive = tl.predictive
+        pred.set_friction_width(width)
         if predictive and not (
             self._predicted
             and cmd.enable
@@ -104,7 +111,7 @@ class TensionLoop:
             inertia = -m_eq * acc if tl.inertia_feedforward else 0.0
             force = target[i] + tl.proportional * err
             if tl.friction_feedforward:
-                force -= visc * rate + coul * math.tanh(rate / (r * 0.05))
+                force -= visc * rate + coul * math.tanh(rate / width)
             if predictive:
                 if trusted and lengths is not None:
                     pred.set_length(i, lengths[i], period)

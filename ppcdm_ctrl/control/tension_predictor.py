@@ -9,7 +9,9 @@ cable's length rate the feed-forward sees), made most of the loop's tracking err
 
 What: per cable an observer of the tension T and the stretch rate w = L' - l' (the drum's
 inertia m = J / r^2 between the model force u and the cable, the drum's friction f(l') at its
-speed l' = L' - w, as the plant's; the inertia feed-forward is assumed to cancel the payload's
+speed l' = L' - w, as the plant's but with the Coulomb tanh as wide as the tension loop's
+(:meth:`TensionPredictor.set_friction_width`; L' is the estimated length rate, too noisy for the
+drum's own width near zero speed); the inertia feed-forward is assumed to cancel the payload's
 L'' and the integral the steady biases):
 
     w' = (u - T + f(L' - w)) / m,        T' = k w + c w',
@@ -51,7 +53,7 @@ PLAUSIBLE_HIGH_FACTOR = 2.0  # ... is dropped and re-primed from the next load-c
 class TensionPredictor:
     """Observer + one-tick predictive correction of the three cables' tensions (torque mode)."""
 
-    def __init__(self, winch: Winch, cable: Cable) -> None:
+    def __init__(self, winch: Winch, cable: Cable, friction_width_m_s: float | None = None) -> None:
         self._winch, self._cable = winch, cable
         r = winch.drum_radius_m
         self._m = winch.inertia_kg_m2 / (r * r)
@@ -61,7 +63,10 @@ class TensionPredictor:
         self._ea = cable.axial_stiffness_n
         self._visc = winch.viscous_friction_n_m_s / (r * r)
         self._coul = winch.coulomb_friction_n_m / r
+        # the Coulomb tanh's width (cable speed, m/s): the drum's own unless told otherwise
         self._width = r * COULOMB_WIDTH_RAD_S
+        if friction_width_m_s is not None:
+            self.set_friction_width(friction_width_m_s)
         self._t = [math.nan, math.nan, math.nan]  # tension estimate, N (nan: not primed)
         self._w = [0.0, 0.0, 0.0]  # stretch-rate estimate, m/s
         self._k = [math.nan, math.nan, math.nan]  # stiffness the gains are for, N/m
@@ -78,6 +83,20 @@ class TensionPredictor:
         for i in range(3):
             self._t[i] = math.nan
             self._w[i] = 0.0
+
+    def set_friction_width(self, width_m_s: float) -> None:
+        """Turn the model's Coulomb friction over *width_m_s* of cable speed (tanh width; at
+        least the drum's own, r x ``COULOMB_WIDTH_RAD_S``, which the sub-step is stable for:
+        ValueError else)."""
+        if width_m_s == self._width:
+            return
+        narrowest = self._winch.drum_radius_m * COULOMB_WIDTH_RAD_S
+        if not width_m_s >= narrowest * (1.0 - 1e-9):
+            raise ValueError(
+                f"tension predictor: friction width {width_m_s!r} m/s is narrower than the "
+                f"drum's own {narrowest:g} m/s (winch.drum_radius_m x {COULOMB_WIDTH_RAD_S} rad/s)"
+            )
+        self._width = width_m_s
 
     def estimate_n(self, i: int) -> float:
         """Cable *i*'s tension estimate (N; nan before the first sample)."""

@@ -555,6 +555,16 @@ class TensionLoop(Section):
         "added more error than it removed, with the predictor; docs/control.md)",
     )
     friction_feedforward: bool = Field(True, description="torque mode: friction feed-forward")
+    friction_speed_width_m_s: float = Field(
+        0.05,
+        gt=0,
+        le=1.0,
+        description="torque mode: cable speed over which the friction feed-forward's and the "
+        "predictor's Coulomb term turns (tanh width). The speed is the estimated length rate, "
+        "too noisy (some 0.01 m/s) for the drum's own width: a sign taken there was wrong on a "
+        "quarter of the ticks near the floor (docs/control.md). With predictive: at least "
+        "winch.drum_radius_m x 0.05 rad/s",
+    )
     gain_m_s_per_n: float = Field(
         1.5e-3, gt=0, le=1, description="velocity mode: extra pay-out speed per N of excess"
     )

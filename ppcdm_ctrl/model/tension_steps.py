@@ -63,4 +63,13 @@ def predictor_problem(cfg: Controller, winch: Winch, cable: Cable) -> str:
     tl = cfg.tension_loop
     if tl.mode != "torque" or not tl.predictive:
         return ""
+    narrowest = winch.drum_radius_m * COULOMB_WIDTH_RAD_S
+    if not tl.friction_speed_width_m_s >= narrowest * (1.0 - 1e-9):
+        # the sub-step is sized for the drum's own (steepest) friction slope, no steeper
+        return (
+            f"controller.tension_loop.friction_speed_width_m_s "
+            f"{tl.friction_speed_width_m_s:g} is narrower than the drum's own Coulomb width "
+            f"{narrowest:g} m/s (winch.drum_radius_m {winch.drum_radius_m:g} x "
+            f"{COULOMB_WIDTH_RAD_S} rad/s), which the predictor's sub-step is sized for"
+        )
     return steppable_problem(winch, cable, cfg.rate_hz)

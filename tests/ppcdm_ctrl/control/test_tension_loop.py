@@ -21,9 +21,13 @@ RIG = load_rig(Path(__file__).resolve().parents[3] / "config" / "rig.yaml")
 DT = 1.0 / RIG.controller.rate_hz
 PHYSICS_DT = 0.001
 LENGTHS = (1.0, 0.45, 0.6)  # m: the rig's cables are 0.4..1.1 m long
+# these cases hand the loop the exact length rates (0): its friction model may be the drum's own,
+# not the wider one the shipped config needs for the estimated, noisy ones
+EXACT_RATE_WIDTH_M_S = RIG.winch.drum_radius_m * 0.05
 
 
 def _loop(**updates) -> TensionLoop:
+    updates = {"friction_speed_width_m_s": EXACT_RATE_WIDTH_M_S, **updates}
     tl = RIG.controller.tension_loop.model_copy(update=updates)
     cfg = RIG.controller.model_copy(update={"tension_loop": tl})
     return TensionLoop(cfg, RIG.winch, RIG.cable)
@@ -156,3 +160,47 @@ def test_the_torque_stays_within_the_tension_cap() -> None:
 def test_observer_gains_out_of_range_are_refused_by_name(key: str, value: float) -> None:
     with pytest.raises(ValidationError, match=key):
         TensionLoopParams(**{key: value})
+
+
+@pytest.mark.parametrize("width", [0.00125, 0.05, 0.2])
+def test_the_friction_feed_forward_turns_over_the_configured_width(width: float) -> None:
+    loop = _loop(predictive=False, friction_speed_width_m_s=width)
+    cmd = DriveCommand()
+    r, w = RIG.winch.drum_radius_m, RIG.winch
+    visc, coul = w.viscous_friction_n_m_s / r**2, w.coulomb_friction_n_m / r
+    for rate in (-0.01, 0.004, 0.08):
+        loop.run((20.0,) * 3, (rate,) * 3, [20.0] * 3, DT, cmd, True, LENGTHS)
+        expected = 20.0 - visc * rate - coul * math.tanh(rate / width)
+        assert cmd.torque_n_m[0] / r == pytest.approx(expected, abs=1e-9)
+
+
+def test_a_few_mm_s_of_rate_noise_no_longer_flips_the_whole_coulomb_friction() -> None:
+    # the estimated length rate's noise is some 0.01 m/s: at the drum's own tanh width a +-3 mm/s
+    # flicker swung the feed-forward by 2 x the Coulomb force; at the shipped width by under half
+    r = RIG.winch.drum_radius_m
+    coul = RIG.winch.coulomb_friction_n_m / r
+    cmd = DriveCommand()
+
+    def swing(**updates) -> float:
+        loop = _loop(predictive=False, **updates)
+        out = []
+        for rate in (0.003, -0.003):
+            loop.run((20.0,) * 3, (rate,) * 3, [20.0] * 3, DT, cmd, True, LENGTHS)
+            out.append(cmd.torque_n_m[0] / r)
+        return abs(out[0] - out[1])
+
+    shipped = RIG.controller.tension_loop.friction_speed_width_m_s
+    assert swing(friction_speed_width_m_s=EXACT_RATE_WIDTH_M_S) > 1.9 * coul
+    assert swing(friction_speed_width_m_s=shipped) < 0.25 * coul
+
+
+def test_a_friction_width_narrower_than_the_drums_is_refused_with_the_predictor() -> None:
+    data = RIG.model_dump()
+    data["controller"]["tension_loop"]["friction_speed_width_m_s"] = 1e-4
+    with pytest.raises(ValidationError, match=r"friction_speed_width_m_s 0\.0001") as err:
+        Rig.model_validate(data)
+    assert "winch.drum_radius_m" in str(err.value)
+    data["controller"]["tension_loop"]["predictive"] = False
+    Rig.model_validate(data)  # the feed-forward alone steps nothing: accepted
+    with pytest.raises(ValidationError, match="friction_speed_width_m_s"):
+        TensionLoopParams(friction_speed_width_m_s=0.0)

@@ -213,3 +213,18 @@ def test_a_passive_tick_resets_the_predictor() -> None:
     cmd = ctl.tick(0.0, DT, SensorSnapshot())  # never started: IDLE, passive
     assert ctl.last.state == State.IDLE and cmd.enable is False
     assert all(math.isnan(ctl.loop.predictor.estimate_n(i)) for i in range(3))
+
+
+def test_the_model_friction_width_is_the_loops_and_never_narrower_than_the_drums() -> None:
+    narrow = TensionPredictor(RIG.winch, RIG.cable)
+    wide = TensionPredictor(RIG.winch, RIG.cable, friction_width_m_s=0.05)
+    for pred in (narrow, wide):
+        pred.set_length(0, 0.6, DT)
+        pred.correct(0, 20.0, 0.2, 0.05)
+        for _ in range(3):
+            pred.advance(0, 20.0, 0.004, DT, T_MAX)
+    # at 4 mm/s the drum's own tanh gives nearly the whole Coulomb force, the wide one a tenth:
+    # the wide model's drum hauls in less against it, so its cable stays slacker
+    assert wide.estimate_n(0) < narrow.estimate_n(0) - 0.1
+    with pytest.raises(ValueError, match="narrower than the drum's own"):
+        narrow.set_friction_width(0.1 * R_DRUM * 0.05)
