@@ -201,15 +201,11 @@ def active_tension_min(run: Any) -> float:
     import numpy as np
 
     from ppcdm_ctrl.control.supervisor import State
-    from ppcdm_ctrl.tools.offline import TICK_COLUMNS
+    from ppcdm_ctrl.tools.offline import first_tick_s
     from sim_plant.observe import TRUTH_INDEX
 
-    states = run.ticks[:, TICK_COLUMNS.index("state")].astype(int)
-    active = np.nonzero(states == int(State.ACTIVE))[0]
-    if not active.size:
-        return math.nan
     ix = TRUTH_INDEX
-    t_from = float(run.ticks[active[0], 0]) + ENGAGE_SETTLE_S
+    t_from = first_tick_s(run.ticks, State.ACTIVE) + ENGAGE_SETTLE_S
     rec = run.record[run.record[:, ix["t_s"]] >= t_from]
     cols = [ix["T1_N"], ix["T2_N"], ix["T3_N"]]
     return float(np.min(rec[:, cols])) if rec.size else math.nan

@@ -62,7 +62,7 @@ def _rig(mode: str, settings: tuple[str, ...] = ()) -> Rig:
 def measure(job: tuple[str, str, str, int, float, str, float, tuple[str, ...]]) -> dict:
     """One run: the figures of the module docstring."""
     from ppcdm_ctrl.control.supervisor import State
-    from ppcdm_ctrl.tools.offline import TICK_COLUMNS, run_closed_loop
+    from ppcdm_ctrl.tools.offline import TICK_COLUMNS, first_tick_s, run_closed_loop
     from sim_plant.observe import TRUTH_INDEX
     from sim_plant.scenario import DeviceFault, load_scenario
 
@@ -90,9 +90,7 @@ def measure(job: tuple[str, str, str, int, float, str, float, tuple[str, ...]]) 
 
         run = run_closed_loop(rig, scenario, law, before_read=hook)
     states = run.ticks[:, TICK_COLUMNS.index("state")].astype(int)
-    t_ticks = run.ticks[:, 0]
-    active = np.nonzero(states == int(State.ACTIVE))[0]
-    t_from = float(t_ticks[active[0]]) + 0.2 if active.size else math.inf
+    t_from = first_tick_s(run.ticks, State.ACTIVE) + 0.2
     if lost:
         t_from = t_loss + 1.0
     rec = run.record[run.record[:, ix["t_s"]] >= t_from]

@@ -34,6 +34,13 @@ TICK_COLUMNS = list(TICK_SCHEMA.offline_names)
 _telemetry_row = TICK_SCHEMA.row_builder(TICK_COLUMNS)
 
 
+def first_tick_s(ticks: np.ndarray, state: int) -> float:
+    """The time (s) of the first row of *ticks* (TICK_COLUMNS) in supervisor *state*; inf if
+    none is (the benchmarks count true tensions from a law's engagement on)."""
+    hit = np.nonzero(ticks[:, TICK_COLUMNS.index("state")].astype(int) == int(state))[0]
+    return float(ticks[hit[0], 0]) if hit.size else math.inf
+
+
 @dataclass
 class ClosedLoopRun:
     """What one offline closed-loop run produced."""
