@@ -34,7 +34,6 @@ class TensionLoop:
     """Per-cable tension control; keeps its integrals, L'' filters and predictor between ticks."""
 
     def __init__(self, cfg: Controller, winch: Winch, cable: Cable) -> None:
-        self.cfg = cfg
         r = winch.drum_radius_m
         self._r = r
         self._m_eq = winch.inertia_kg_m2 / (r * r)
@@ -45,8 +44,20 @@ class TensionLoop:
         self._winch, self._cable = winch, cable
         check_config(cfg, winch, cable)
         self.predictor = TensionPredictor(winch, cable)
+        self.cfg = cfg
         self._sent = [math.nan, math.nan, math.nan]  # the torques this loop wrote last
         self._predicted = False  # the predictor ran on the last command this loop wrote
+
+    @property
+    def cfg(self) -> Controller:
+        """The controller tuning the loop runs on."""
+        return self._cfg
+
+    @cfg.setter
+    def cfg(self, cfg: Controller) -> None:
+        # the predictor's friction width follows the tuning here, not on every tick
+        self.predictor.set_friction_width(cfg.tension_loop.friction_speed_width_m_s)
+        self._cfg = cfg
 
     def check(self, cfg: Controller) -> None:
         """Refuse (ValueError naming the keys) tuning this loop's predictor cannot run."""
@@ -89,7 +100,6 @@ class TensionLoop:
         torques, speeds = cmd.torque_n_m, cmd.cable_speed_m_s
         pred, sent = self.predictor, self._sent
         predictive = tl.predictive
-        pred.set_friction_width(width)
         if predictive and not (
             self._predicted
             and cmd.enable
